@@ -1,0 +1,90 @@
+cmake_minimum_required(VERSION 3.16)
+project(egoflow VERSION 0.1.0 DESCRIPTION "Camera ego-motion sensor from macroblock motion vectors"
+        LANGUAGES CXX)
+
+# A parent project may preset our options (fmt/nlohmann style).
+cmake_policy(SET CMP0077 NEW)
+
+if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
+  set(EGOFLOW_TOP_LEVEL ON)
+else()
+  set(EGOFLOW_TOP_LEVEL OFF)
+endif()
+
+option(EGOFLOW_BUILD_TESTS "Build the Catch2 test suite" ${EGOFLOW_TOP_LEVEL})
+option(EGOFLOW_BUILD_EXAMPLES "Build the egoflow command-line tools" ${EGOFLOW_TOP_LEVEL})
+option(EGOFLOW_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${EGOFLOW_TOP_LEVEL})
+option(EGOFLOW_INSTALL "Generate the install target" ${EGOFLOW_TOP_LEVEL})
+option(EGOFLOW_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES AND EGOFLOW_TOP_LEVEL)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+list(APPEND CMAKE_MODULE_PATH ${PROJECT_SOURCE_DIR}/cmake)
+include(GNUInstallDirs)
+include(EgoflowHelpers)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+
+# ---------------------------------------------------------------- core (header-only, Eigen only)
+add_library(egoflow_core INTERFACE)
+add_library(egoflow::core ALIAS egoflow_core)
+set_target_properties(egoflow_core PROPERTIES EXPORT_NAME core)
+target_include_directories(egoflow_core INTERFACE
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(egoflow_core INTERFACE Eigen3::Eigen)
+target_compile_features(egoflow_core INTERFACE cxx_std_17)
+set(EGOFLOW_COMPONENTS core)
+
+# Warnings for our own targets only; never pushed onto consumers.
+add_library(egoflow_warnings INTERFACE)
+target_compile_options(egoflow_warnings INTERFACE
+  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion>)
+if(EGOFLOW_SANITIZE)
+  target_compile_options(egoflow_warnings INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+                         -fno-sanitize-recover=undefined)
+  target_link_options(egoflow_warnings INTERFACE -fsanitize=address,undefined)
+endif()
+
+# ---------------------------------------------------------------- backends (one option each)
+add_subdirectory(src/backends)
+
+if(EGOFLOW_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+if(EGOFLOW_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(EGOFLOW_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
+
+# ---------------------------------------------------------------- packaging
+# Build-tree export: add_subdirectory users and installed users see the same target names.
+export(TARGETS ${EGOFLOW_EXPORT_TARGETS} egoflow_core NAMESPACE egoflow::
+       FILE ${PROJECT_BINARY_DIR}/egoflowTargets.cmake)
+if(EGOFLOW_INSTALL)
+  include(CMakePackageConfigHelpers)
+  install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(TARGETS egoflow_core ${EGOFLOW_EXPORT_TARGETS} EXPORT egoflowTargets
+          ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+          LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+          RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}
+          INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  set(EGOFLOW_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/egoflow)
+  install(EXPORT egoflowTargets NAMESPACE egoflow:: DESTINATION ${EGOFLOW_CMAKE_DIR})
+  string(REPLACE ";" " " EGOFLOW_COMPONENTS_STR "${EGOFLOW_COMPONENTS}")
+  configure_package_config_file(cmake/egoflowConfig.cmake.in
+    ${PROJECT_BINARY_DIR}/egoflowConfig.cmake INSTALL_DESTINATION ${EGOFLOW_CMAKE_DIR})
+  write_basic_package_version_file(${PROJECT_BINARY_DIR}/egoflowConfigVersion.cmake
+    COMPATIBILITY SameMinorVersion)
+  install(FILES ${PROJECT_BINARY_DIR}/egoflowConfig.cmake ${PROJECT_BINARY_DIR}/egoflowConfigVersion.cmake
+          DESTINATION ${EGOFLOW_CMAKE_DIR})
+  configure_file(cmake/egoflow.pc.in ${PROJECT_BINARY_DIR}/egoflow.pc @ONLY)
+  install(FILES ${PROJECT_BINARY_DIR}/egoflow.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+endif()
+
+message(STATUS "egoflow ${PROJECT_VERSION}: components ${EGOFLOW_COMPONENTS}")

@@ -1,0 +1,10 @@
+find_package(benchmark REQUIRED)
+find_package(OpenCV QUIET COMPONENTS core calib3d)
+
+if(OpenCV_FOUND)
+  add_executable(bench_estimator bench_estimator.cpp)
+  target_include_directories(bench_estimator PRIVATE ${PROJECT_SOURCE_DIR}/tests ${OpenCV_INCLUDE_DIRS})
+  target_link_libraries(bench_estimator PRIVATE egoflow::core benchmark::benchmark ${OpenCV_LIBS} egoflow_warnings)
+else()
+  message(STATUS "egoflow: OpenCV not found, bench_estimator (egoflow vs OpenCV) not built")
+endif()

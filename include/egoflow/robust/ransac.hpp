@@ -1,0 +1,440 @@
+#pragma once
+// One RANSAC loop for every estimator policy: MSAC scoring (Torr & Zisserman 2000), adaptive
+// termination (Hartley & Zisserman, 2nd ed., Eq. 4.18: N = log(1 − p) / log(1 − εᵐ)), local
+// optimisation by iterated least squares on the inliers (Lebeda, Matas & Chum, BMVC 2012, "LO+"
+// without the inner sampling), a final least-squares refit and a covariance from the inlier
+// residuals. RansacOptions::paper() is the configuration of Écorchard et al. 2017 (plain RANSAC,
+// 210 fixed iterations of 2-point samples) for comparison.
+//
+// The policy contract (checked below at compile time):
+//   using Scalar, Model;  static constexpr std::size_t sample_size;  static constexpr int dof;
+//   std::size_t num_data() const;            Scalar weight(std::size_t) const;
+//   bool minimal_solve(const std::uint32_t* sample, Model&) const;   // false: degenerate sample
+//   Scalar squared_error(const Model&, std::size_t) const;
+// optional hooks, used when present:
+//   bool least_squares(const std::uint32_t* idx, std::size_t n, Model&) const;
+//   void residual_jacobian(const Model&, std::size_t, Vec2& r, Eigen::Matrix<Scalar,2,dof>& J) const;
+//
+// No allocation: everything lives in a RansacWorkspace sized once for the largest field.
+#include <Eigen/Core>
+#include <Eigen/LU>
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "egoflow/robust/random.hpp"
+#include "egoflow/span.hpp"
+#include "egoflow/status.hpp"
+
+namespace egoflow {
+
+enum class Scoring : std::uint8_t {
+  msac,          ///< truncated quadratic cost Σ min(e², τ²)
+  inlier_count,  ///< plain RANSAC: number of residuals below τ
+};
+
+struct RansacOptions {
+  double max_error_px = 2.0;     ///< inlier threshold τ on the residual norm
+  double confidence = 0.999;     ///< p in the termination formula
+  std::size_t min_iterations = 10;
+  std::size_t max_iterations = 2000;
+  bool adaptive = true;          ///< stop once N(ε) samples were drawn
+  Scoring scoring = Scoring::msac;
+  /// Refits on the inliers when a new best model is found (0 disables LO); the final least squares
+  /// then iterates (up to 3 more refits) unless the best is already converged.
+  std::size_t local_optimization_steps = 4;
+  /// Early rejection of a sample's model once its partial cost exceeds this multiple of the best
+  /// model's pro-rata cost (1 = exact MSAC comparison only).
+  double early_reject_ratio = 1.5;
+  bool final_least_squares = true;
+  std::size_t min_inliers = 6;
+  double min_inlier_ratio = 0.02;
+  std::uint64_t seed = 0x65676f666c6f77ull;  // "egoflow"
+
+  /// The paper's estimator: plain RANSAC, exactly 210 two-point samples, least squares on the inliers.
+  static RansacOptions paper() noexcept {
+    RansacOptions o;
+    o.adaptive = false;
+    o.min_iterations = o.max_iterations = 210;
+    o.scoring = Scoring::inlier_count;
+    o.local_optimization_steps = 0;
+    return o;
+  }
+};
+
+/// Closed-form number of samples for confidence p at inlier ratio ε with m-point samples.
+inline std::size_t ransac_required_iterations(double inlier_ratio, std::size_t sample_size,
+                                              double confidence, std::size_t cap) noexcept {
+  if (!(inlier_ratio > 0.0)) return cap;
+  if (inlier_ratio >= 1.0) return 0;
+  const double all_inliers = std::pow(inlier_ratio, static_cast<double>(sample_size));
+  const double denom = std::log1p(-all_inliers);
+  if (!(denom < 0.0)) return cap;
+  const double n = std::ceil(std::log1p(-confidence) / denom);
+  if (!(n < static_cast<double>(cap))) return cap;
+  return static_cast<std::size_t>(n);
+}
+
+/// Caller-owned scratch memory; size it once with reserve(max_vectors).
+class RansacWorkspace {
+ public:
+  RansacWorkspace() = default;
+  explicit RansacWorkspace(std::size_t max_data) { reserve(max_data); }
+  void reserve(std::size_t max_data) {
+    if (max_data <= capacity_) return;
+    mask_.assign(max_data, 0);
+    index_.assign(max_data, 0);
+    capacity_ = max_data;
+  }
+  std::size_t capacity() const noexcept { return capacity_; }
+
+  // Internal buffers (used by ransac()).
+  std::vector<std::uint8_t> mask_;    // inliers of the best model so far
+  std::vector<std::uint32_t> index_;  // inlier index list for least squares
+
+ private:
+  std::size_t capacity_ = 0;
+};
+
+template <class Model>
+struct RansacResult {
+  using Scalar = typename Model::Scalar;
+  static constexpr int dof = Model::dof;
+
+  Status status = Status::no_consensus;
+  Model model{};
+  Span<const std::uint8_t> inlier_mask;  ///< one flag per datum; points into the workspace
+  std::size_t num_data = 0;
+  std::size_t num_inliers = 0;
+  std::size_t iterations = 0;          ///< samples drawn
+  std::size_t best_iteration = 0;      ///< sample that produced the kept model
+  std::size_t degenerate_samples = 0;  ///< samples the minimal solver refused
+  Scalar residual_rms = Scalar(0);     ///< weighted RMS of the inlier residual norms
+  Scalar cost = Scalar(0);             ///< MSAC cost of the model
+  /// Covariance of the model parameters in the estimator's order (SE(2): tx, ty, θ).
+  Eigen::Matrix<Scalar, dof, dof> covariance = Eigen::Matrix<Scalar, dof, dof>::Zero();
+
+  bool ok() const noexcept { return status == Status::ok; }
+  Scalar inlier_ratio() const noexcept {
+    return num_data ? Scalar(num_inliers) / Scalar(num_data) : Scalar(0);
+  }
+};
+
+namespace detail {
+template <class, class = void>
+struct has_least_squares : std::false_type {};
+template <class E>
+struct has_least_squares<E, std::void_t<decltype(std::declval<const E&>().least_squares(
+                                std::declval<const std::uint32_t*>(), std::size_t{},
+                                std::declval<typename E::Model&>()))>> : std::true_type {};
+
+template <class, class = void>
+struct has_residual_jacobian : std::false_type {};
+template <class E>
+struct has_residual_jacobian<
+    E, std::void_t<decltype(std::declval<const E&>().residual_jacobian(
+           std::declval<const typename E::Model&>(), std::size_t{},
+           std::declval<Eigen::Matrix<typename E::Scalar, 2, 1>&>(),
+           std::declval<Eigen::Matrix<typename E::Scalar, 2, E::dof>&>()))>> : std::true_type {};
+
+template <class, class = void>
+struct has_batch_score : std::false_type {};
+template <class E>
+struct has_batch_score<
+    E, std::void_t<decltype(std::declval<const E&>().cost(std::declval<const typename E::Model&>(),
+                                                          typename E::Scalar{}, double{})),
+                   decltype(std::declval<const E&>().count_inliers(std::declval<const typename E::Model&>(),
+                                                                   typename E::Scalar{})),
+                   decltype(std::declval<const E&>().inlier_flags(
+                       std::declval<const typename E::Model&>(), typename E::Scalar{},
+                       std::declval<std::uint8_t*>()))>> : std::true_type {};
+
+template <class, class = void>
+struct has_refit_inliers : std::false_type {};
+template <class E>
+struct has_refit_inliers<E, std::void_t<decltype(std::declval<const E&>().refit_inliers(
+                                std::declval<const typename E::Model&>(), typename E::Scalar{},
+                                std::declval<typename E::Model&>(), std::declval<std::size_t&>(),
+                                std::declval<double&>()))>> : std::true_type {};
+
+template <class, class = void>
+struct has_inlier_information : std::false_type {};
+template <class E>
+struct has_inlier_information<
+    E, std::void_t<decltype(std::declval<const E&>().inlier_information(
+           std::declval<const typename E::Model&>(), typename E::Scalar{},
+           std::declval<Eigen::Matrix<double, E::dof, E::dof>&>(), std::declval<double&>(),
+           std::declval<std::size_t&>()))>> : std::true_type {};
+
+template <class, class = void>
+struct is_estimator : std::false_type {};
+template <class E>
+struct is_estimator<
+    E, std::void_t<typename E::Scalar, typename E::Model, decltype(E::sample_size), decltype(E::dof),
+                   decltype(std::declval<const E&>().num_data()),
+                   decltype(std::declval<const E&>().weight(std::size_t{})),
+                   decltype(std::declval<const E&>().minimal_solve(
+                       std::declval<const std::uint32_t*>(), std::declval<typename E::Model&>())),
+                   decltype(std::declval<const E&>().squared_error(
+                       std::declval<const typename E::Model&>(), std::size_t{}))>> : std::true_type {};
+
+struct Score {
+  double cost = std::numeric_limits<double>::infinity();
+  std::size_t inliers = 0;
+};
+
+// MSAC cost or, when `want_count`, the inlier count (the generic path gives both). Stops early (cost +inf) once the cost exceeds
+// `bail_cost`, which saves most of the work on bad samples. Uses the estimator's vectorised
+// cost()/count_inliers() when it has them.
+template <class E>
+Score score_model(const E& est, const typename E::Model& m, double tau2, double bail_cost,
+                  bool want_count, double bail_ratio = 1.0) noexcept {
+  using S = typename E::Scalar;
+  Score s;
+  if constexpr (has_batch_score<E>::value) {
+    // One pass each: a count-only request skips the cost (cost is then left at 0).
+    if (want_count) s.inliers = est.count_inliers(m, static_cast<S>(tau2));
+    else s.cost = est.cost(m, static_cast<S>(tau2), bail_cost);
+  } else {
+    (void)want_count, (void)bail_ratio;
+    s.cost = 0.0;
+    const S t2 = static_cast<S>(tau2);
+    for (std::size_t i = 0; i < est.num_data(); ++i) {
+      const S e2 = est.squared_error(m, i);
+      const bool in = e2 < t2;  // NaN counts as an outlier
+      s.inliers += in;
+      s.cost += static_cast<double>(est.weight(i) * (in ? e2 : t2));
+      if (s.cost > bail_cost) {
+        s.cost = std::numeric_limits<double>::infinity();
+        return s;
+      }
+    }
+  }
+  return s;
+}
+
+template <class E>
+std::size_t inlier_flags(const E& est, const typename E::Model& m, double tau2, std::uint8_t* mask) noexcept {
+  using S = typename E::Scalar;
+  if constexpr (has_batch_score<E>::value) {
+    return est.inlier_flags(m, static_cast<S>(tau2), mask);
+  } else {
+    std::size_t k = 0;
+    for (std::size_t i = 0; i < est.num_data(); ++i) k += (mask[i] = est.squared_error(m, i) < static_cast<S>(tau2));
+    return k;
+  }
+}
+
+inline bool better(const Score& a, const Score& b, Scoring scoring) noexcept {
+  if (scoring == Scoring::inlier_count)
+    return a.inliers > b.inliers || (a.inliers == b.inliers && a.cost < b.cost);
+  return a.cost < b.cost;
+}
+
+template <class E>
+std::size_t collect_inliers(const E& est, const std::uint8_t* mask, std::uint32_t* idx) noexcept {
+  std::size_t k = 0;
+  for (std::size_t i = 0; i < est.num_data(); ++i)
+    if (mask[i]) idx[k++] = static_cast<std::uint32_t>(i);
+  return k;
+}
+}  // namespace detail
+
+template <class Estimator>
+RansacResult<typename Estimator::Model> ransac(const Estimator& est, const RansacOptions& opt,
+                                               RansacWorkspace& ws) noexcept {
+  static_assert(detail::is_estimator<Estimator>::value,
+                "egoflow::ransac: the estimator must provide Scalar, Model, sample_size, dof, num_data(), "
+                "weight(i), minimal_solve(sample, model) and squared_error(model, i)");
+  static_assert(Estimator::sample_size >= 1 && Estimator::sample_size <= 8,
+                "egoflow::ransac: sample_size must be between 1 and 8");
+  using Model = typename Estimator::Model;
+  using S = typename Estimator::Scalar;
+  constexpr std::size_t m = Estimator::sample_size;
+  constexpr bool can_ls = detail::has_least_squares<Estimator>::value;
+
+  RansacResult<Model> res;
+  const std::size_t n = est.num_data();
+  res.num_data = n;
+  if (n < m || n < 2) {
+    res.status = Status::too_few_vectors;
+    return res;
+  }
+  if (ws.capacity() < n) {
+    res.status = Status::workspace_too_small;
+    return res;
+  }
+  if (n > std::numeric_limits<std::uint32_t>::max()) {
+    res.status = Status::workspace_too_small;
+    return res;
+  }
+
+  const double tau2 = opt.max_error_px * opt.max_error_px;
+  SplitMix64 rng(opt.seed);
+  std::uint8_t* mask = ws.mask_.data();
+  std::uint32_t* idx = ws.index_.data();
+
+  Model best{};
+  detail::Score best_score;
+  bool have_best = false;
+  std::size_t required = opt.max_iterations;
+  std::uint32_t sample[m];
+
+  // Least squares on the inliers of `model`. With the estimator's refit_inliers hook this is one
+  // fused pass that also yields `model`'s inlier count and MSAC cost; otherwise flags + index
+  // list + least_squares + a scoring pass.
+  auto refit = [&](const Model& model, Model& out, std::size_t& count, double& cost) -> bool {
+    if constexpr (detail::has_refit_inliers<Estimator>::value) {
+      return est.refit_inliers(model, static_cast<S>(tau2), out, count, cost);
+    } else if constexpr (can_ls) {
+      cost = detail::score_model(est, model, tau2, HUGE_VAL, false).cost;
+      count = detail::inlier_flags(est, model, tau2, mask);
+      const std::size_t k = detail::collect_inliers(est, mask, idx);
+      return k >= m && est.least_squares(idx, k, out);
+    } else {
+      (void)model, (void)out, (void)count, (void)cost;
+      return false;
+    }
+  };
+  // Local optimisation: refit on the inliers while that lowers the MSAC cost. Each step evaluates
+  // the previous step's refit in the same pass that computes the next one. Leaves
+  // best_score.inliers equal to the inlier count of `best`.
+  bool best_converged = false;  // `best` is a fixed point of refit: another LO would not change it
+  auto local_optimize = [&](std::size_t steps) {
+    if (best_converged) return;
+    Model current = best;
+    for (std::size_t step = 0; step <= steps; ++step) {
+      Model refined;
+      std::size_t count = 0;
+      double cost = 0;
+      const bool solved = refit(current, refined, count, cost);
+      if (step == 0) {
+        best_score.inliers = count;  // current == best
+        if (!(cost < best_score.cost)) best_score.cost = cost;
+      } else if (cost < best_score.cost) {
+        best = current;
+        best_score.cost = cost;
+        best_score.inliers = count;
+      } else {
+        best_converged = true;  // the refit of `best` did not lower the cost
+        break;
+      }
+      if (!solved) {
+        best_converged = true;
+        break;
+      }
+      if (step == steps) break;
+      current = refined;
+    }
+  };
+
+  std::size_t it = 0;
+  for (; it < opt.max_iterations; ++it) {
+    if (opt.adaptive && it >= std::max(opt.min_iterations, required)) break;
+    // Draw m distinct indices.
+    for (std::size_t j = 0; j < m; ++j) {
+      bool dup;
+      do {
+        sample[j] = rng.below(static_cast<std::uint32_t>(n));
+        dup = false;
+        for (std::size_t q = 0; q < j; ++q) dup = dup || sample[q] == sample[j];
+      } while (dup);
+    }
+    Model cand;
+    if (!est.minimal_solve(sample, cand)) {
+      ++res.degenerate_samples;
+      continue;
+    }
+    detail::Score s;
+    if (opt.scoring == Scoring::msac) {
+      s = detail::score_model(est, cand, tau2, have_best ? best_score.cost : HUGE_VAL, false,
+                              opt.early_reject_ratio);
+      if (have_best && !(s.cost < best_score.cost)) continue;
+    } else {
+      // Plain RANSAC: the count decides; the cost is only needed to break ties.
+      s.inliers = detail::score_model(est, cand, tau2, HUGE_VAL, true).inliers;
+      if (have_best && s.inliers < best_score.inliers) continue;
+      s.cost = detail::score_model(est, cand, tau2, HUGE_VAL, false).cost;
+      if (have_best && !detail::better(s, best_score, opt.scoring)) continue;
+    }
+    best = cand;
+    best_score = s;
+    have_best = true;
+    best_converged = false;
+    res.best_iteration = it;
+    if (opt.local_optimization_steps > 0) local_optimize(opt.local_optimization_steps);
+    else if (opt.scoring == Scoring::msac)
+      best_score.inliers = detail::score_model(est, best, tau2, HUGE_VAL, true).inliers;
+    required = ransac_required_iterations(double(best_score.inliers) / double(n), m, opt.confidence,
+                                          opt.max_iterations);
+  }
+  res.iterations = it;
+
+  if (!have_best) {
+    res.status = res.degenerate_samples == it ? Status::degenerate : Status::no_consensus;
+    return res;
+  }
+  if (opt.final_least_squares) local_optimize(3);
+  best_score.inliers = detail::inlier_flags(est, best, tau2, mask);
+
+  res.model = best;
+  res.num_inliers = best_score.inliers;
+  res.cost = static_cast<S>(best_score.cost);
+  res.inlier_mask = Span<const std::uint8_t>(ws.mask_.data(), n);
+
+  const std::size_t min_inl = std::max<std::size_t>(
+      {m + 1, opt.min_inliers, static_cast<std::size_t>(std::ceil(opt.min_inlier_ratio * double(n)))});
+  if (res.num_inliers < min_inl) {
+    res.status = Status::no_consensus;
+    return res;
+  }
+
+  // Residual RMS and covariance σ²·H⁻¹, H = Σ wᵢ JᵢᵀJᵢ, σ² = Σ wᵢ|rᵢ|² / (2k − dof): closed form
+  // from the moments where the estimator offers it, else a loop over the inliers.
+  constexpr int dof = Estimator::dof;
+  Eigen::Matrix<double, dof, dof> H = Eigen::Matrix<double, dof, dof>::Zero();
+  double wss = 0.0, wsum = 0.0;
+  bool have_h = false;
+  if constexpr (detail::has_inlier_information<Estimator>::value) {
+    std::size_t count = 0;
+    est.inlier_information(best, static_cast<S>(tau2), H, wss, count);
+    wsum = H(0, 0);
+    have_h = true;
+  } else {
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!ws.mask_[i]) continue;
+      const double w = static_cast<double>(est.weight(i));
+      wsum += w;
+      if constexpr (detail::has_residual_jacobian<Estimator>::value) {
+        Eigen::Matrix<S, 2, 1> r;
+        Eigen::Matrix<S, 2, dof> J;
+        est.residual_jacobian(best, i, r, J);
+        wss += w * static_cast<double>(r.squaredNorm());
+        H.noalias() += w * J.template cast<double>().transpose() * J.template cast<double>();
+        have_h = true;
+      } else {
+        wss += w * static_cast<double>(est.squared_error(best, i));
+      }
+    }
+  }
+  const double k = static_cast<double>(res.num_inliers);
+  res.residual_rms = static_cast<S>(wsum > 0 ? std::sqrt(wss / wsum) : 0.0);
+  if (have_h) {
+    const double sigma2 = wss / std::max(1.0, 2.0 * k - dof);
+    Eigen::FullPivLU<Eigen::Matrix<double, dof, dof>> lu(H);
+    if (!lu.isInvertible()) {
+      res.status = Status::degenerate;
+      return res;
+    }
+    res.covariance = (sigma2 * lu.inverse()).template cast<S>();
+  }
+  res.status = Status::ok;
+  return res;
+}
+
+}  // namespace egoflow

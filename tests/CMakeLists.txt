@@ -1,0 +1,46 @@
+find_package(Catch2 2.13 REQUIRED)
+include(Catch)
+
+add_library(egoflow_catch_main STATIC catch_main.cpp)
+target_link_libraries(egoflow_catch_main PUBLIC Catch2::Catch2)
+
+# egoflow_test(<name> SOURCES ... [LIBS ...])
+function(egoflow_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(${name} PRIVATE egoflow::core egoflow_catch_main egoflow_warnings ${T_LIBS})
+  target_compile_definitions(${name} PRIVATE EGOFLOW_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/data"
+                                             EGOFLOW_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+  catch_discover_tests(${name} TEST_PREFIX "${name}: " PROPERTIES TIMEOUT 600)
+endfunction()
+
+egoflow_test(test_core SOURCES test_geometry.cpp test_ransac.cpp)
+egoflow_test(test_allocation SOURCES test_allocation.cpp)
+
+# The umbrella header compiles on its own.
+add_library(egoflow_umbrella_check OBJECT umbrella_check.cpp)
+target_link_libraries(egoflow_umbrella_check PRIVATE egoflow::core egoflow_warnings)
+
+if(TARGET egoflow_recorded)
+  add_subdirectory(pipeline)
+endif()
+
+# Packaging: a consumer against the installed package, one through add_subdirectory.
+if(EGOFLOW_INSTALL)
+  set(_prefix ${CMAKE_CURRENT_BINARY_DIR}/install_prefix)
+  add_test(NAME packaging_install
+           COMMAND ${CMAKE_COMMAND} --install ${PROJECT_BINARY_DIR} --prefix ${_prefix})
+  set_tests_properties(packaging_install PROPERTIES FIXTURES_SETUP egoflow_installed)
+  add_test(NAME packaging_find_package
+           COMMAND ${CMAKE_CTEST_COMMAND} --build-and-test ${CMAKE_CURRENT_SOURCE_DIR}/cmake_import
+                   ${CMAKE_CURRENT_BINARY_DIR}/cmake_import --build-generator ${CMAKE_GENERATOR}
+                   --build-options -DCMAKE_PREFIX_PATH=${_prefix} -DCMAKE_BUILD_TYPE=Release
+                   --test-command consumer)
+  set_tests_properties(packaging_find_package PROPERTIES FIXTURES_REQUIRED egoflow_installed)
+endif()
+add_test(NAME packaging_add_subdirectory
+         COMMAND ${CMAKE_CTEST_COMMAND} --build-and-test ${CMAKE_CURRENT_SOURCE_DIR}/cmake_add_subdirectory
+                 ${CMAKE_CURRENT_BINARY_DIR}/cmake_add_subdirectory --build-generator ${CMAKE_GENERATOR}
+                 --build-options -DEGOFLOW_SOURCE_DIR=${PROJECT_SOURCE_DIR} -DCMAKE_BUILD_TYPE=Release
+                 --test-command consumer)

@@ -1,0 +1,5 @@
+cmake_minimum_required(VERSION 3.16)
+project(egoflow_consumer_subdirectory LANGUAGES CXX)
+add_subdirectory(${EGOFLOW_SOURCE_DIR} egoflow)
+add_executable(consumer ../consumer.cpp)
+target_link_libraries(consumer PRIVATE egoflow::core)

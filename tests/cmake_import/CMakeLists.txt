@@ -1,0 +1,5 @@
+cmake_minimum_required(VERSION 3.16)
+project(egoflow_consumer_installed LANGUAGES CXX)
+find_package(egoflow REQUIRED COMPONENTS core)
+add_executable(consumer ../consumer.cpp)
+target_link_libraries(consumer PRIVATE egoflow::core)
