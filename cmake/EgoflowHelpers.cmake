@@ -18,3 +18,13 @@ macro(egoflow_auto_option name description found)
     option(${name} "${description}" OFF)
   endif()
 endmacro()
+
+# Warning (and sanitizer) flags for a compiled library of ours, without an exported link dependency.
+function(egoflow_private_flags target)
+  target_compile_options(${target} PRIVATE
+    $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion>)
+  if(EGOFLOW_SANITIZE)
+    target_compile_options(${target} PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer
+                           -fno-sanitize-recover=undefined)
+  endif()
+endfunction()

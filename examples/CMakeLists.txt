@@ -1,1 +1,6 @@
-
+find_package(CLI11 CONFIG REQUIRED)
+if(TARGET egoflow_recorded)
+  add_executable(egoflow egoflow/main.cpp egoflow/cmd_replay.cpp egoflow/cmd_limits.cpp)
+  target_link_libraries(egoflow PRIVATE egoflow::recorded CLI11::CLI11 egoflow_warnings)
+  target_compile_definitions(egoflow PRIVATE EGOFLOW_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/egoflow/plot.py")
+endif()

@@ -1,0 +1,66 @@
+// egoflow limits --fps F --height H [...]: the detectable velocity range against height (the
+// paper's Fig. 3). A ground displacement d between frames moves the image by f·d/h pixels, so a
+// source that measures displacements up to D px with a resolution of q px sees speeds from
+// (q/2)·h·F/f (half a quantum is where a rounded vector first leaves zero) to D·h·F/f.
+#include <cstdio>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "commands.hpp"
+#include "egoflow/recorded/recording.hpp"
+
+namespace egoflow::tool {
+
+namespace {
+struct SourceLimits {
+  const char* name;
+  double max_px, quantum_px;
+};
+constexpr SourceLimits kSources[] = {
+    {"pi-encoder (vectors.bin, 2 px, +-64 px)", 64.0, 2.0},
+    {"h264 decoder (quarter-pel, +-64 px search)", 64.0, 0.25},
+    {"block matching (1/8 px refinement, +-64 px)", 64.0, 0.125},
+};
+}  // namespace
+
+void add_limits(CLI::App& app) {
+  auto* cmd = app.add_subcommand("limits", "Minimum and maximum detectable velocity against height");
+  struct Args {
+    double fps = 30, focal = 0;
+    std::vector<double> heights;
+    std::string camera;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("--fps", a->fps, "Frame rate (Hz)")->check(CLI::PositiveNumber);
+  cmd->add_option("--height", a->heights, "Height(s) in metres (default 0.3 0.5 1 1.5 2 3 4 5)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--focal-px", a->focal, "Focal length in pixels (default: from --camera, else 530)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--camera", a->camera, "camera.yaml to take the focal length (and fps) from");
+  cmd->callback([a]() {
+    double f = a->focal, fps = a->fps;
+    if (!a->camera.empty()) {
+      const auto cam = recorded::read_camera_yaml(a->camera);
+      if (f <= 0) f = cam.focal();
+      if (cam.fps > 0) fps = cam.fps;
+    }
+    if (f <= 0) f = 530.0;
+    std::vector<double> hs = a->heights;
+    if (hs.empty()) hs = {0.3, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 5.0};
+    std::printf("focal %.1f px, %.1f fps: v = displacement_px * height * fps / focal\n\n", f, fps);
+    std::printf("| height (m) |");
+    for (const auto& s : kSources) std::printf(" %s min / max (m/s) |", s.name);
+    std::printf("\n|---:|");
+    for (std::size_t i = 0; i < sizeof(kSources) / sizeof(kSources[0]); ++i) std::printf("---:|");
+    std::printf("\n");
+    for (double h : hs) {
+      std::printf("| %.2f |", h);
+      for (const auto& s : kSources)
+        std::printf(" %.4f / %.2f |", 0.5 * s.quantum_px * h * fps / f, s.max_px * h * fps / f);
+      std::printf("\n");
+    }
+  });
+}
+
+}  // namespace egoflow::tool

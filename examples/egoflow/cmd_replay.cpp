@@ -1,0 +1,116 @@
+// egoflow replay DIR [--output est.csv] [--plot out.png] [--source vectors]
+// egoflow score DIR est.csv
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "commands.hpp"
+#include "egoflow/recorded/replay.hpp"
+
+namespace egoflow::tool {
+
+namespace {
+
+void print_score(const std::string& name, const recorded::Score& s) {
+  std::printf("\n| recording | pairs | valid | mean velocity error (m/s) | std (m/s) | yaw-rate RMS (deg/s) | final position error | path |\n");
+  std::printf("|---|---:|---:|---:|---:|---:|---:|---:|\n");
+  std::printf("| %s | %zu | %zu | %.4f | %.4f | %.3f | %.3f m (%.2f %%) | %.2f m |\n", name.c_str(), s.pairs, s.valid,
+              s.mean_velocity_error_mps, s.std_velocity_error_mps, s.yaw_rate_rms_dps, s.final_position_error_m,
+              s.final_position_error_pct(), s.path_length_m);
+  std::printf("frames without a valid estimate: %.2f %%\n", 100.0 * s.invalid_share());
+}
+
+std::string base_name(std::string dir) {
+  while (dir.size() > 1 && dir.back() == '/') dir.pop_back();
+  const auto slash = dir.rfind('/');
+  return slash == std::string::npos ? dir : dir.substr(slash + 1);
+}
+
+}  // namespace
+
+void add_replay(CLI::App& app) {
+  auto* cmd = app.add_subcommand("replay", "Run the pipeline over a recording directory");
+  struct Args {
+    std::string dir, output, plot, source = "vectors", model = "se2";
+    double height = 0;
+    bool no_gyro = false, no_attitude = false, single = false, quiet = false;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("dir", a->dir, "Recording directory")->required();
+  cmd->add_option("--output,-o", a->output, "Estimate CSV (one row per frame pair)");
+  cmd->add_option("--plot", a->plot, "Draw trajectory and velocities to this PNG (needs python3-matplotlib)");
+  cmd->add_option("--source", a->source, "Motion source: vectors (vectors.bin)");
+  cmd->add_option("--model", a->model, "Motion model: se2 (scale from range) or similarity")
+      ->check(CLI::IsMember({"se2", "similarity"}));
+  cmd->add_option("--height", a->height, "Fixed height in metres (no range.csv needed)");
+  cmd->add_flag("--no-gyro", a->no_gyro, "Ignore gyro.csv (uncompensated)");
+  cmd->add_flag("--no-attitude", a->no_attitude, "Ignore attitude.csv (gyro-integrated tilt)");
+  cmd->add_flag("--float", a->single, "Run the core in single precision (as on the Pi)");
+  cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
+  cmd->callback([a]() {
+    recorded::ReplayOptions opt;
+    opt.source = a->source;
+    opt.use_gyro = !a->no_gyro;
+    opt.use_attitude = !a->no_attitude;
+    opt.single_precision = a->single;
+    opt.fixed_height_m = a->height;
+    opt.estimator.model = a->model == "similarity" ? MotionModel::similarity : MotionModel::se2;
+    std::FILE* out = nullptr;
+    std::unique_ptr<std::FILE, int (*)(std::FILE*)> guard(nullptr, &std::fclose);
+    std::string csv = a->output;
+    if (csv.empty() && !a->plot.empty()) csv = a->plot + ".csv";
+    if (!csv.empty()) {
+      out = std::fopen(csv.c_str(), "wb");
+      if (!out) throw recorded::FormatError(csv + ": cannot create");
+      guard.reset(out);
+      recorded::write_estimate_header(out);
+    }
+    std::vector<recorded::EstimateRow> rows;
+    const bool tty = !a->quiet && isatty(STDERR_FILENO);
+    const auto summary = recorded::replay(
+        a->dir, opt,
+        [&](const EgoMotionEstimate& e) {
+          if (out) recorded::write_estimate_row(out, e);
+          rows.push_back({e.t_s, e.velocity_mps.x(), e.velocity_mps.y(), e.yaw_rate_rps, e.x_m, e.y_m, e.yaw_rad, e.valid});
+        },
+        [&](std::size_t done, std::size_t total) {
+          if (!tty) return;
+          const int width = 40, filled = int(double(width) * double(done) / double(total));
+          std::fprintf(stderr, "\r[%.*s%*s] %zu/%zu frames", filled, "========================================",
+                       width - filled, "", done, total);
+          if (done == total) std::fprintf(stderr, "\n");
+        });
+    for (const auto& w : summary.warnings) std::fprintf(stderr, "egoflow: warning: %s\n", w.c_str());
+    std::printf("replayed %s: %zu frames, %zu pairs, %zu valid (source %s)\n", a->dir.c_str(), summary.frames,
+                summary.pairs, summary.valid, a->source.c_str());
+    if (out) {
+      std::fflush(out);
+      guard.reset();
+    }
+    const std::string truth = a->dir + "/truth.csv";
+    if (recorded::file_exists(truth)) print_score(base_name(a->dir), recorded::score(recorded::read_truth(truth), rows));
+    if (!a->plot.empty()) {
+      std::string cmdline = "python3 '" EGOFLOW_PLOT_SCRIPT "' '" + csv + "' '" + a->plot + "'";
+      if (recorded::file_exists(truth)) cmdline += " --truth '" + truth + "'";
+      if (std::system(cmdline.c_str()) != 0) throw std::runtime_error("plotting failed: " + cmdline);
+      std::printf("plot written to %s\n", a->plot.c_str());
+    }
+  });
+}
+
+void add_score(CLI::App& app) {
+  auto* cmd = app.add_subcommand("score", "Score an estimate CSV against a recording's truth.csv");
+  auto dir = std::make_shared<std::string>();
+  auto est = std::make_shared<std::string>();
+  cmd->add_option("dir", *dir, "Recording directory (with truth.csv)")->required();
+  cmd->add_option("estimates", *est, "Estimate CSV from egoflow replay --output")->required();
+  cmd->callback([dir, est]() {
+    const auto s = recorded::score(recorded::read_truth(*dir + "/truth.csv"), recorded::read_estimates(*est));
+    print_score(base_name(*dir), s);
+  });
+}
+
+}  // namespace egoflow::tool

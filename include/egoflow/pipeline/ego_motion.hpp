@@ -1,0 +1,508 @@
+#pragma once
+// The ego-motion sensor: motion-vector field + gyro + range (+ attitude) → metric velocity of the
+// camera over the ground, yaw rate, and an integrated planar pose (Écorchard et al. 2017, done
+// without its small-angle shortcuts).
+//
+// Per frame pair (previous frame at t₀, current at t₁):
+//  1. Rotation: the gyro is integrated over [t₀, t₁] (bias removed) into prev_R_cur. This replaces
+//     the paper's Eq. 3–4 (flow of a small rotation subtracted per vector) by the exact 3-D
+//     rotation applied to each ray.
+//  2. Attitude: the orientation camera→world is propagated with that rotation and pulled towards
+//     the attitude source (an autopilot's roll/pitch) by a complementary filter whose integral term
+//     estimates the gyro's x/y bias (Mahony et al., IEEE TAC 2008). Without a source the gyro-only
+//     attitude from a level start is used and the estimate says so (flag).
+//  3. Rectification: both ends of every vector are undistorted to normalised rays, the previous
+//     ray rotated into the current camera (prev_R_curᵀ), and both rotated into a level virtual
+//     camera (the heading frame). Over flat ground the field is then exactly
+//         m_prev = (h₁/h₀)·R(ε)·m_cur + d_xy/h₀                       (m: normalised level coords)
+//     with d the camera displacement in the current heading frame and ε the yaw the gyro missed.
+//  4. Fit: robust SE(2) (m_cur pre-scaled by the range ratio h₁/h₀) or Sim(2) (the scale is
+//     estimated, giving the vertical velocity) — the paper's Eq. 5–6 fit, robustly.
+//  5. Metric: v = d_xy/Δt = t·h₀/(f·Δt) (the paper's Eq. 7 with the exact height at t₀).
+//  6. Yaw: ε measures the gyro's z bias (a one-state Kalman filter), and the fused yaw increment is
+//     the gyro's plus the variance-weighted share of ε.
+// Frames without a usable field are bridged: yaw from the gyro, velocity held, flagged invalid.
+//
+// No allocation after construction; noexcept throughout.
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+#include "egoflow/field/motion_field.hpp"
+#include "egoflow/pipeline/camera.hpp"
+#include "egoflow/pipeline/rotation.hpp"
+#include "egoflow/pipeline/sensors.hpp"
+#include "egoflow/robust/estimators.hpp"
+#include "egoflow/robust/ransac.hpp"
+
+namespace egoflow {
+
+enum class MotionModel : std::uint8_t {
+  se2,         ///< yaw + translation; scale from the range ratio
+  similarity,  ///< adds the scale: vertical velocity from the field
+};
+
+/// Secondary conditions of an estimate (bit flags), next to its Status.
+enum EstimateFlags : std::uint16_t {
+  flag_gyro_uncompensated = 1u << 0,  ///< no gyro for this interval: rotation not removed
+  flag_attitude_from_gyro = 1u << 1,  ///< no attitude source: gyro-integrated tilt from a level start
+  flag_frame_gap = 1u << 2,           ///< interval longer than 1.5 nominal frame periods
+  flag_fixed_height = 1u << 3,        ///< height from the options, not the range sensor
+  flag_bridged = 1u << 4,             ///< no vision this frame: yaw from gyro, velocity held
+  flag_range_held = 1u << 5,          ///< last range reading older than 2 range periods (held)
+};
+
+struct AttitudeOptions {
+  double kp_per_s = 1.0;       ///< proportional gain of the complementary filter (1/τ)
+  double ki_per_s2 = 0.02;     ///< integral gain: gyro x/y bias estimation
+  double max_gap_s = 0.1;      ///< attitude samples further from the frame time are not used
+  /// Attitude source frame: camera = body · body_R_camera (identity: the source gives the camera's).
+  Eigen::Matrix3d body_R_camera = Eigen::Matrix3d::Identity();
+};
+
+struct YawFusionOptions {
+  bool estimate_bias = true;
+  double initial_bias_sigma_rps = 0.01;
+  double bias_walk_rps_per_sqrt_s = 2e-4;  ///< random walk of the z bias
+  double min_inlier_ratio = 0.15;          ///< vision yaw used only from fits at least this good
+};
+
+struct EgoMotionOptions {
+  CameraModel<double> camera;
+  MotionModel model = MotionModel::se2;
+  RansacOptions ransac = default_ransac();
+  RangeOptions range;
+  AttitudeOptions attitude;
+  YawFusionOptions yaw;
+  Eigen::Matrix3d camera_R_gyro = Eigen::Matrix3d::Identity();  ///< gyro axes → camera axes
+  double gyro_time_offset_s = 0.0;  ///< camera clock = gyro clock + offset
+  double max_gyro_gap_s = 0.05;     ///< larger holes in the gyro stream make it stale
+  double fixed_height_m = 0.0;      ///< > 0: use this height instead of the range sensor
+  /// Initial gyro bias from the samples before the first frame if the gyro looks stationary.
+  bool initial_bias_from_stationary = true;
+  double stationary_max_rate_rps = 0.02;
+  double stationary_window_s = 1.0;
+  double quality_sigma_mps = 0.05;  ///< velocity σ at which quality falls to 1/e of its inlier part
+  std::size_t max_vectors = 16384;
+  std::size_t gyro_capacity = 4096;
+  std::size_t attitude_capacity = 512;
+
+  static RansacOptions default_ransac() noexcept {
+    RansacOptions r;
+    // 2-px encoder vectors carry up to ±1 px of rounding; the threshold must admit it so that
+    // the rounding is not turned into a bias by an asymmetric inlier selection.
+    r.max_error_px = 3.0;
+    r.confidence = 0.999;
+    return r;
+  }
+};
+
+struct EgoMotionEstimate {
+  double t_s = 0;   ///< time of the current (later) frame
+  double dt_s = 0;  ///< interval to the previous frame
+  Status status = Status::first_frame;
+  bool valid = false;
+  std::uint16_t flags = 0;
+  Eigen::Vector2d velocity_mps = Eigen::Vector2d::Zero();  ///< heading frame, mean over the interval
+  double vz_mps = 0;                                        ///< world z (down): climbing is negative
+  double yaw_rate_rps = 0;                                  ///< fused
+  double vision_yaw_rate_rps = 0;
+  double gyro_yaw_rate_rps = 0;
+  Eigen::Matrix2d velocity_cov = Eigen::Matrix2d::Zero();
+  double height_m = 0;
+  std::uint8_t quality = 0;  ///< 0 (unusable) … 255; see EgoMotionEstimator::quality()
+  std::size_t vectors = 0;   ///< usable vectors in the fit
+  std::size_t inliers = 0;
+  double residual_rms_px = 0;
+  double x_m = 0, y_m = 0, yaw_rad = 0;  ///< integrated planar pose (start at 0)
+  double roll_rad = 0, pitch_rad = 0;    ///< attitude used for rectification
+  Eigen::Vector3d gyro_bias_rps = Eigen::Vector3d::Zero();
+};
+
+template <class S>
+class EgoMotionEstimator {
+ public:
+  using Vec2 = Eigen::Matrix<S, 2, 1>;
+  using Vec3 = Eigen::Matrix<S, 3, 1>;
+
+  explicit EgoMotionEstimator(const EgoMotionOptions& opt)
+      : opt_(opt),
+        cam_(opt.camera.template cast<S>()),
+        gyro_(opt.gyro_capacity),
+        height_(opt.range),
+        attitude_(opt.attitude_capacity),
+        src_x_(opt.max_vectors),
+        src_y_(opt.max_vectors),
+        dst_x_(opt.max_vectors),
+        dst_y_(opt.max_vectors),
+        weight_(opt.max_vectors),
+        ransac_ws_(opt.max_vectors) {}
+
+  const EgoMotionOptions& options() const noexcept { return opt_; }
+
+  // ------------------------------------------------------------------ sensor input (any order
+  // between sensors, time order within one)
+  bool add_gyro(const GyroSample& s) noexcept {
+    GyroSample c;
+    c.t_s = s.t_s + opt_.gyro_time_offset_s;
+    c.rate_rps = opt_.camera_R_gyro * s.rate_rps;
+    const bool prev = !gyro_.empty();
+    const GyroSample last = prev ? gyro_[gyro_.size() - 1] : c;
+    if (!gyro_.push(c)) return false;
+    if (prev) {
+      // White-noise level of the gyro from sample-to-sample differences (the signal barely changes
+      // at the gyro rate): var(Δω) = 2σ². A slow running mean of the smaller half is robust to turns.
+      const double d = c.rate_rps.z() - last.rate_rps.z();
+      const double dt = c.t_s - last.t_s;
+      const double v = 0.5 * d * d;
+      if (noise_n_ < 200) ++noise_n_;
+      const double a = 1.0 / double(noise_n_);
+      if (noise_n_ < 20 || v < 9.0 * gyro_var_) gyro_var_ += a * (v - gyro_var_);
+      gyro_dt_ += a * (dt - gyro_dt_);
+    }
+    return true;
+  }
+
+  bool add_range(const RangeSample& s) noexcept {
+    if (opt_.fixed_height_m > 0) return false;
+    const double cos_tilt = R_wc_(2, 2);
+    return height_.push(s, cos_tilt);
+  }
+
+  bool add_attitude(const AttitudeSample& s) noexcept {
+    have_attitude_source_ = true;
+    return attitude_.push(s);
+  }
+
+  // ------------------------------------------------------------------ frames
+
+  /// One frame with its motion-vector field (relative to the previous frame). Field: size(),
+  /// operator[](i) → MotionVector<T>, time_s().
+  template <class Field>
+  EgoMotionEstimate update(const Field& field) noexcept {
+    return step(field.time_s(), &field, Status::ok);
+  }
+
+  /// A frame without a usable field (intra frame, lost vectors): bridged with the gyro.
+  EgoMotionEstimate update_without_field(double t_s, Status reason = Status::no_consensus) noexcept {
+    return step<MotionFieldView<S>>(t_s, nullptr, reason);
+  }
+
+  /// Forget everything but the options.
+  void reset() noexcept {
+    have_prev_ = false;
+    R_wc_.setIdentity();
+    bias_.setZero();
+    x_ = y_ = 0;
+  }
+
+  /// Quality 0–255: 255 · min(1, 2·inlier ratio) · exp(−σ_v / quality_sigma_mps), with σ_v the
+  /// square root of the trace of the velocity covariance; 0 for an invalid estimate. A fit where
+  /// half the vectors agree and the velocity is known to a few mm/s scores near 255.
+  static std::uint8_t quality(bool valid, double inlier_ratio, double sigma_v, double sigma_ref) noexcept {
+    if (!valid) return 0;
+    const double q = 255.0 * std::min(1.0, 2.0 * inlier_ratio) * std::exp(-sigma_v / sigma_ref);
+    return static_cast<std::uint8_t>(std::clamp(std::lround(q), 1l, 255l));
+  }
+
+  /// The inlier flags of the last fit, one per entry of the field passed to update().
+  const std::vector<std::uint8_t>& last_inliers() const noexcept { return field_inlier_; }
+
+ private:
+  template <class Field>
+  EgoMotionEstimate step(double t, const Field* field, Status no_field_reason) noexcept {
+    EgoMotionEstimate e;
+    e.t_s = t;
+    if (!std::isfinite(t)) {
+      e.status = Status::bad_time;
+      return e;
+    }
+    if (!have_prev_) {
+      initialise(t);
+      e.status = Status::first_frame;
+      fill_pose(e);
+      return e;
+    }
+    const double dt = t - t_prev_;
+    if (!(dt > 0)) {
+      e.status = Status::bad_time;
+      fill_pose(e);
+      return e;
+    }
+    e.dt_s = dt;
+    if (opt_.camera.fps > 0 && dt > 1.5 / opt_.camera.fps) e.flags |= flag_frame_gap;
+
+    // 1. rotation over the interval
+    Eigen::Quaterniond prev_q_cur = Eigen::Quaterniond::Identity();
+    const Status gs = gyro_.integrate(t_prev_, t, bias_, opt_.max_gyro_gap_s, prev_q_cur);
+    const bool gyro_ok = gs == Status::ok;
+    if (!gyro_ok) {
+      prev_q_cur.setIdentity();
+      e.flags |= flag_gyro_uncompensated;
+    }
+    // 2. attitude: propagate, then correct towards the source
+    const Eigen::Matrix3d R_prev = R_wc_;
+    Eigen::Matrix3d R_pred = R_wc_ * prev_q_cur.toRotationMatrix();
+    const double yaw_pred = std::atan2(R_pred(1, 0), R_pred(0, 0));
+    double roll_m, pitch_m;
+    if (attitude_.at(t, opt_.attitude.max_gap_s, roll_m, pitch_m)) {
+      const Eigen::Matrix3d R_meas = rotation_from_rpy(roll_m, pitch_m, yaw_pred) * opt_.attitude.body_R_camera;
+      Eigen::Vector3d err = so3_log(Eigen::Quaterniond(R_pred.transpose() * R_meas));
+      // The source says nothing about yaw: keep only the tilt part of the error.
+      const Eigen::Vector3d up_cam = R_pred.transpose().col(2);
+      err -= up_cam * up_cam.dot(err);
+      R_pred = R_pred * so3_exp(opt_.attitude.kp_per_s * dt * err).toRotationMatrix();
+      if (gyro_ok) bias_ -= opt_.attitude.ki_per_s2 * dt * err;
+    } else {
+      e.flags |= flag_attitude_from_gyro;
+    }
+    attitude_.discard_before(t - 1.0);
+    gyro_.discard_before(t - 1.0);
+
+    // Level virtual camera of the current frame: level_R_cam = Rz(yaw)ᵀ·R_wc.
+    const Eigen::Matrix3d level_R_cam = rot_z(-yaw_pred) * R_pred;
+    const Eigen::Vector3d rpy = rpy_from_rotation(R_pred);
+    e.roll_rad = rpy.x();
+    e.pitch_rad = rpy.y();
+
+    // 3. height
+    // Both heights come from one state of the height filter (h₀ = h₁ + v_z·Δt): the ratio h₁/h₀
+    // then changes smoothly, whereas a stored h₀ would jump by a few mm at every range update and
+    // put a spurious scale of ~0.5 % (1–2 px at the image corners) into the fit.
+    double h_cur, h_prev, h_sigma = 0;
+    Status range_status = Status::ok;
+    if (opt_.fixed_height_m > 0) {
+      h_cur = h_prev = opt_.fixed_height_m;
+      e.flags |= flag_fixed_height;
+    } else {
+      const HeightEstimate he = height_.at(t);
+      h_cur = he.height_m;
+      h_prev = he.height_m + he.vz_mps * dt;
+      h_sigma = he.sigma_m;
+      range_status = he.status;
+      e.vz_mps = he.vz_mps;
+      if (he.age_s > 0.25) e.flags |= flag_range_held;
+    }
+    e.height_m = h_cur;
+    const bool height_ok = range_status == Status::ok && h_cur > 0 && h_prev > 0;
+
+    // 4–5. vision
+    const double gyro_dyaw = wrap_angle(yaw_pred - std::atan2(R_prev(1, 0), R_prev(0, 0)));
+    double eps = 0;  // yaw the gyro missed
+    bool vision_ok = false;
+    Status status = field ? Status::ok : no_field_reason;
+    if (field && !height_ok) status = range_status == Status::ok ? Status::range_out_of_bounds : range_status;
+    if (field && height_ok) {
+      const double scale_pre = opt_.model == MotionModel::se2 ? h_cur / h_prev : 1.0;
+      std::size_t n = 0;
+      status = build_correspondences(*field, level_R_cam, prev_q_cur.toRotationMatrix(), S(scale_pre), n);
+      if (status == Status::ok) {
+        const Correspondences<S> corr{src_x_.data(), src_y_.data(), dst_x_.data(), dst_y_.data(),
+                                      weight_.data(), n};
+        e.vectors = n;
+        const S f = cam_.focal();
+        double h0 = h_prev, tx = 0, ty = 0, theta = 0, cxx = 0, cxy = 0, cyy = 0, th_var = 0;
+        RansacOptions ro = opt_.ransac;
+        ro.seed = opt_.ransac.seed ^ frame_index_;  // reproducible, but not the same samples every frame
+        if (opt_.model == MotionModel::se2) {
+          const auto r = ransac(SE2Estimator<S>(corr), ro, ransac_ws_);
+          status = r.status;
+          if (r.ok()) {
+            tx = double(r.model.translation().x()), ty = double(r.model.translation().y());
+            theta = double(r.model.angle());
+            cxx = double(r.covariance(0, 0)), cxy = double(r.covariance(0, 1)), cyy = double(r.covariance(1, 1));
+            th_var = double(r.covariance(2, 2));
+            e.inliers = r.num_inliers;
+            e.residual_rms_px = double(r.residual_rms);
+            copy_mask(r.inlier_mask);
+          }
+        } else {
+          const auto r = ransac(Sim2Estimator<S>(corr), ro, ransac_ws_);
+          status = r.status;
+          if (r.ok()) {
+            tx = double(r.model.translation().x()), ty = double(r.model.translation().y());
+            theta = double(r.model.angle());
+            cxx = double(r.covariance(0, 0)), cxy = double(r.covariance(0, 1)), cyy = double(r.covariance(1, 1));
+            th_var = double(r.covariance(2, 2));
+            e.inliers = r.num_inliers;
+            e.residual_rms_px = double(r.residual_rms);
+            copy_mask(r.inlier_mask);
+            // m_prev = (h₁/h₀)·m_cur + …: the scale gives h₀ = h₁/s and the vertical velocity.
+            const double s = double(r.model.scale());
+            if (s > 0.5 && s < 2.0) {
+              h0 = h_cur / s;
+              e.vz_mps = (h0 - h_cur) / dt;
+            }
+          }
+        }
+        if (status == Status::ok) {
+          const double k = h0 / (double(f) * dt);
+          e.velocity_mps = Eigen::Vector2d(tx, ty) * k;
+          e.velocity_cov << cxx, cxy, cxy, cyy;
+          e.velocity_cov *= k * k;
+          const double rel_h = h_cur > 0 ? h_sigma / h_cur : 0;
+          e.velocity_cov += e.velocity_mps * e.velocity_mps.transpose() * rel_h * rel_h;
+          eps = theta;
+          vision_ok = true;
+          // Yaw bias (one-state Kalman filter): ε = (b̂ − b)·Δt + noise.
+          const double inlier_ratio = double(e.inliers) / double(std::max<std::size_t>(1, n));
+          const double g_var = gyro_increment_var(dt);
+          if (gyro_ok && opt_.yaw.estimate_bias && inlier_ratio >= opt_.yaw.min_inlier_ratio) {
+            P_bz_ += opt_.yaw.bias_walk_rps_per_sqrt_s * opt_.yaw.bias_walk_rps_per_sqrt_s * dt;
+            const double r_meas = (th_var + g_var) / (dt * dt);
+            const double K = P_bz_ / (P_bz_ + r_meas);
+            bias_.z() -= K * eps / dt;
+            P_bz_ *= (1 - K);
+          }
+          // Fused increment: gyro plus the variance-weighted share of what it missed.
+          const double gvar = gyro_ok ? g_var + P_bz_ * dt * dt : 1e6;
+          const double w = gvar / (gvar + th_var);
+          e.vision_yaw_rate_rps = (gyro_dyaw + eps) / dt;
+          eps *= w;
+          e.quality = quality(true, inlier_ratio, std::sqrt(e.velocity_cov.trace()), opt_.quality_sigma_mps);
+        }
+      }
+    }
+    e.gyro_yaw_rate_rps = gyro_dyaw / dt;
+
+    // 6. state update and integration
+    R_wc_ = rot_z(eps) * R_pred;
+    const double yaw_new = std::atan2(R_wc_(1, 0), R_wc_(0, 0));
+    e.yaw_rate_rps = wrap_angle(yaw_new - std::atan2(R_prev(1, 0), R_prev(0, 0))) / dt;
+    if (!vision_ok) {
+      e.vision_yaw_rate_rps = 0;
+      e.velocity_mps = last_velocity_;  // bridge: hold the last velocity
+      e.flags |= flag_bridged;
+      e.quality = 0;
+    } else {
+      last_velocity_ = e.velocity_mps;
+    }
+    e.status = status;
+    e.valid = vision_ok;
+    yaw_ += wrap_angle(yaw_new - std::atan2(R_prev(1, 0), R_prev(0, 0)));
+    const Eigen::Vector2d dp = rot2(yaw_) * e.velocity_mps * dt;
+    x_ += dp.x();
+    y_ += dp.y();
+    fill_pose(e);
+    e.gyro_bias_rps = bias_;
+    t_prev_ = t;
+    ++frame_index_;
+    return e;
+  }
+
+  static Eigen::Matrix2d rot2(double a) noexcept {
+    const double c = std::cos(a), s = std::sin(a);
+    return (Eigen::Matrix2d() << c, -s, s, c).finished();
+  }
+  void fill_pose(EgoMotionEstimate& e) const noexcept {
+    e.x_m = x_;
+    e.y_m = y_;
+    e.yaw_rad = yaw_;
+    e.gyro_bias_rps = bias_;
+  }
+
+  double gyro_increment_var(double dt) const noexcept {
+    // Integrated white noise over dt: σ²·dt_sample·dt (variance of a mean of dt/dt_sample samples, times dt²).
+    return gyro_var_ * std::max(gyro_dt_, 1e-4) * dt;
+  }
+
+  void initialise(double t) noexcept {
+    have_prev_ = true;
+    t_prev_ = t;
+    frame_index_ = 1;
+    R_wc_.setIdentity();
+    P_bz_ = opt_.yaw.initial_bias_sigma_rps * opt_.yaw.initial_bias_sigma_rps;
+    // Initial bias from a stationary stretch before the first frame.
+    if (opt_.initial_bias_from_stationary && gyro_.size() > 0) {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      std::size_t n = 0;
+      for (std::size_t i = 0; i < gyro_.size(); ++i) {
+        const GyroSample& g = gyro_[i];
+        if (g.t_s < t - opt_.stationary_window_s || g.t_s > t) continue;
+        sum += g.rate_rps;
+        ++n;
+      }
+      if (n >= 20) {
+        const Eigen::Vector3d mean = sum / double(n);
+        double max_dev = 0;
+        for (std::size_t i = 0; i < gyro_.size(); ++i) {
+          const GyroSample& g = gyro_[i];
+          if (g.t_s < t - opt_.stationary_window_s || g.t_s > t) continue;
+          max_dev = std::max(max_dev, (g.rate_rps - mean).cwiseAbs().maxCoeff());
+        }
+        const double noise = 5.0 * std::sqrt(std::max(gyro_var_, 1e-10)) + 0.005;
+        if (mean.cwiseAbs().maxCoeff() < opt_.stationary_max_rate_rps && max_dev < noise + opt_.stationary_max_rate_rps)
+          bias_ = mean;
+      }
+    }
+    double roll, pitch;
+    if (attitude_.at(t, opt_.attitude.max_gap_s, roll, pitch))
+      R_wc_ = rotation_from_rpy(roll, pitch, 0.0) * opt_.attitude.body_R_camera;
+  }
+
+  // Rectified correspondences in focal-scaled level coordinates: src = s·m_cur, dst = m_prev.
+  template <class Field>
+  Status build_correspondences(const Field& field, const Eigen::Matrix3d& level_R_cam,
+                               const Eigen::Matrix3d& prev_R_cur, S scale_pre, std::size_t& n) noexcept {
+    const std::size_t total = field.size();
+    if (total > src_x_.size()) return Status::workspace_too_small;
+    const Eigen::Matrix<S, 3, 3> Lc = level_R_cam.cast<S>();
+    const Eigen::Matrix<S, 3, 3> Lp = (level_R_cam * prev_R_cur.transpose()).cast<S>();
+    const S f = cam_.focal();
+    n = 0;
+    for (std::size_t i = 0; i < total; ++i) {
+      const auto mv = field[i];
+      field_inlier_[i] = 0;
+      if (!mv.valid) continue;
+      const Vec2 c = mv.centre_px.template cast<S>();
+      const Vec2 p = c + mv.displacement_px.template cast<S>();
+      const S w = S(mv.weight);
+      if (!c.allFinite() || !p.allFinite() || !std::isfinite(w) || w < S(0)) return Status::non_finite_input;
+      if (w == S(0)) continue;
+      const Vec2 nc = cam_.undistort(c), np = cam_.undistort(p);
+      const Vec3 lc = Lc * Vec3(nc.x(), nc.y(), S(1));
+      const Vec3 lp = Lp * Vec3(np.x(), np.y(), S(1));
+      if (!(lc.z() > S(0.05)) || !(lp.z() > S(0.05))) continue;  // ray at the horizon: not ground
+      const S kc = f * scale_pre / lc.z(), kp = f / lp.z();
+      src_x_[n] = lc.x() * kc;
+      src_y_[n] = lc.y() * kc;
+      dst_x_[n] = lp.x() * kp;
+      dst_y_[n] = lp.y() * kp;
+      weight_[n] = w;
+      index_of_[n] = static_cast<std::uint32_t>(i);
+      ++n;
+    }
+    return Status::ok;
+  }
+
+  void copy_mask(Span<const std::uint8_t> mask) noexcept {
+    for (std::size_t k = 0; k < mask.size(); ++k)
+      if (mask[k]) field_inlier_[index_of_[k]] = 1;
+  }
+
+  EgoMotionOptions opt_;
+  CameraModel<S> cam_;
+  GyroBuffer gyro_;
+  HeightFilter height_;
+  AttitudeBuffer attitude_;
+  std::vector<S> src_x_, src_y_, dst_x_, dst_y_, weight_;
+  std::vector<std::uint32_t> index_of_ = std::vector<std::uint32_t>(opt_.max_vectors);
+  std::vector<std::uint8_t> field_inlier_ = std::vector<std::uint8_t>(opt_.max_vectors, 0);
+  RansacWorkspace ransac_ws_;
+
+  bool have_prev_ = false, have_attitude_source_ = false;
+  double t_prev_ = 0;
+  std::uint64_t frame_index_ = 0;
+  Eigen::Matrix3d R_wc_ = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d bias_ = Eigen::Vector3d::Zero();
+  double P_bz_ = 1e-4;
+  double gyro_var_ = 0, gyro_dt_ = 0.005;
+  std::size_t noise_n_ = 0;
+  Eigen::Vector2d last_velocity_ = Eigen::Vector2d::Zero();
+  double x_ = 0, y_ = 0, yaw_ = 0;
+};
+
+}  // namespace egoflow

@@ -1,0 +1,62 @@
+#pragma once
+// Replay of a recording directory through the ego-motion pipeline, and scoring against truth.csv.
+#include <cstdio>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "egoflow/pipeline/ego_motion.hpp"
+#include "egoflow/recorded/recording.hpp"
+
+namespace egoflow::recorded {
+
+struct ReplayOptions {
+  std::string source = "vectors";  ///< motion source: "vectors" (vectors.bin)
+  bool use_gyro = true;
+  bool use_attitude = true;
+  bool single_precision = false;  ///< run the core in float (as on the Pi) instead of double
+  double fixed_height_m = 0.0;    ///< > 0: no range.csv needed
+  /// Estimator options; the camera is taken from camera.yaml.
+  EgoMotionOptions estimator;
+};
+
+struct ReplaySummary {
+  std::size_t frames = 0;
+  std::size_t pairs = 0;
+  std::size_t valid = 0;
+  std::vector<std::string> warnings;  ///< e.g. "no gyro.csv: rotation uncompensated"
+};
+
+using EstimateSink = std::function<void(const EgoMotionEstimate&)>;
+using ProgressSink = std::function<void(std::size_t done, std::size_t total)>;
+
+/// Runs the pipeline over DIR; one call of `sink` per frame pair. Throws FormatError for bad input.
+ReplaySummary replay(const std::string& dir, const ReplayOptions& opt, const EstimateSink& sink,
+                     const ProgressSink& progress = {});
+
+/// The estimate CSV (`egoflow replay --output`): header and one row per frame pair.
+void write_estimate_header(std::FILE* f);
+void write_estimate_row(std::FILE* f, const EgoMotionEstimate& e);
+
+struct EstimateRow {
+  double t_s, vx_mps, vy_mps, yaw_rate_rps, x_m, y_m, yaw_rad;
+  bool valid;
+};
+/// Reads the columns scoring needs from an estimate CSV (by name; other columns are ignored).
+std::vector<EstimateRow> read_estimates(const std::string& path);
+
+struct Score {
+  std::size_t pairs = 0, valid = 0, matched = 0;
+  double mean_velocity_error_mps = 0, std_velocity_error_mps = 0;  ///< |v_est − v_true| over valid pairs
+  double yaw_rate_rms_dps = 0;
+  double final_position_error_m = 0, path_length_m = 0;
+  double final_position_error_pct() const { return path_length_m > 0 ? 100.0 * final_position_error_m / path_length_m : 0; }
+  double invalid_share() const { return pairs ? 1.0 - double(valid) / double(pairs) : 0; }
+};
+
+/// Compares estimates with truth: the true velocity of pair (k−1, k) is Rz(yaw_k)ᵀ·(p_k − p_{k−1})/Δt
+/// (the heading frame of the later frame), the true yaw rate wrap(yaw_k − yaw_{k−1})/Δt; the
+/// integrated pose is compared start-aligned at the last frame.
+Score score(const std::vector<TruthRow>& truth, const std::vector<EstimateRow>& est);
+
+}  // namespace egoflow::recorded

@@ -1,0 +1,345 @@
+// Readers and writers of the recording format. Hand-written on purpose: the recorded backend must
+// not depend on OpenCV (cv::FileStorage would read camera.yaml, but its errors name neither the
+// line nor what was expected), and the CSVs are a fixed numeric subset that std::from_chars parses
+// exactly and fast.
+#include "egoflow/recorded/recording.hpp"
+
+#include <sys/stat.h>
+
+#include <cerrno>
+#include <charconv>
+#include <cmath>
+#include <cstring>
+#include <map>
+#include <sstream>
+
+namespace egoflow::recorded {
+
+namespace {
+
+std::string where(const std::string& path, std::size_t line) { return path + ":" + std::to_string(line) + ": "; }
+
+std::FILE* open_or_throw(const std::string& path, const char* mode) {
+  std::FILE* f = std::fopen(path.c_str(), mode);
+  if (!f) throw FormatError(path + ": cannot open: " + std::strerror(errno));
+  return f;
+}
+
+// Reads one line (without the newline, a trailing '\r' removed); false at EOF.
+bool read_line(std::FILE* f, std::string& out) {
+  out.clear();
+  int c;
+  bool any = false;
+  while ((c = std::fgetc(f)) != EOF) {
+    any = true;
+    if (c == '\n') break;
+    out.push_back(static_cast<char>(c));
+  }
+  if (!out.empty() && out.back() == '\r') out.pop_back();
+  return any;
+}
+
+std::string trim(const std::string& s) {
+  const auto b = s.find_first_not_of(" \t");
+  if (b == std::string::npos) return {};
+  const auto e = s.find_last_not_of(" \t");
+  return s.substr(b, e - b + 1);
+}
+
+// Parses a whole token as a finite double; false otherwise.
+bool parse_double(const char* b, const char* e, double& v) {
+  while (b < e && (*b == ' ' || *b == '\t')) ++b;
+  while (e > b && (e[-1] == ' ' || e[-1] == '\t')) --e;
+  if (b == e) return false;
+  if (*b == '+') ++b;
+  const auto r = std::from_chars(b, e, v);
+  return r.ec == std::errc() && r.ptr == e && std::isfinite(v);
+}
+
+std::string quoted(const std::string& s) { return "'" + (s.size() > 40 ? s.substr(0, 40) + "..." : s) + "'"; }
+
+}  // namespace
+
+bool file_exists(const std::string& path) {
+  struct stat st {};
+  return ::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode);
+}
+
+// ------------------------------------------------------------------------------ camera.yaml
+
+CameraModel<double> read_camera_yaml(const std::string& path) {
+  std::FILE* f = open_or_throw(path, "rb");
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> guard(f, &std::fclose);
+  std::map<std::string, std::string> scalars;
+  struct Matrix {
+    int rows = -1, cols = -1;
+    std::vector<double> data;
+    std::size_t line = 0;
+  };
+  std::map<std::string, Matrix> matrices;
+  std::string line, current;  // current: matrix being read
+  std::size_t n = 0;
+  bool in_data = false;
+  std::string data_text;
+  std::size_t data_line = 0;
+  auto finish_data = [&]() {
+    Matrix& m = matrices[current];
+    std::string body = data_text;
+    const auto open = body.find('[');
+    const auto close = body.rfind(']');
+    if (open == std::string::npos || close == std::string::npos || close < open)
+      throw FormatError(where(path, data_line) + "expected 'data: [ ... ]' for " + current);
+    body = body.substr(open + 1, close - open - 1);
+    std::stringstream ss(body);
+    std::string tok;
+    while (std::getline(ss, tok, ',')) {
+      double v;
+      const std::string t = trim(tok);
+      if (t.empty()) continue;
+      if (!parse_double(t.data(), t.data() + t.size(), v))
+        throw FormatError(where(path, data_line) + "expected a number in " + current + " data, found " + quoted(t));
+      m.data.push_back(v);
+    }
+    in_data = false;
+  };
+  while (read_line(f, line)) {
+    ++n;
+    if (in_data) {
+      data_text += " " + line;
+      if (line.find(']') != std::string::npos) finish_data();
+      continue;
+    }
+    const std::string t = trim(line);
+    if (t.empty() || t[0] == '#') continue;
+    if (n == 1 && t.rfind("%YAML", 0) == 0) continue;
+    if (t == "---") continue;
+    const auto colon = t.find(':');
+    if (colon == std::string::npos)
+      throw FormatError(where(path, n) + "expected 'key: value', found " + quoted(t));
+    const std::string key = trim(t.substr(0, colon));
+    const std::string value = trim(t.substr(colon + 1));
+    const bool indented = !line.empty() && (line[0] == ' ' || line[0] == '\t');
+    if (indented && !current.empty()) {
+      Matrix& m = matrices[current];
+      if (key == "rows" || key == "cols") {
+        double v;
+        if (!parse_double(value.data(), value.data() + value.size(), v) || v != std::floor(v) || v < 1)
+          throw FormatError(where(path, n) + "expected a positive whole number for " + key + ", found " + quoted(value));
+        (key == "rows" ? m.rows : m.cols) = int(v);
+      } else if (key == "dt") {
+        // any element type is read as double
+      } else if (key == "data") {
+        data_text = value;
+        data_line = n;
+        in_data = true;
+        if (value.find(']') != std::string::npos) finish_data();
+      } else {
+        throw FormatError(where(path, n) + "unexpected key " + quoted(key) + " in matrix " + current);
+      }
+      continue;
+    }
+    current.clear();
+    if (value.rfind("!!opencv-matrix", 0) == 0) {
+      current = key;
+      matrices[key].line = n;
+    } else {
+      scalars[key] = value;
+    }
+  }
+  if (in_data) throw FormatError(where(path, data_line) + "unterminated 'data: [' list (missing ']')");
+
+  CameraModel<double> cam;
+  auto scalar = [&](const char* key, bool required, double fallback) {
+    const auto it = scalars.find(key);
+    if (it == scalars.end()) {
+      if (required) throw FormatError(path + ": missing key '" + key + "'");
+      return fallback;
+    }
+    double v;
+    if (!parse_double(it->second.data(), it->second.data() + it->second.size(), v))
+      throw FormatError(path + ": expected a number for '" + key + "', found " + quoted(it->second));
+    return v;
+  };
+  const double w = scalar("image_width", true, 0), h = scalar("image_height", true, 0);
+  if (w < 1 || h < 1 || w != std::floor(w) || h != std::floor(h))
+    throw FormatError(path + ": image_width and image_height must be positive whole numbers");
+  cam.width_px = int(w);
+  cam.height_px = int(h);
+  cam.fps = scalar("fps", false, 0.0);
+  if (cam.fps < 0) throw FormatError(path + ": fps must not be negative");
+  const auto K = matrices.find("camera_matrix");
+  if (K == matrices.end()) throw FormatError(path + ": missing 'camera_matrix: !!opencv-matrix'");
+  if (K->second.rows != 3 || K->second.cols != 3 || K->second.data.size() != 9)
+    throw FormatError(where(path, K->second.line) + "camera_matrix must be 3x3 with 9 values, found " +
+                      std::to_string(K->second.rows) + "x" + std::to_string(K->second.cols) + " with " +
+                      std::to_string(K->second.data.size()));
+  const auto& k = K->second.data;
+  cam.fx = k[0], cam.cx = k[2], cam.fy = k[4], cam.cy = k[5];
+  if (!(cam.fx > 0) || !(cam.fy > 0) || k[1] != 0 || k[3] != 0 || k[6] != 0 || k[7] != 0 || k[8] != 1)
+    throw FormatError(where(path, K->second.line) +
+                      "camera_matrix must be [fx 0 cx; 0 fy cy; 0 0 1] with fx, fy > 0 (skew is not supported)");
+  const auto D = matrices.find("distortion_coefficients");
+  if (D != matrices.end()) {
+    const auto& d = D->second.data;
+    if (d.size() != 4 && d.size() != 5 && std::size_t(D->second.rows * D->second.cols) != d.size())
+      throw FormatError(where(path, D->second.line) + "distortion_coefficients: rows*cols does not match the data");
+    if (d.size() != 4 && d.size() != 5)
+      throw FormatError(where(path, D->second.line) + "expected 4 or 5 distortion coefficients (k1 k2 p1 p2 [k3]), found " +
+                        std::to_string(d.size()));
+    cam.k1 = d[0], cam.k2 = d[1], cam.p1 = d[2], cam.p2 = d[3], cam.k3 = d.size() > 4 ? d[4] : 0.0;
+  }
+  return cam;
+}
+
+void write_camera_yaml(const std::string& path, const CameraModel<double>& c) {
+  std::FILE* f = open_or_throw(path, "wb");
+  std::fprintf(f,
+               "%%YAML:1.0\n---\nimage_width: %d\nimage_height: %d\ncamera_matrix: !!opencv-matrix\n"
+               "   rows: 3\n   cols: 3\n   dt: d\n   data: [ %.17g, 0., %.17g, 0., %.17g, %.17g, 0., 0., 1. ]\n"
+               "distortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n"
+               "   data: [ %.17g, %.17g, %.17g, %.17g, %.17g ]\nfps: %.17g\n",
+               c.width_px, c.height_px, c.fx, c.cx, c.fy, c.cy, c.k1, c.k2, c.p1, c.p2, c.k3, c.fps);
+  if (std::fclose(f) != 0) throw FormatError(path + ": write failed");
+}
+
+// ------------------------------------------------------------------------------- frames.pts
+
+std::vector<double> read_frames_pts(const std::string& path) {
+  std::FILE* f = open_or_throw(path, "rb");
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> guard(f, &std::fclose);
+  std::string line;
+  std::size_t n = 0;
+  std::vector<double> t;
+  if (!read_line(f, line)) throw FormatError(path + ": empty file, expected '# timecode format v2'");
+  ++n;
+  if (trim(line) != "# timecode format v2")
+    throw FormatError(where(path, 1) + "expected '# timecode format v2', found " + quoted(line));
+  while (read_line(f, line)) {
+    ++n;
+    const std::string s = trim(line);
+    if (s.empty() || s[0] == '#') continue;
+    double ms;
+    if (!parse_double(s.data(), s.data() + s.size(), ms))
+      throw FormatError(where(path, n) + "expected a frame time in milliseconds, found " + quoted(s));
+    const double ts = ms * 1e-3;
+    if (!t.empty() && !(ts > t.back()))
+      throw FormatError(where(path, n) + "frame time " + s + " ms does not increase (previous " +
+                        std::to_string(t.back() * 1e3) + " ms)");
+    t.push_back(ts);
+  }
+  if (t.empty()) throw FormatError(path + ": no frame times");
+  return t;
+}
+
+void write_frames_pts(const std::string& path, const std::vector<double>& t_s) {
+  std::FILE* f = open_or_throw(path, "wb");
+  std::fprintf(f, "# timecode format v2\n");
+  for (double t : t_s) std::fprintf(f, "%.3f\n", t * 1e3);
+  if (std::fclose(f) != 0) throw FormatError(path + ": write failed");
+}
+
+// ---------------------------------------------------------------------------------- CSV
+
+CsvReader::CsvReader(const std::string& path, const std::vector<std::string>& header)
+    : path_(path), columns_(header.size()) {
+  f_ = open_or_throw(path, "rb");
+  std::string expected;
+  for (std::size_t i = 0; i < header.size(); ++i) expected += (i ? "," : "") + header[i];
+  if (!read_line(f_, buf_)) {
+    std::fclose(f_);
+    throw FormatError(path + ": empty file, expected the header '" + expected + "'");
+  }
+  line_ = 1;
+  if (trim(buf_) != expected) {
+    std::fclose(f_);
+    throw FormatError(where(path, 1) + "expected the header '" + expected + "', found " + quoted(buf_));
+  }
+}
+
+CsvReader::~CsvReader() {
+  if (f_) std::fclose(f_);
+}
+
+bool CsvReader::next(std::vector<double>& values) {
+  values.resize(columns_);
+  while (read_line(f_, buf_)) {
+    ++line_;
+    if (trim(buf_).empty()) continue;
+    const char* p = buf_.data();
+    const char* end = p + buf_.size();
+    std::size_t col = 0;
+    while (true) {
+      const char* comma = static_cast<const char*>(std::memchr(p, ',', std::size_t(end - p)));
+      const char* fe = comma ? comma : end;
+      if (col >= columns_)
+        throw FormatError(where(path_, line_) + "expected " + std::to_string(columns_) + " fields, found more");
+      if (!parse_double(p, fe, values[col])) {
+        const std::string field(p, fe);
+        throw FormatError(where(path_, line_) + "field " + std::to_string(col + 1) + " (" +
+                          (col == 0 ? std::string("time") : std::string("value")) +
+                          "): expected a finite number, found " + quoted(field.empty() ? std::string("") : field));
+      }
+      ++col;
+      if (!comma) break;
+      p = comma + 1;
+    }
+    if (col != columns_)
+      throw FormatError(where(path_, line_) + "expected " + std::to_string(columns_) + " fields, found " +
+                        std::to_string(col));
+    if (values[0] < last_t_)
+      throw FormatError(where(path_, line_) + "time " + std::to_string(values[0]) + " s goes backwards (previous " +
+                        std::to_string(last_t_) + " s)");
+    last_t_ = values[0];
+    return true;
+  }
+  return false;
+}
+
+std::vector<TruthRow> read_truth(const std::string& path) {
+  CsvReader r(path, truth_header());
+  std::vector<double> v;
+  std::vector<TruthRow> rows;
+  while (r.next(v)) rows.push_back({v[0], v[1], v[2], v[3], v[4], v[5], v[6]});
+  return rows;
+}
+
+// ------------------------------------------------------------------------------ vectors.bin
+
+InlineVectorReader::InlineVectorReader(const std::string& path, InlineVectorLayout layout)
+    : path_(path), layout_(layout), buf_(layout.bytes_per_frame()) {
+  f_ = open_or_throw(path, "rb");
+  if (std::fseek(f_, 0, SEEK_END) != 0) {
+    std::fclose(f_);
+    throw FormatError(path + ": cannot seek (vectors.bin must be a regular file)");
+  }
+  const long size = std::ftell(f_);
+  std::rewind(f_);
+  const std::size_t fb = layout.bytes_per_frame();
+  if (size < 0 || fb == 0) {
+    std::fclose(f_);
+    throw FormatError(path + ": cannot determine the size");
+  }
+  if (std::size_t(size) % fb != 0) {
+    const std::size_t whole = std::size_t(size) / fb;
+    std::fclose(f_);
+    throw FormatError(path + ": byte offset " + std::to_string(whole * fb) + ": truncated frame: " +
+                      std::to_string(std::size_t(size) - whole * fb) + " bytes left, expected a whole frame of " +
+                      std::to_string(fb) + " bytes ((" + std::to_string(layout.mb_cols()) + "+1) x " +
+                      std::to_string(layout.mb_rows()) + " records of 4 bytes)");
+  }
+  frames_ = std::size_t(size) / fb;
+}
+
+InlineVectorReader::~InlineVectorReader() {
+  if (f_) std::fclose(f_);
+}
+
+const std::uint8_t* InlineVectorReader::next() {
+  if (index_ >= frames_) return nullptr;
+  if (std::fread(buf_.data(), 1, buf_.size(), f_) != buf_.size())
+    throw FormatError(path_ + ": byte offset " + std::to_string(index_ * buf_.size()) + ": read failed");
+  ++index_;
+  return buf_.data();
+}
+
+}  // namespace egoflow::recorded
