@@ -68,6 +68,10 @@ struct YawFusionOptions {
   double initial_bias_sigma_rps = 0.01;
   double bias_walk_rps_per_sqrt_s = 2e-4;  ///< random walk of the z bias
   double min_inlier_ratio = 0.15;          ///< vision yaw used only from fits at least this good
+  /// Floor on the per-frame σ of the vision yaw increment: the fit's covariance assumes
+  /// independent residuals, but rounded encoder vectors err together (measured on 2-px vectors:
+  /// ~1e-3 rad per frame of systematic error against 2e-4 from the covariance).
+  double vision_sigma_floor_rad = 1e-3;
 };
 
 struct EgoMotionOptions {
@@ -81,6 +85,7 @@ struct EgoMotionOptions {
   double gyro_time_offset_s = 0.0;  ///< camera clock = gyro clock + offset
   double max_gyro_gap_s = 0.05;     ///< larger holes in the gyro stream make it stale
   double fixed_height_m = 0.0;      ///< > 0: use this height instead of the range sensor
+  bool vision_height_rate = true;   ///< feed the field's scale change to the height filter as ḣ
   /// Initial gyro bias from the samples before the first frame if the gyro looks stationary.
   bool initial_bias_from_stationary = true;
   double stationary_max_rate_rps = 0.02;
@@ -318,6 +323,22 @@ class EgoMotionEstimator {
             e.inliers = r.num_inliers;
             e.residual_rms_px = double(r.residual_rms);
             copy_mask(r.inlier_mask);
+            // The scale left after the range pre-scale (least-squares Sim(2) on the same inliers,
+            // one pass) is the height rate the range filter missed: feed it back as ḣ.
+            if (opt_.fixed_height_m <= 0 && opt_.vision_height_rate) {
+              const Sim2Estimator<S> sim(corr);
+              Sim2<S> refined;
+              std::size_t cnt;
+              double cost;
+              if (sim.refit_inliers(Sim2<S>(r.model), S(ro.max_error_px * ro.max_error_px), refined, cnt, cost)) {
+                const double s_total = scale_pre * double(refined.scale());  // = h₁/h₀
+                const double h_mid = 0.5 * (h_cur + h_prev);
+                const double hdot = std::log(s_total) * h_mid / dt;
+                // σ of ln s from the residuals (σ/√Σ|p̃|²), floored for the vectors' rounding.
+                const double sig_s = std::max(1e-3, double(r.residual_rms) / (double(f) * 0.35 * std::sqrt(double(cnt))));
+                height_.update_rate(t, hdot, sig_s * h_mid / dt);
+              }
+            }
           }
         } else {
           const auto r = ransac(Sim2Estimator<S>(corr), ro, ransac_ws_);
@@ -350,6 +371,7 @@ class EgoMotionEstimator {
           // Yaw bias (one-state Kalman filter): ε = (b̂ − b)·Δt + noise.
           const double inlier_ratio = double(e.inliers) / double(std::max<std::size_t>(1, n));
           const double g_var = gyro_increment_var(dt);
+          th_var = std::max(th_var, opt_.yaw.vision_sigma_floor_rad * opt_.yaw.vision_sigma_floor_rad);
           if (gyro_ok && opt_.yaw.estimate_bias && inlier_ratio >= opt_.yaw.min_inlier_ratio) {
             P_bz_ += opt_.yaw.bias_walk_rps_per_sqrt_s * opt_.yaw.bias_walk_rps_per_sqrt_s * dt;
             const double r_meas = (th_var + g_var) / (dt * dt);

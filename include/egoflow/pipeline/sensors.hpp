@@ -177,14 +177,13 @@ class HeightFilter {
       ++rejected_;
       return false;
     }
-    if (initialised_ && !(s.t_s > t_)) return false;  // out of order
     const double h = s.range_m * std::max(0.1, cos_tilt);
     const double r_sigma = opt_.noise_m + opt_.noise_rel * s.range_m;
     if (!initialised_) {
       reset(s.t_s, h, r_sigma);
       return true;
     }
-    predict_to(s.t_s);
+    predict_to(std::max(s.t_s, t_));  // a reading older than the state is applied at the state's time
     const double S = P_(0, 0) + r_sigma * r_sigma;
     const double innov = h - x_(0);
     if (innov * innov > opt_.gate_sigma * opt_.gate_sigma * S) {
@@ -201,6 +200,19 @@ class HeightFilter {
     P_ -= K * P_.row(0);
     last_good_t_ = s.t_s;
     return true;
+  }
+
+  /// A measurement of the vertical rate ḣ (up-positive, m/s) at time t with standard deviation
+  /// sigma, e.g. from the field's scale change; ignored before the first range reading.
+  void update_rate(double t, double hdot, double sigma) noexcept {
+    if (!initialised_ || !std::isfinite(hdot) || !(sigma > 0)) return;
+    predict_to(std::max(t, t_));
+    const double S = P_(1, 1) + sigma * sigma;
+    const double innov = hdot - x_(1);
+    if (innov * innov > opt_.gate_sigma * opt_.gate_sigma * S) return;
+    const Eigen::Vector2d K = P_.col(1) / S;
+    x_ += K * innov;
+    P_ -= K * P_.row(1);
   }
 
   /// Height at time t (prediction from the last update; never changes the state).
