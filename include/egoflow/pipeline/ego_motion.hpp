@@ -7,10 +7,11 @@
 //  1. Rotation: the gyro is integrated over [t₀, t₁] (bias removed) into prev_R_cur. This replaces
 //     the paper's Eq. 3–4 (flow of a small rotation subtracted per vector) by the exact 3-D
 //     rotation applied to each ray.
-//  2. Attitude: the orientation camera→world is propagated with that rotation and pulled towards
-//     the attitude source (an autopilot's roll/pitch) by a complementary filter whose integral term
-//     estimates the gyro's x/y bias (Mahony et al., IEEE TAC 2008). Without a source the gyro-only
-//     attitude from a level start is used and the estimate says so (flag).
+//  2. Attitude: the orientation camera→world is propagated with that rotation and corrected towards
+//     the attitude source (an autopilot's roll/pitch) by an error-state Kalman filter per tilt axis
+//     on (tilt error, gyro bias): the gyro's x/y bias is estimated from how the gyro's tilt drifts
+//     from the source's. Without a source the gyro-only attitude from a level start is used and
+//     the estimate says so (flag).
 //  3. Rectification: both ends of every vector are undistorted to normalised rays, the previous
 //     ray rotated into the current camera (prev_R_curᵀ), and both rotated into a level virtual
 //     camera (the heading frame). Over flat ground the field is then exactly
@@ -56,9 +57,13 @@ enum EstimateFlags : std::uint16_t {
 };
 
 struct AttitudeOptions {
-  double kp_per_s = 1.0;       ///< proportional gain of the complementary filter (1/τ)
-  double ki_per_s2 = 0.02;     ///< integral gain: gyro x/y bias estimation
-  double max_gap_s = 0.1;      ///< attitude samples further from the frame time are not used
+  /// σ of the attitude source's roll/pitch noise (its constant offset is estimated).
+  double noise_rad = 0.002;
+  double initial_bias_sigma_rps = 0.01;      ///< typical MEMS gyro turn-on bias
+  double bias_walk_rps_per_sqrt_s = 1e-4;    ///< random walk of the x/y bias
+  double offset_sigma_rad = 0.01;            ///< prior σ of the source's constant roll/pitch offset
+  double offset_walk_rad_per_sqrt_s = 1e-4;
+  double max_gap_s = 0.1;                    ///< attitude samples further from the frame time are not used
   /// Attitude source frame: camera = body · body_R_camera (identity: the source gives the camera's).
   Eigen::Matrix3d body_R_camera = Eigen::Matrix3d::Identity();
 };
@@ -253,14 +258,39 @@ class EgoMotionEstimator {
     Eigen::Matrix3d R_pred = R_wc_ * prev_q_cur.toRotationMatrix();
     const double yaw_pred = std::atan2(R_pred(1, 0), R_pred(0, 0));
     double roll_m, pitch_m;
+    // Error-state Kalman filter on x = (δθ, δb, δo), 6 states: the tilt error δθ and x/y gyro bias
+    // error δb in the camera frame (R_true = R̂·exp(δθ), b_true = b̂ + δb), and the attitude
+    // source's constant roll/pitch offset o. Over the interval δθ' = qᵀ·δθ − δb·Δt (q the gyro
+    // increment): a tilt error is fixed in the world and turns in the body frame as the vehicle
+    // yaws, while the source's roll/pitch offset is fixed in the heading frame (≈ the body's), so
+    // err = log(R̂ᵀ·R_source) ≈ δθ + o. Without the offset state a yawing vehicle would take the
+    // offset for a gyro bias of ω_z × o (0.005 rad/s for 0.5° at 0.6 rad/s).
+    const double qg = gyro_var_ * std::max(gyro_dt_, 1e-4);  // gyro noise density², rad²/s
+    const double qb = opt_.attitude.bias_walk_rps_per_sqrt_s * opt_.attitude.bias_walk_rps_per_sqrt_s;
+    const double qo = opt_.attitude.offset_walk_rad_per_sqrt_s * opt_.attitude.offset_walk_rad_per_sqrt_s;
+    {
+      Matrix6 F = Matrix6::Identity();
+      F.topLeftCorner<2, 2>() = prev_q_cur.toRotationMatrix().transpose().topLeftCorner<2, 2>();
+      F.block<2, 2>(0, 2) = -dt * Eigen::Matrix2d::Identity();
+      P_att_ = F * P_att_ * F.transpose();
+      P_att_.diagonal() += (Vector6() << qg * dt, qg * dt, qb * dt, qb * dt, qo * dt, qo * dt).finished();
+    }
     if (attitude_.at(t, opt_.attitude.max_gap_s, roll_m, pitch_m)) {
-      const Eigen::Matrix3d R_meas = rotation_from_rpy(roll_m, pitch_m, yaw_pred) * opt_.attitude.body_R_camera;
-      Eigen::Vector3d err = so3_log(Eigen::Quaterniond(R_pred.transpose() * R_meas));
-      // The source says nothing about yaw: keep only the tilt part of the error.
-      const Eigen::Vector3d up_cam = R_pred.transpose().col(2);
-      err -= up_cam * up_cam.dot(err);
-      R_pred = R_pred * so3_exp(opt_.attitude.kp_per_s * dt * err).toRotationMatrix();
-      if (gyro_ok) bias_ -= opt_.attitude.ki_per_s2 * dt * err;
+      // The source's attitude with the current offset estimate removed.
+      const Eigen::Matrix3d R_src =
+          rotation_from_rpy(roll_m - offset_.x(), pitch_m - offset_.y(), yaw_pred) * opt_.attitude.body_R_camera;
+      const Eigen::Vector3d err = so3_log(Eigen::Quaterniond(R_pred.transpose() * R_src));
+      Eigen::Matrix<double, 2, 6> H = Eigen::Matrix<double, 2, 6>::Zero();
+      H.leftCols<2>().setIdentity();
+      H.rightCols<2>().setIdentity();
+      const double r = opt_.attitude.noise_rad * opt_.attitude.noise_rad;
+      const Eigen::Matrix2d Sm = H * P_att_ * H.transpose() + r * Eigen::Matrix2d::Identity();
+      const Eigen::Matrix<double, 6, 2> K = P_att_ * H.transpose() * Sm.inverse();
+      const Vector6 dx = K * err.head<2>();
+      P_att_ -= K * H * P_att_;
+      R_pred = R_pred * so3_exp(Eigen::Vector3d(dx(0), dx(1), 0.0)).toRotationMatrix();
+      if (gyro_ok) bias_.head<2>() += dx.segment<2>(2);
+      offset_ += dx.tail<2>();
     } else {
       e.flags |= flag_attitude_from_gyro;
     }
@@ -437,6 +467,7 @@ class EgoMotionEstimator {
     frame_index_ = 1;
     R_wc_.setIdentity();
     P_bz_ = opt_.yaw.initial_bias_sigma_rps * opt_.yaw.initial_bias_sigma_rps;
+    bool stationary_bias = false;
     // Initial bias from a stationary stretch before the first frame.
     if (opt_.initial_bias_from_stationary && gyro_.size() > 0) {
       Eigen::Vector3d sum = Eigen::Vector3d::Zero();
@@ -455,11 +486,24 @@ class EgoMotionEstimator {
           if (g.t_s < t - opt_.stationary_window_s || g.t_s > t) continue;
           max_dev = std::max(max_dev, (g.rate_rps - mean).cwiseAbs().maxCoeff());
         }
-        const double noise = 5.0 * std::sqrt(std::max(gyro_var_, 1e-10)) + 0.005;
-        if (mean.cwiseAbs().maxCoeff() < opt_.stationary_max_rate_rps && max_dev < noise + opt_.stationary_max_rate_rps)
+        // Stationary: small mean, and no sample further from it than the white noise explains
+        // (a slow turn or a tilt oscillation has a small mean too, but not a flat rate).
+        const double noise = 5.0 * std::sqrt(std::max(gyro_var_, 1e-10)) + 0.002;
+        if (mean.cwiseAbs().maxCoeff() < opt_.stationary_max_rate_rps && max_dev < noise) {
           bias_ = mean;
+          stationary_bias = true;
+        }
       }
     }
+    // A stationary start knows the bias to the noise of the mean; otherwise the turn-on bias σ.
+    const double b_sigma = stationary_bias ? 0.1 * opt_.attitude.initial_bias_sigma_rps : opt_.attitude.initial_bias_sigma_rps;
+    const double n2 = opt_.attitude.noise_rad * opt_.attitude.noise_rad, b2 = b_sigma * b_sigma;
+    const double o2 = opt_.attitude.offset_sigma_rad * opt_.attitude.offset_sigma_rad;
+    P_att_ = (Vector6() << n2 + o2, n2 + o2, b2, b2, o2, o2).finished().asDiagonal();
+    P_att_(0, 4) = P_att_(4, 0) = -o2;  // the first source tilt = truth + offset: δθ and o start anti-correlated
+    P_att_(1, 5) = P_att_(5, 1) = -o2;
+    offset_.setZero();
+    if (stationary_bias) P_bz_ *= 0.01;
     double roll, pitch;
     if (attitude_.at(t, opt_.attitude.max_gap_s, roll, pitch))
       R_wc_ = rotation_from_rpy(roll, pitch, 0.0) * opt_.attitude.body_R_camera;
@@ -521,6 +565,10 @@ class EgoMotionEstimator {
   Eigen::Matrix3d R_wc_ = Eigen::Matrix3d::Identity();
   Eigen::Vector3d bias_ = Eigen::Vector3d::Zero();
   double P_bz_ = 1e-4;
+  using Matrix6 = Eigen::Matrix<double, 6, 6>;
+  using Vector6 = Eigen::Matrix<double, 6, 1>;
+  Matrix6 P_att_ = Matrix6::Identity();
+  Eigen::Vector2d offset_ = Eigen::Vector2d::Zero();
   double gyro_var_ = 0, gyro_dt_ = 0.005;
   std::size_t noise_n_ = 0;
   Eigen::Vector2d last_velocity_ = Eigen::Vector2d::Zero();
