@@ -8,7 +8,7 @@ target_link_libraries(egoflow_catch_main PUBLIC Catch2::Catch2)
 function(egoflow_test name)
   cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
-  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE egoflow::core egoflow_catch_main egoflow_warnings ${T_LIBS})
   target_compile_definitions(${name} PRIVATE EGOFLOW_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/data"
                                              EGOFLOW_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")

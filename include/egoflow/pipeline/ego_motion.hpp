@@ -176,10 +176,27 @@ class EgoMotionEstimator {
     return true;
   }
 
+  /// The reading is tilt-corrected with the attitude at its own time: the estimate of the last
+  /// frame (or, before the first frame, the attitude source's newest sample) carried to the
+  /// reading's time with the gyro.
   bool add_range(const RangeSample& s) noexcept {
     if (opt_.fixed_height_m > 0) return false;
-    const double cos_tilt = R_wc_(2, 2);
-    return height_.push(s, cos_tilt);
+    Eigen::Matrix3d R = R_wc_;
+    double t_R = t_prev_;
+    bool known = have_prev_;
+    AttitudeSample as;
+    if (!have_prev_ && attitude_.for_time(s.t_s, opt_.attitude.max_gap_s, as)) {
+      R = rotation_from_rpy(as.roll_rad, as.pitch_rad, 0.0) * opt_.attitude.body_R_camera;
+      t_R = as.t_s;
+      known = true;
+    }
+    if (known && std::abs(s.t_s - t_R) > 1e-6) {
+      Eigen::Quaterniond q;
+      const double a = std::min(s.t_s, t_R), b = std::max(s.t_s, t_R);
+      if (gyro_.integrate(a, b, bias_, opt_.max_gyro_gap_s, q) == Status::ok)
+        R = s.t_s > t_R ? Eigen::Matrix3d(R * q.toRotationMatrix()) : Eigen::Matrix3d(R * q.toRotationMatrix().transpose());
+    }
+    return height_.push(s, R(2, 2));
   }
 
   bool add_attitude(const AttitudeSample& s) noexcept {
@@ -257,7 +274,6 @@ class EgoMotionEstimator {
     const Eigen::Matrix3d R_prev = R_wc_;
     Eigen::Matrix3d R_pred = R_wc_ * prev_q_cur.toRotationMatrix();
     const double yaw_pred = std::atan2(R_pred(1, 0), R_pred(0, 0));
-    double roll_m, pitch_m;
     // Error-state Kalman filter on x = (δθ, δb, δo), 6 states: the tilt error δθ and x/y gyro bias
     // error δb in the camera frame (R_true = R̂·exp(δθ), b_true = b̂ + δb), and the attitude
     // source's constant roll/pitch offset o. Over the interval δθ' = qᵀ·δθ − δb·Δt (q the gyro
@@ -275,11 +291,26 @@ class EgoMotionEstimator {
       P_att_ = F * P_att_ * F.transpose();
       P_att_.diagonal() += (Vector6() << qg * dt, qg * dt, qb * dt, qb * dt, qo * dt, qo * dt).finished();
     }
-    if (attitude_.at(t, opt_.attitude.max_gap_s, roll_m, pitch_m)) {
+    AttitudeSample as;
+    if (attitude_.for_time(t, opt_.attitude.max_gap_s, as)) {
+      // Compare at the sample's own time: where the newest sample is older than the frame, the
+      // estimate is moved back to it with the gyro (holding the sample would lag by up to a
+      // sample period, and the filter would read the lag as a bias).
+      Eigen::Matrix3d R_at = R_pred;
+      if (as.t_s < t - 1e-6 && gyro_ok) {
+        Eigen::Quaterniond back;
+        const double ta = std::max(as.t_s, t_prev_);
+        if (gyro_.integrate(ta, t, bias_, opt_.max_gyro_gap_s, back) == Status::ok)
+          R_at = R_pred * back.toRotationMatrix().transpose();
+        if (as.t_s < t_prev_ - 1e-6 &&
+            gyro_.integrate(as.t_s, t_prev_, bias_, opt_.max_gyro_gap_s, back) == Status::ok)
+          R_at = R_at * back.toRotationMatrix().transpose();
+      }
       // The source's attitude with the current offset estimate removed.
+      const double yaw_at = std::atan2(R_at(1, 0), R_at(0, 0));
       const Eigen::Matrix3d R_src =
-          rotation_from_rpy(roll_m - offset_.x(), pitch_m - offset_.y(), yaw_pred) * opt_.attitude.body_R_camera;
-      const Eigen::Vector3d err = so3_log(Eigen::Quaterniond(R_pred.transpose() * R_src));
+          rotation_from_rpy(as.roll_rad - offset_.x(), as.pitch_rad - offset_.y(), yaw_at) * opt_.attitude.body_R_camera;
+      const Eigen::Vector3d err = so3_log(Eigen::Quaterniond(R_at.transpose() * R_src));
       Eigen::Matrix<double, 2, 6> H = Eigen::Matrix<double, 2, 6>::Zero();
       H.leftCols<2>().setIdentity();
       H.rightCols<2>().setIdentity();
@@ -504,9 +535,14 @@ class EgoMotionEstimator {
     P_att_(1, 5) = P_att_(5, 1) = -o2;
     offset_.setZero();
     if (stationary_bias) P_bz_ *= 0.01;
-    double roll, pitch;
-    if (attitude_.at(t, opt_.attitude.max_gap_s, roll, pitch))
-      R_wc_ = rotation_from_rpy(roll, pitch, 0.0) * opt_.attitude.body_R_camera;
+    AttitudeSample as;
+    if (attitude_.for_time(t, opt_.attitude.max_gap_s, as)) {
+      R_wc_ = rotation_from_rpy(as.roll_rad, as.pitch_rad, 0.0) * opt_.attitude.body_R_camera;
+      Eigen::Quaterniond fwd;  // an older sample is carried to the frame time with the gyro
+      if (as.t_s < t - 1e-6 && gyro_.integrate(as.t_s, t, bias_, opt_.max_gyro_gap_s, fwd) == Status::ok)
+        R_wc_ = R_wc_ * fwd.toRotationMatrix();
+      R_wc_ = rot_z(-std::atan2(R_wc_(1, 0), R_wc_(0, 0))) * R_wc_;  // the estimate starts at yaw 0
+    }
   }
 
   // Rectified correspondences in focal-scaled level coordinates: src = s·m_cur, dst = m_prev.

@@ -304,6 +304,20 @@ class AttitudeBuffer {
   void discard_before(double t_s) noexcept {
     while (buf_.size() > 2 && buf_[1].t_s < t_s) buf_.pop_front();
   }
+  /// The source's attitude for time t without inventing any: interpolated when samples bracket
+  /// t, else the newest sample at or before t (its own time returned in t_used). False if none
+  /// lies within max_gap_s.
+  bool for_time(double t, double max_gap_s, AttitudeSample& out) const noexcept {
+    if (buf_.empty()) return false;
+    if (buf_.back().t_s > t) {
+      double r, p;
+      if (!at(t, max_gap_s, r, p)) return false;
+      out = AttitudeSample{t, r, p};
+      return true;
+    }
+    out = buf_.back();
+    return t - out.t_s <= max_gap_s;
+  }
 
  private:
   RingBuffer<AttitudeSample> buf_;

@@ -1,0 +1,71 @@
+#pragma once
+// Flies an analytic trajectory through EgoMotionEstimator: gyro at 200 Hz, range at 10 Hz,
+// attitude at 50 Hz, frames at 30 Hz, all fed causally as a live program would.
+#include <cmath>
+#include <vector>
+
+#include "egoflow/pipeline/ego_motion.hpp"
+#include "support/scene.hpp"
+
+namespace egoflow::testing {
+
+struct FlightOptions {
+  double seconds = 2.0;
+  bool gyro = true, range = true, attitude = false;
+  Eigen::Vector3d gyro_bias = Eigen::Vector3d::Zero();
+  double gyro_noise_rps = 0;
+  FieldOptions field;
+  std::vector<int> drop_frames;  ///< frame indices that never arrive
+};
+
+struct Flight {
+  std::vector<EgoMotionEstimate> est;
+  std::vector<Eigen::Vector2d> v_true;
+  std::vector<double> yaw_rate_true;
+};
+
+template <class S>
+Flight fly(const Trajectory& traj, EgoMotionOptions opt, const FlightOptions& fl) {
+  opt.camera = test_camera();
+  EgoMotionEstimator<S> est(opt);
+  std::mt19937_64 rng(fl.field.seed + 99);
+  std::normal_distribution<double> noise(0, 1);
+  double tg = -0.5, tr = -0.5, ta = -0.5;
+  Flight out;
+  const int frames = int(std::round(fl.seconds * 30));
+  double t_prev = 0;
+  bool have_prev = false;
+  for (int k = 0; k <= frames; ++k) {
+    const double t = k / 30.0;
+    if (std::find(fl.drop_frames.begin(), fl.drop_frames.end(), k) != fl.drop_frames.end()) continue;
+    for (; fl.gyro && tg <= t + 0.02; tg += 0.005)
+      est.add_gyro({tg, body_rate(traj, tg) + fl.gyro_bias + fl.gyro_noise_rps * Eigen::Vector3d(noise(rng), noise(rng), noise(rng))});
+    for (; fl.attitude && ta <= t; ta += 0.02) est.add_attitude({ta, traj(ta).roll, traj(ta).pitch});
+    for (; fl.range && tr <= t; tr += 0.1) {
+      const Pose p = traj(tr);
+      const double cos_tilt = std::cos(p.roll) * std::cos(p.pitch);
+      est.add_range({tr, p.height() / cos_tilt, RangeStatus::good});
+    }
+    if (!have_prev) {
+      est.update_without_field(t, Status::first_frame);
+      have_prev = true;
+      t_prev = t;
+      continue;
+    }
+    FieldOptions fo = fl.field;
+    fo.seed = fl.field.seed + std::uint64_t(k);
+    const auto f = render_field(traj, test_camera(), t_prev, t, fo);
+    std::vector<MotionVector<S>> fs(f.size());
+    for (std::size_t i = 0; i < f.size(); ++i) {
+      fs[i].centre_px = f[i].centre_px.cast<S>();
+      fs[i].displacement_px = f[i].displacement_px.cast<S>();
+    }
+    out.est.push_back(est.update(MotionFieldView<S>(fs.data(), fs.size(), t)));
+    out.v_true.push_back(true_velocity(traj, t_prev, t));
+    out.yaw_rate_true.push_back(wrap_angle(traj(t).yaw - traj(t_prev).yaw) / (t - t_prev));
+    t_prev = t;
+  }
+  return out;
+}
+
+}  // namespace egoflow::testing

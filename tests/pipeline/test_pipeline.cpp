@@ -1,0 +1,239 @@
+// The metric pipeline against analytic flights (tests/support/scene.hpp). With exact vectors the
+// only errors left are the gyro integration (second order in the 5 ms sample step) and float
+// rounding, so the tolerances are ~1e-3 m/s; with 2-px rounding they follow from the rounding
+// noise (σ = 2/√12 px per coordinate over ~900 vectors → ~1e-3 m/s per frame at 1 m).
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "harness.hpp"
+
+using namespace egoflow;
+using namespace egoflow::testing;
+
+namespace {
+template <class S>
+double tol_v() {
+  return std::is_same<S, float>::value ? 4e-3 : 2e-3;
+}
+double max_velocity_error(const Flight& f, std::size_t from = 0) {
+  double m = 0;
+  for (std::size_t i = from; i < f.est.size(); ++i)
+    if (f.est[i].valid) m = std::max(m, (f.est[i].velocity_mps - f.v_true[i]).norm());
+  return m;
+}
+double mean_velocity_error(const Flight& f, std::size_t from = 0) {
+  double s = 0;
+  std::size_t n = 0;
+  for (std::size_t i = from; i < f.est.size(); ++i)
+    if (f.est[i].valid) s += (f.est[i].velocity_mps - f.v_true[i]).norm(), ++n;
+  return n ? s / double(n) : HUGE_VAL;
+}
+std::size_t valid_count(const Flight& f) {
+  std::size_t n = 0;
+  for (const auto& e : f.est) n += e.valid;
+  return n;
+}
+}  // namespace
+
+TEMPLATE_TEST_CASE("A pure roll gives zero velocity after compensation", "[pipeline]", float, double) {
+  using S = TestType;
+  const Trajectory traj = [](double t) {
+    Pose p;
+    p.roll = 0.25 * std::sin(2 * M_PI * 0.7 * t);  // ±14°, up to 1.1 rad/s
+    return p;
+  };
+  FlightOptions fl;
+  fl.attitude = true;
+  const Flight f = fly<S>(traj, EgoMotionOptions{}, fl);
+  REQUIRE(valid_count(f) == f.est.size());
+  CHECK(max_velocity_error(f) < tol_v<S>());
+  for (const auto& e : f.est) CHECK(std::abs(e.yaw_rate_rps) < 2e-3);
+  // Without the gyro the same roll reads as metres per second: the test is not vacuous.
+  fl.gyro = false;
+  const Flight raw = fly<S>(traj, EgoMotionOptions{}, fl);
+  CHECK(max_velocity_error(raw) > 0.3);
+  CHECK((raw.est[5].flags & flag_gyro_uncompensated) != 0);
+}
+
+TEMPLATE_TEST_CASE("A pure yaw gives the yaw rate and no velocity", "[pipeline]", float, double) {
+  using S = TestType;
+  const Trajectory traj = [](double t) {
+    Pose p;
+    p.yaw = 0.8 * t + 0.3 * t * t;
+    return p;
+  };
+  FlightOptions fl;
+  const Flight f = fly<S>(traj, EgoMotionOptions{}, fl);
+  REQUIRE(valid_count(f) == f.est.size());
+  CHECK(max_velocity_error(f) < tol_v<S>());
+  for (std::size_t i = 0; i < f.est.size(); ++i) {
+    CHECK(f.est[i].yaw_rate_rps == Approx(f.yaw_rate_true[i]).margin(2e-3));
+    CHECK(f.est[i].vision_yaw_rate_rps == Approx(f.yaw_rate_true[i]).margin(5e-3));
+  }
+  // The integrated heading follows.
+  CHECK(f.est.back().yaw_rad == Approx(traj(2.0).yaw).margin(5e-3));
+}
+
+TEMPLATE_TEST_CASE("A height change gives the scale and the vertical velocity", "[pipeline]", float, double) {
+  using S = TestType;
+  const Trajectory traj = [](double t) {
+    Pose p;
+    p.centre_w = Eigen::Vector3d(0.2 * t, 0, -(1.0 + 0.4 * t));  // climbing at 0.4 m/s
+    return p;
+  };
+  FlightOptions fl;
+  fl.seconds = 2.0;
+  EgoMotionOptions sim;
+  sim.model = MotionModel::similarity;
+  const Flight f = fly<S>(traj, sim, fl);
+  REQUIRE(valid_count(f) == f.est.size());
+  for (std::size_t i = 3; i < f.est.size(); ++i) {
+    CHECK(f.est[i].vz_mps == Approx(-0.4).margin(0.01));  // world z is down: climbing is negative
+    CHECK((f.est[i].velocity_mps - f.v_true[i]).norm() < 4e-3);
+  }
+  // SE(2) with the range ratio and the vision height rate: the same velocity, vz from the filter.
+  const Flight g = fly<S>(traj, EgoMotionOptions{}, fl);
+  CHECK(max_velocity_error(g, 3) < 5e-3);
+  CHECK(g.est.back().vz_mps == Approx(-0.4).margin(0.02));
+  CHECK(g.est.back().height_m == Approx(1.8).margin(0.01));
+}
+
+TEMPLATE_TEST_CASE("A tilted camera with attitude gives the right velocity and no spurious yaw", "[pipeline]",
+                   float, double) {
+  using S = TestType;
+  const Trajectory traj = [](double t) {
+    Pose p;
+    p.centre_w = Eigen::Vector3d(0.8 * t, -0.3 * t, -1.2);
+    p.roll = 0.15;
+    p.pitch = -0.10;
+    p.yaw = 0.2;
+    return p;
+  };
+  FlightOptions fl;
+  fl.attitude = true;
+  const Flight f = fly<S>(traj, EgoMotionOptions{}, fl);
+  REQUIRE(valid_count(f) == f.est.size());
+  CHECK(max_velocity_error(f) < 2 * tol_v<S>());
+  for (const auto& e : f.est) {
+    CHECK(std::abs(e.yaw_rate_rps) < 3e-3);
+    CHECK(std::abs(e.vision_yaw_rate_rps) < 5e-3);
+    CHECK(e.roll_rad == Approx(0.15).margin(2e-3));
+  }
+  // Without the attitude source the tilt is unknown (gyro from a level start): it says so, and the
+  // unrectified translation reads as a rotation of several deg/s (measured 3.6 deg/s here).
+  fl.attitude = false;
+  const Flight g = fly<S>(traj, EgoMotionOptions{}, fl);
+  CHECK((g.est[3].flags & flag_attitude_from_gyro) != 0);
+  CHECK(std::abs(g.est[10].vision_yaw_rate_rps) > 0.03);
+}
+
+TEMPLATE_TEST_CASE("Encoder-like vectors: 2-px rounding, outliers, gyro bias and noise", "[pipeline]", float,
+                   double) {
+  using S = TestType;
+  const Trajectory traj = [](double t) {
+    Pose p;
+    p.centre_w = Eigen::Vector3d(0.6 * std::sin(0.5 * t) + 0.3 * t, 0.4 * t, -(1.0 + 0.1 * std::sin(t)));
+    p.yaw = 0.4 * t;
+    p.roll = 0.05 * std::sin(2 * M_PI * t);
+    p.pitch = 0.04 * std::cos(2 * M_PI * 0.8 * t);
+    return p;
+  };
+  FlightOptions fl;
+  fl.seconds = 8.0;
+  fl.attitude = true;
+  fl.field.quantum_px = 2.0;
+  fl.field.noise_px = 0.3;
+  fl.field.outlier_ratio = 0.2;
+  fl.gyro_bias = Eigen::Vector3d(0.005, -0.004, 0.003);
+  fl.gyro_noise_rps = 0.003;
+  const Flight f = fly<S>(traj, EgoMotionOptions{}, fl);
+  REQUIRE(valid_count(f) == f.est.size());
+  // Rounding noise bounds the per-frame error; its mean stays well below 2 cm/s.
+  CHECK(mean_velocity_error(f, 30) < 0.02);
+  // The bias is learnt: x/y from the attitude source, z from the vision yaw.
+  const Eigen::Vector3d b = f.est.back().gyro_bias_rps;
+  CHECK((b - fl.gyro_bias).norm() < 1.5e-3);
+  double yaw2 = 0;
+  for (std::size_t i = 30; i < f.est.size(); ++i) yaw2 += std::pow(f.est[i].yaw_rate_rps - f.yaw_rate_true[i], 2);
+  CHECK(std::sqrt(yaw2 / double(f.est.size() - 30)) < 0.003);  // rad/s, ≈ 0.17 deg/s
+}
+
+TEST_CASE("Dropped frames are flagged and still measured; missing fields are bridged", "[pipeline]") {
+  const Trajectory traj = [](double t) {
+    Pose p;
+    p.centre_w = Eigen::Vector3d(0.5 * t, 0, -1);
+    return p;
+  };
+  FlightOptions fl;
+  fl.drop_frames = {10, 11};
+  const Flight f = fly<double>(traj, EgoMotionOptions{}, fl);
+  bool saw_gap = false;
+  for (std::size_t i = 0; i < f.est.size(); ++i) {
+    if (f.est[i].flags & flag_frame_gap) {
+      saw_gap = true;
+      CHECK(f.est[i].dt_s == Approx(3.0 / 30));
+      CHECK(f.est[i].valid);
+    }
+    CHECK((f.est[i].velocity_mps - f.v_true[i]).norm() < 2e-3);
+  }
+  CHECK(saw_gap);
+
+  EgoMotionOptions opt;
+  opt.camera = test_camera();
+  opt.fixed_height_m = 1.0;
+  EgoMotionEstimator<double> est(opt);
+  est.update_without_field(0.0, Status::first_frame);
+  for (double tg = -0.5; tg < 1.0; tg += 0.005) est.add_gyro({tg, Eigen::Vector3d(0, 0, 0.5)});
+  const auto f1 = render_field(
+      [](double t) {
+        Pose p;
+        p.centre_w = Eigen::Vector3d(0.5 * t, 0, -1);
+        p.yaw = 0.5 * t;
+        return p;
+      },
+      test_camera(), 0.0, 1 / 30.0);
+  const auto e1 = est.update(MotionFieldView<double>(f1.data(), f1.size(), 1 / 30.0));
+  REQUIRE(e1.valid);
+  const auto e2 = est.update_without_field(2 / 30.0, Status::no_consensus);
+  CHECK_FALSE(e2.valid);
+  CHECK(e2.status == Status::no_consensus);
+  CHECK((e2.flags & flag_bridged) != 0);
+  CHECK(e2.quality == 0);
+  CHECK(e2.yaw_rate_rps == Approx(0.5).margin(1e-3));             // from the gyro
+  CHECK((e2.velocity_mps - e1.velocity_mps).norm() < 1e-12);        // held, no jump
+  CHECK(std::hypot(e2.x_m - e1.x_m, e2.y_m - e1.y_m) == Approx(0.5 / 30).margin(1e-3));
+  // Time going backwards is refused without touching the state.
+  CHECK(est.update_without_field(0.01).status == Status::bad_time);
+}
+
+TEST_CASE("Range: no echo and below-minimum readings are not heights; stale range is reported", "[pipeline]") {
+  HeightFilter hf(RangeOptions{});
+  CHECK(hf.classify({0, 5.0, RangeStatus::good}) == RangeStatus::no_echo);
+  CHECK(hf.classify({0, 0.2, RangeStatus::good}) == RangeStatus::below_minimum);
+  CHECK(hf.classify({0, NAN, RangeStatus::good}) == RangeStatus::not_finite);
+  CHECK(hf.at(0).status == Status::no_range);
+  for (int i = 0; i < 10; ++i) CHECK(hf.push({0.1 * i, 1.0, RangeStatus::good}, 1.0));
+  CHECK_FALSE(hf.push({1.0, 5.0, RangeStatus::good}, 1.0));  // no echo: ignored
+  CHECK_FALSE(hf.push({1.1, 0.1, RangeStatus::good}, 1.0));  // below the minimum
+  CHECK_FALSE(hf.push({1.2, 1.6, RangeStatus::good}, 1.0));  // a single wild reading is gated
+  const HeightEstimate h = hf.at(1.25);
+  CHECK(h.status == Status::ok);
+  CHECK(h.height_m == Approx(1.0).margin(0.01));
+  CHECK(hf.at(1.6).status == Status::range_stale);  // last good reading 0.9 s: older than 0.5 s
+  // A real step (flying over a box) is followed after a few consistent readings.
+  for (int i = 0; i < 4; ++i) hf.push({1.3 + 0.1 * i, 0.7, RangeStatus::good}, 1.0);
+  CHECK(hf.at(1.65).height_m == Approx(0.7).margin(0.02));
+  // Tilt correction: a slant range along a 30°-tilted axis.
+  HeightFilter tilted(RangeOptions{});
+  tilted.push({0, 2.0, RangeStatus::good}, std::cos(M_PI / 6));
+  CHECK(tilted.at(0).height_m == Approx(2.0 * std::cos(M_PI / 6)).epsilon(1e-9));
+}
+
+TEST_CASE("Quality means something", "[pipeline]") {
+  using E = EgoMotionEstimator<double>;
+  CHECK(E::quality(false, 1.0, 0.0, 0.05) == 0);
+  CHECK(E::quality(true, 0.9, 0.001, 0.05) > 240);
+  CHECK(E::quality(true, 0.1, 0.001, 0.05) < E::quality(true, 0.5, 0.001, 0.05));
+  CHECK(E::quality(true, 0.9, 0.2, 0.05) < 10);
+  CHECK(E::quality(true, 0.0, 10.0, 0.05) >= 1);  // valid estimates never read as 0
+}

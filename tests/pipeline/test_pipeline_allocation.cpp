@@ -1,0 +1,74 @@
+// The pipeline allocates nothing per frame once constructed: the global operator new of this
+// program counts every allocation while 60 frames (fields prepared beforehand) go through it.
+#include <catch2/catch.hpp>
+#include <atomic>
+#include <cstdlib>
+#include <new>
+
+#include "egoflow/field/motion_field.hpp"
+#include "egoflow/pipeline/ego_motion.hpp"
+#include "support/scene.hpp"
+
+namespace {
+std::atomic<long> g_allocations{0};
+}
+void* operator new(std::size_t n) {
+  ++g_allocations;
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) { return operator new(n); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+using namespace egoflow;
+using namespace egoflow::testing;
+
+TEMPLATE_TEST_CASE("EgoMotionEstimator::update allocates nothing per frame", "[allocation]", float, double) {
+  using S = TestType;
+  const Trajectory traj = [](double t) {
+    Pose p;
+    p.centre_w = Eigen::Vector3d(0.5 * t, 0.1 * t, -1.0 - 0.1 * t);
+    p.yaw = 0.3 * t;
+    p.roll = 0.05 * std::sin(3 * t);
+    return p;
+  };
+  const int frames = 70;
+  std::vector<std::vector<MotionVector<S>>> fields;
+  FieldOptions fo;
+  fo.quantum_px = 2;
+  fo.outlier_ratio = 0.2;
+  for (int k = 1; k <= frames; ++k) {
+    const auto f = render_field(traj, test_camera(), (k - 1) / 30.0, k / 30.0, fo);
+    std::vector<MotionVector<S>> fs(f.size());
+    for (std::size_t i = 0; i < f.size(); ++i) {
+      fs[i].centre_px = f[i].centre_px.template cast<S>();
+      fs[i].displacement_px = f[i].displacement_px.template cast<S>();
+    }
+    fields.push_back(std::move(fs));
+  }
+  EgoMotionOptions opt;
+  opt.camera = test_camera();
+  EgoMotionEstimator<S> est(opt);
+  double tg = -0.5, tr = -0.5, ta = -0.5;
+  auto feed = [&](double t) {
+    for (; tg <= t + 0.02; tg += 0.005) est.add_gyro({tg, body_rate(traj, tg)});
+    for (; tr <= t; tr += 0.1) est.add_range({tr, traj(tr).height(), RangeStatus::good});
+    for (; ta <= t; ta += 0.02) est.add_attitude({ta, traj(ta).roll, traj(ta).pitch});
+  };
+  feed(0);
+  est.update_without_field(0.0, Status::first_frame);
+  int valid = 0;
+  long counted = -1;
+  for (int k = 1; k <= frames; ++k) {
+    const double t = k / 30.0;
+    if (k == 11) counted = g_allocations.load();  // 10 frames of warm-up
+    feed(t);
+    valid += est.update(MotionFieldView<S>(fields[std::size_t(k - 1)].data(), fields[std::size_t(k - 1)].size(), t)).valid;
+  }
+  const long during = g_allocations.load() - counted;
+  CHECK(valid == frames);
+  CHECK(during == 0);
+}

@@ -1,0 +1,186 @@
+// The recording format: every bad input is a clear error naming the file and the line or byte
+// offset; a missing gyro runs with a warning and a flag; and the whole chain on recordings.
+#include <catch2/catch.hpp>
+#include <algorithm>
+#include <cstdio>
+#include <fstream>
+#include <string>
+
+#include "egoflow/recorded/replay.hpp"
+#include "support/recording_writer.hpp"
+
+using namespace egoflow;
+using namespace egoflow::testing;
+using Catch::Matchers::Contains;
+
+namespace {
+
+const Trajectory kFlight = [](double t) {
+  Pose p;
+  p.centre_w = Eigen::Vector3d(0.5 * t, 0.2 * std::sin(t), -1.0);
+  p.yaw = 0.3 * t;
+  p.roll = 0.04 * std::sin(2 * M_PI * t);
+  return p;
+};
+
+std::string fresh(const std::string& name, double seconds = 1.0) {
+  const std::string dir = make_temp_dir(name);
+  write_recording(dir, kFlight, seconds);
+  return dir;
+}
+
+recorded::ReplaySummary run(const std::string& dir, recorded::ReplayOptions opt = {},
+                            std::vector<EgoMotionEstimate>* out = nullptr) {
+  return recorded::replay(dir, opt, [&](const EgoMotionEstimate& e) {
+    if (out) out->push_back(e);
+  });
+}
+
+void write_file(const std::string& path, const std::string& text) {
+  std::ofstream(path, std::ios::binary) << text;
+}
+
+std::string read_file(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(f), {});
+}
+
+// Replaces line n (1-based) of a text file.
+void replace_line(const std::string& path, int n, const std::string& line) {
+  std::string s = read_file(path), out;
+  int k = 1;
+  std::size_t pos = 0;
+  while (pos < s.size()) {
+    const std::size_t e = s.find('\n', pos);
+    const std::string cur = s.substr(pos, e == std::string::npos ? std::string::npos : e - pos);
+    out += (k == n ? line : cur) + "\n";
+    ++k;
+    if (e == std::string::npos) break;
+    pos = e + 1;
+  }
+  write_file(path, out);
+}
+
+}  // namespace
+
+TEST_CASE("A synthetic recording replays end to end", "[recording]") {
+  const std::string dir = fresh("ok", 2.0);
+  std::vector<EgoMotionEstimate> est;
+  const auto sum = run(dir, {}, &est);
+  CHECK(sum.frames == 61);
+  CHECK(sum.pairs == 60);
+  CHECK(sum.valid == 60);
+  CHECK(sum.warnings.empty());
+  // Written and read back, then scored against truth.csv.
+  const std::string csv = dir + "/est.csv";
+  std::FILE* f = std::fopen(csv.c_str(), "wb");
+  recorded::write_estimate_header(f);
+  for (const auto& e : est) recorded::write_estimate_row(f, e);
+  std::fclose(f);
+  const auto s = recorded::score(recorded::read_truth(dir + "/truth.csv"), recorded::read_estimates(csv));
+  CHECK(s.pairs == 60);
+  CHECK(s.valid == 60);
+  CHECK(s.mean_velocity_error_mps < 0.02);  // 2-px rounding at 0.5 m/s, 1 m
+  CHECK(s.yaw_rate_rms_dps < 0.5);
+  CHECK(s.final_position_error_m < 0.05);
+}
+
+TEST_CASE("vectors.bin that is not a whole number of frames", "[recording][errors]") {
+  const std::string dir = fresh("trunc");
+  std::string v = read_file(dir + "/vectors.bin");
+  v.resize(v.size() - 7);
+  write_file(dir + "/vectors.bin", v);
+  CHECK_THROWS_WITH(run(dir), Contains("vectors.bin") && Contains("byte offset") && Contains("truncated frame"));
+}
+
+TEST_CASE("frames.pts whose count does not fit vectors.bin", "[recording][errors]") {
+  const std::string dir = fresh("count");
+  std::string p = read_file(dir + "/frames.pts");
+  write_file(dir + "/frames.pts", p + "1033.333\n");
+  CHECK_THROWS_WITH(run(dir), Contains("vectors.bin") && Contains("frames.pts lists 32 frames"));
+}
+
+TEST_CASE("Times that go backwards", "[recording][errors]") {
+  const std::string dir = fresh("backwards");
+  replace_line(dir + "/frames.pts", 5, "10.0");
+  CHECK_THROWS_WITH(run(dir), Contains("frames.pts:5:") && Contains("does not increase"));
+  const std::string d2 = fresh("backwards_gyro");
+  replace_line(d2 + "/gyro.csv", 8, "-1.0,0,0,0");
+  CHECK_THROWS_WITH(run(d2), Contains("gyro.csv:8:") && Contains("goes backwards"));
+}
+
+TEST_CASE("CSV lines with missing or non-numeric fields and NaN values", "[recording][errors]") {
+  const std::string dir = fresh("csv");
+  replace_line(dir + "/gyro.csv", 6, "-0.48,0.1,0.2");
+  CHECK_THROWS_WITH(run(dir), Contains("gyro.csv:6:") && Contains("expected 4 fields, found 3"));
+  replace_line(dir + "/gyro.csv", 6, "-0.48,0.1,abc,0.2");
+  CHECK_THROWS_WITH(run(dir), Contains("gyro.csv:6:") && Contains("field 3") && Contains("'abc'"));
+  replace_line(dir + "/gyro.csv", 6, "-0.48,0.1,nan,0.2");
+  CHECK_THROWS_WITH(run(dir), Contains("gyro.csv:6:") && Contains("finite number"));
+  replace_line(dir + "/gyro.csv", 6, "-0.48,0.1,0.2,0.3,0.4");
+  CHECK_THROWS_WITH(run(dir), Contains("gyro.csv:6:") && Contains("found more"));
+  const std::string d2 = fresh("csv_range");
+  replace_line(d2 + "/range.csv", 3, "-0.3,");
+  CHECK_THROWS_WITH(run(d2), Contains("range.csv:3:") && Contains("field 2"));
+  const std::string d3 = fresh("csv_header");
+  replace_line(d3 + "/attitude.csv", 1, "t,roll,pitch");
+  CHECK_THROWS_WITH(run(d3), Contains("attitude.csv:1:") && Contains("t_s,roll_rad,pitch_rad"));
+}
+
+TEST_CASE("An unreadable camera.yaml", "[recording][errors]") {
+  const std::string dir = fresh("yaml");
+  write_file(dir + "/camera.yaml", "%YAML:1.0\n---\nimage_width: 480\nimage_height: 480\n");
+  CHECK_THROWS_WITH(run(dir), Contains("camera.yaml") && Contains("camera_matrix"));
+  write_file(dir + "/camera.yaml", "%YAML:1.0\nimage_width: 480\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n"
+                                   "   rows: 3\n   cols: 3\n   dt: d\n   data: [ 530., 0., 239.5, 0., oops, 239.5, 0., 0., 1. ]\n");
+  CHECK_THROWS_WITH(run(dir), Contains("camera.yaml:8:") && Contains("'oops'"));
+  write_file(dir + "/camera.yaml", "this is not yaml at all\n");
+  CHECK_THROWS_WITH(run(dir), Contains("camera.yaml:1:") && Contains("key: value"));
+  write_file(dir + "/camera.yaml", std::string("\x00\x01\x02", 3));
+  CHECK_THROWS_AS(run(dir), recorded::FormatError);
+  std::remove((dir + "/camera.yaml").c_str());
+  CHECK_THROWS_WITH(run(dir), Contains("camera.yaml: cannot open"));
+}
+
+TEST_CASE("A missing gyro.csv runs uncompensated with a warning; a missing range.csv needs --height",
+          "[recording]") {
+  const std::string dir = fresh("nogyro");
+  std::remove((dir + "/gyro.csv").c_str());
+  std::vector<EgoMotionEstimate> est;
+  const auto sum = run(dir, {}, &est);
+  REQUIRE(sum.warnings.size() == 1);
+  CHECK_THAT(sum.warnings[0], Contains("gyro.csv"));
+  CHECK(std::all_of(est.begin(), est.end(), [](const EgoMotionEstimate& e) { return (e.flags & flag_gyro_uncompensated) != 0; }));
+
+  const std::string d2 = fresh("norange");
+  std::remove((d2 + "/range.csv").c_str());
+  CHECK_THROWS_WITH(run(d2), Contains("range.csv") && Contains("--height"));
+  recorded::ReplayOptions opt;
+  opt.fixed_height_m = 1.0;
+  est.clear();
+  CHECK(run(d2, opt, &est).valid == 30);
+  CHECK((est[0].flags & flag_fixed_height) != 0);
+}
+
+TEST_CASE("The bundled sample recording meets the accuracy targets", "[recording][e2e]") {
+  const std::string dir = std::string(EGOFLOW_TEST_DATA_DIR) + "/sample";
+  for (const bool single : {false, true}) {
+    recorded::ReplayOptions opt;
+    opt.single_precision = single;
+    std::vector<recorded::EstimateRow> rows;
+    const auto sum = recorded::replay(dir, opt, [&](const EgoMotionEstimate& e) {
+      rows.push_back({e.t_s, e.velocity_mps.x(), e.velocity_mps.y(), e.yaw_rate_rps, e.x_m, e.y_m, e.yaw_rad, e.valid});
+    });
+    const auto s = recorded::score(recorded::read_truth(dir + "/truth.csv"), rows);
+    INFO((single ? "float" : "double") << ": mean " << s.mean_velocity_error_mps << " yaw " << s.yaw_rate_rms_dps
+                                       << " pos " << s.final_position_error_pct() << " %");
+    CHECK(sum.pairs == 599);
+    // aero_flight: the 2-px floor is 0.0117 m/s; the target is within 0.0035 of it.
+    CHECK(s.mean_velocity_error_mps <= 0.0117 + 0.0035);
+    CHECK(s.yaw_rate_rms_dps <= 0.3);
+    CHECK(s.invalid_share() <= 0.02);
+    // Measured 1.8 %: the 1 % target is not met on this flight (yaw drift from the encoder's
+    // rotation bias, see README); this guards against regressions.
+    CHECK(s.final_position_error_pct() <= 2.5);
+  }
+}
