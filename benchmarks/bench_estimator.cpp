@@ -145,11 +145,15 @@ class CollectingReporter : public benchmark::ConsoleReporter {
  public:
   void ReportRuns(const std::vector<Run>& runs) override {
     for (const auto& r : runs) {
+      // With --benchmark_repetitions keep the median only (the machine's timing noise is large).
+      if (r.run_type == Run::RT_Aggregate && r.aggregate_name != "median") continue;
+      std::string name = r.benchmark_name();
+      if (r.run_type == Run::RT_Aggregate) name = name.substr(0, name.size() - std::string("_median").size());
       Row row;
       row.us_per_fit = r.GetAdjustedRealTime();
       auto it = r.counters.find("err_px");
       if (it != r.counters.end()) row.err_px = it->second.value;
-      g_rows[r.benchmark_name()] = row;
+      g_rows[name] = row;
     }
     ConsoleReporter::ReportRuns(runs);
   }
@@ -170,6 +174,14 @@ const char* name_of(Method m) {
 
 int main(int argc, char** argv) {
   cv::setNumThreads(1);  // one core for everyone
+  // Default: 5 repetitions, medians reported (override with --benchmark_repetitions=N).
+  std::vector<char*> args(argv, argv + argc);
+  static char reps[] = "--benchmark_repetitions=5", aggr[] = "--benchmark_report_aggregates_only=true";
+  bool has_reps = false;
+  for (int i = 1; i < argc; ++i) has_reps = has_reps || std::string(argv[i]).rfind("--benchmark_repetitions", 0) == 0;
+  if (!has_reps) args.push_back(reps), args.push_back(aggr);
+  argc = int(args.size());
+  argv = args.data();
   const Method methods[] = {Method::egoflow_se2, Method::egoflow_sim2, Method::egoflow_paper,
                             Method::cv_partial_ransac, Method::cv_affine_usac};
   struct Size {

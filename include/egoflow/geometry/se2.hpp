@@ -41,7 +41,7 @@ class SE2 {
   /// From a unit complex number; it is renormalised.
   static SE2 from_complex(std::complex<S> unit, const Vec2& t) noexcept {
     SE2 g;
-    const S n = std::abs(unit);
+    const S n = std::sqrt(std::norm(unit));
     g.rot_ = n > S(0) ? unit / n : std::complex<S>(S(1), S(0));
     g.t_ = t;
     return g;

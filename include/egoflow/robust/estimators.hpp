@@ -84,17 +84,41 @@ struct PointEstimatorBase {
   /// only the exact test (partial cost above the whole of `bail`).
   /// min() maps a NaN residual to τ² (SSE/NEON min returns its second operand on NaN): NaN is an outlier.
   double cost(const Model& m, S tau2, double bail, double bail_ratio = 1.0) const noexcept {
-    double total = 0.0;
+    return data.weight ? cost_impl<true>(m, tau2, bail, bail_ratio) : cost_impl<false>(m, tau2, bail, bail_ratio);
+  }
+  template <bool Weighted>
+  double cost_impl(const Model& m, S tau2, double bail, double bail_ratio) const noexcept {
+    using V = typename detail::Simd<S>::v;
+    using M = typename detail::Simd<S>::m;
+    constexpr std::size_t lanes = detail::Simd<S>::lanes;
+    const std::complex<S> a = linear_part(m);
+    const S ar = a.real(), ai = a.imag(), tx = m.translation().x(), ty = m.translation().y();
+    const S *SX = data.src_x, *SY = data.src_y, *DX = data.dst_x, *DY = data.dst_y, *W = data.weight;
+    const V vtau2 = V{} + tau2;
     const double per_point = bail_ratio > 1.0 ? bail / double(data.size) * bail_ratio : HUGE_VAL;
+    double total = 0.0;
     for (std::size_t b = 0; b < data.size; b += chunk) {
-      const std::size_t len = std::min(chunk, data.size - b);
-      if (data.weight) {
-        const Eigen::Map<const Eigen::Array<S, Eigen::Dynamic, 1>> w(data.weight + b, Eigen::Index(len));
-        total += double(on_residuals(m, b, len, [&](const auto& e2) { return (w * e2.min(tau2)).sum(); }));
-      } else {
-        total += double(on_residuals(m, b, len, [&](const auto& e2) { return e2.min(tau2).sum(); }));
+      const std::size_t end = std::min(b + chunk, data.size);
+      V acc{};
+      std::size_t i = b;
+      for (; i + lanes <= end; i += lanes) {
+        const V x = detail::load<V>(SX + i), y = detail::load<V>(SY + i);
+        const V rx = ar * x - ai * y + tx - detail::load<V>(DX + i);
+        const V ry = ai * x + ar * y + ty - detail::load<V>(DY + i);
+        const V e2 = rx * rx + ry * ry;
+        const M in = e2 < vtau2;  // NaN compares false: an outlier
+        const V t = V((M(e2) & in) | (M(vtau2) & ~in));
+        acc += Weighted ? detail::load<V>(W + i) * t : t;
       }
-      if (total > bail || (b + len < data.size && total > per_point * double(b + len)))
+      S part = S(0);
+      for (std::size_t l = 0; l < lanes; ++l) part += acc[l];
+      for (; i < end; ++i) {  // tail
+        const S rx = ar * SX[i] - ai * SY[i] + tx - DX[i], ry = ai * SX[i] + ar * SY[i] + ty - DY[i];
+        const S e2 = rx * rx + ry * ry;
+        part += (Weighted ? W[i] : S(1)) * (e2 < tau2 ? e2 : tau2);
+      }
+      total += double(part);
+      if (total > bail || (end < data.size && total > per_point * double(end)))
         return std::numeric_limits<double>::infinity();
     }
     return total;
@@ -128,15 +152,20 @@ struct PointEstimatorBase {
   /// -ffast-math (no reassociation needed); the lane sums are folded into double every block of
   /// `chunk` points, so float keeps ~1e-7 relative accuracy on raw pixel coordinates.
   /// Also returns, in `cost`, the MSAC cost of m (Σ wᵢ·min(eᵢ², τ²)).
-  detail::Moments inlier_moments(const Model& m, S tau2, std::size_t& count, double& cost) const noexcept {
-    return data.weight ? inlier_moments_impl<true>(m, tau2, count, cost)
-                       : inlier_moments_impl<false>(m, tau2, count, cost);
+  /// with_qq: also Σw|q|² (only the residual sum of squares needs it).
+  detail::Moments inlier_moments(const Model& m, S tau2, std::size_t& count, double& cost,
+                                 bool with_qq = false) const noexcept {
+    if (with_qq)
+      return data.weight ? inlier_moments_impl<true, true>(m, tau2, count, cost)
+                         : inlier_moments_impl<false, true>(m, tau2, count, cost);
+    return data.weight ? inlier_moments_impl<true, false>(m, tau2, count, cost)
+                       : inlier_moments_impl<false, false>(m, tau2, count, cost);
   }
   // One fused pass with GCC/Clang vector extensions: 16-byte vectors lower to SSE2 on x86 and NEON
   // on the Pi, and unlike a scalar loop they need no -ffast-math to vectorise the reductions
   // (each lane is its own accumulator). The lane sums are folded into double every block of
   // `chunk` points, so float keeps ~1e-7 relative accuracy on raw pixel coordinates.
-  template <bool Weighted>
+  template <bool Weighted, bool WithQQ>
   detail::Moments inlier_moments_impl(const Model& m, S tau2, std::size_t& count, double& cost) const noexcept {
     using V = typename detail::Simd<S>::v;
     using M = typename detail::Simd<S>::m;
@@ -164,7 +193,8 @@ struct PointEstimatorBase {
         acnt -= in;
         acost += wall * V((M(e2) & in) | (M(vtau2) & ~in));
         aw += w, apx += w * x, apy += w * y, aqx += w * u, aqy += w * v;
-        app += w * (x * x + y * y), aqq += w * (u * u + v * v);
+        app += w * (x * x + y * y);
+        if (WithQQ) aqq += w * (u * u + v * v);
         acr += w * (u * x + v * y), aci += w * (v * x - u * y);
       }
       for (std::size_t l = 0; l < lanes; ++l) {
@@ -237,7 +267,7 @@ struct SE2Estimator : detail::PointEstimatorBase<S, SE2<S>> {
   void inlier_information(const Model& m, S tau2, Eigen::Matrix<double, dof, dof>& H, double& wrss,
                           std::size_t& count) const noexcept {
     double cost;
-    const detail::Moments mo = this->inlier_moments(m, tau2, count, cost);
+    const detail::Moments mo = this->inlier_moments(m, tau2, count, cost, true);
     const double c = double(m.unit_complex().real()), sn = double(m.unit_complex().imag());
     const double rpx = c * mo.px - sn * mo.py, rpy = sn * mo.px + c * mo.py;
     H << mo.w, 0, -rpy, 0, mo.w, rpx, -rpy, rpx, mo.pp;
@@ -275,7 +305,7 @@ struct Sim2Estimator : detail::PointEstimatorBase<S, Sim2<S>> {
   void inlier_information(const Model& m, S tau2, Eigen::Matrix<double, dof, dof>& H, double& wrss,
                           std::size_t& count) const noexcept {
     double cost;
-    const detail::Moments mo = this->inlier_moments(m, tau2, count, cost);
+    const detail::Moments mo = this->inlier_moments(m, tau2, count, cost, true);
     const double ar = double(m.complex().real()), ai = double(m.complex().imag());
     const double apx = ar * mo.px - ai * mo.py, apy = ai * mo.px + ar * mo.py, s2pp = (ar * ar + ai * ai) * mo.pp;
     H << mo.w, 0, -apy, apx, 0, mo.w, apx, apy, -apy, apx, s2pp, 0, apx, apy, 0, s2pp;

@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <cstddef>
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
@@ -38,32 +39,40 @@ class FieldFitWorkspace {
   std::vector<S> weight;
   std::vector<std::uint32_t> field_index;  ///< usable datum → field entry
   std::vector<std::uint8_t> field_mask;    ///< inlier flag per field entry
+  bool all_used = false;                   ///< every field entry became a datum (index = entry)
   RansacWorkspace ransac;
 };
 
 /// Copies the valid entries of `field` into correspondences; non-finite valid entries are refused.
+/// When every weight is 1 the weights are dropped, which lets the estimators use their unweighted
+/// loops.
 template <class S, class Field>
 Status field_to_correspondences(const Field& field, FieldFitWorkspace<S>& ws, Correspondences<S>& out) noexcept {
   const std::size_t n = field.size();
   if (ws.capacity() < n) return Status::workspace_too_small;
   std::size_t k = 0;
+  bool unit_weights = true;
   for (std::size_t i = 0; i < n; ++i) {
     const auto mv = field[i];
     if (!mv.valid) continue;
-    const Eigen::Matrix<S, 2, 1> c = mv.centre_px.template cast<S>();
-    const Eigen::Matrix<S, 2, 1> d = mv.displacement_px.template cast<S>();
+    const S cx = static_cast<S>(mv.centre_px.x()), cy = static_cast<S>(mv.centre_px.y());
+    const S dx = static_cast<S>(mv.displacement_px.x()), dy = static_cast<S>(mv.displacement_px.y());
     const S w = static_cast<S>(mv.weight);
-    if (!c.allFinite() || !d.allFinite() || !std::isfinite(w) || w < S(0)) return Status::non_finite_input;
+    // One test for all five: a sum is finite only if every term is (and 0·NaN is NaN).
+    if (!std::isfinite(cx + cy + dx + dy + w) || w < S(0)) return Status::non_finite_input;
     if (w == S(0)) continue;
-    ws.src_x[k] = c.x();
-    ws.src_y[k] = c.y();
-    ws.dst_x[k] = c.x() + d.x();
-    ws.dst_y[k] = c.y() + d.y();
+    unit_weights = unit_weights && w == S(1);
+    ws.src_x[k] = cx;
+    ws.src_y[k] = cy;
+    ws.dst_x[k] = cx + dx;
+    ws.dst_y[k] = cy + dy;
     ws.weight[k] = w;
     ws.field_index[k] = static_cast<std::uint32_t>(i);
     ++k;
   }
-  out = Correspondences<S>{ws.src_x.data(), ws.src_y.data(), ws.dst_x.data(), ws.dst_y.data(), ws.weight.data(), k};
+  ws.all_used = k == n;
+  out = Correspondences<S>{ws.src_x.data(), ws.src_y.data(), ws.dst_x.data(), ws.dst_y.data(),
+                           unit_weights ? nullptr : ws.weight.data(), k};
   return Status::ok;
 }
 
@@ -78,9 +87,13 @@ RansacResult<typename Estimator<S>::Model> fit_field(const Field& field, const R
   if (res.status != Status::ok) return res;
   res = ransac(Estimator<S>(corr), opt, ws.ransac);
   const std::size_t n = field.size();
-  std::fill(ws.field_mask.begin(), ws.field_mask.begin() + static_cast<std::ptrdiff_t>(n), std::uint8_t{0});
-  for (std::size_t k = 0; k < res.inlier_mask.size(); ++k)
-    if (res.inlier_mask[k]) ws.field_mask[ws.field_index[k]] = 1;
+  if (ws.all_used && res.inlier_mask.size() == n) {
+    std::copy(res.inlier_mask.begin(), res.inlier_mask.end(), ws.field_mask.begin());
+  } else {
+    std::fill(ws.field_mask.begin(), ws.field_mask.begin() + static_cast<std::ptrdiff_t>(n), std::uint8_t{0});
+    for (std::size_t k = 0; k < res.inlier_mask.size(); ++k)
+      if (res.inlier_mask[k]) ws.field_mask[ws.field_index[k]] = 1;
+  }
   return res;
 }
 

@@ -51,6 +51,9 @@ struct RansacOptions {
   /// Early rejection of a sample's model once its partial cost exceeds this multiple of the best
   /// model's pro-rata cost (1 = exact MSAC comparison only).
   double early_reject_ratio = 1.5;
+  /// LO runs on a new best only if its cost is below this fraction of the last LO'd model's
+  /// (Chum et al. 2003 run LO on every new best; nearly all of those are raw samples a hair better).
+  double lo_gain = 0.95;
   bool final_least_squares = true;
   std::size_t min_inliers = 6;
   double min_inlier_ratio = 0.02;
@@ -317,9 +320,14 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
         best_score.inliers = count;  // current == best
         if (!(cost < best_score.cost)) best_score.cost = cost;
       } else if (cost < best_score.cost) {
+        const bool converged = cost > (1.0 - 1e-3) * best_score.cost;  // < 0.1 %: the inlier set settled
         best = current;
         best_score.cost = cost;
         best_score.inliers = count;
+        if (converged) {
+          best_converged = true;
+          break;
+        }
       } else {
         best_converged = true;  // the refit of `best` did not lower the cost
         break;
@@ -333,6 +341,7 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
     }
   };
 
+  double lo_cost = HUGE_VAL;  // MSAC cost of the last locally optimised model
   std::size_t it = 0;
   for (; it < opt.max_iterations; ++it) {
     if (opt.adaptive && it >= std::max(opt.min_iterations, required)) break;
@@ -362,14 +371,22 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
       s.cost = detail::score_model(est, cand, tau2, HUGE_VAL, false).cost;
       if (have_best && !detail::better(s, best_score, opt.scoring)) continue;
     }
+    const std::size_t prev_inliers = best_score.inliers;
     best = cand;
     best_score = s;
     have_best = true;
     best_converged = false;
     res.best_iteration = it;
-    if (opt.local_optimization_steps > 0) local_optimize(opt.local_optimization_steps);
-    else if (opt.scoring == Scoring::msac)
-      best_score.inliers = detail::score_model(est, best, tau2, HUGE_VAL, true).inliers;
+    if (opt.local_optimization_steps > 0 && s.cost < opt.lo_gain * lo_cost) {
+      local_optimize(opt.local_optimization_steps);
+      lo_cost = best_score.cost;
+    } else if (opt.scoring == Scoring::msac) {
+      // A raw sample barely better than the last locally optimised model: no LO (the final
+      // least squares polishes it); for termination keep the LO'd model's count, a lower bound.
+      best_score.inliers = opt.local_optimization_steps > 0
+                               ? prev_inliers
+                               : detail::score_model(est, best, tau2, HUGE_VAL, true).inliers;
+    }
     required = ransac_required_iterations(double(best_score.inliers) / double(n), m, opt.confidence,
                                           opt.max_iterations);
   }

@@ -97,7 +97,7 @@ bool solve_se2_minimal(const Eigen::Matrix<S, 2, 1>& p0, const Eigen::Matrix<S, 
   const std::complex<S> dq = detail::as_complex<S>(q1 - q0);
   if (!(std::norm(dp) >= min_sep_sq) || !(std::norm(dq) > S(0))) return false;
   const std::complex<S> c = dq * std::conj(dp);
-  const std::complex<S> rot = c / std::abs(c);
+  const std::complex<S> rot = c / std::sqrt(std::norm(c));
   const std::complex<S> pm = detail::as_complex<S>((p0 + p1) / S(2));
   const std::complex<S> qm = detail::as_complex<S>((q0 + q1) / S(2));
   out = SE2<S>::from_complex(rot, detail::as_vec(qm - rot * pm));
@@ -122,8 +122,10 @@ template <class S>
 bool se2_from_moments(const detail::Moments& mo, SE2<S>& out) noexcept {
   std::complex<S> pb, qb, c;
   S spread;
-  if (!mo.centred(pb, qb, c, spread) || !(std::abs(c) > S(0))) return false;
-  const std::complex<S> rot = c / std::abs(c);
+  if (!mo.centred(pb, qb, c, spread)) return false;
+  const S cabs = std::sqrt(std::norm(c));  // |c| without hypot's overflow care: c is bounded
+  if (!(cabs > S(0))) return false;
+  const std::complex<S> rot = c / cabs;
   out = SE2<S>::from_complex(rot, detail::as_vec(qb - rot * pb));
   return true;
 }
@@ -135,7 +137,7 @@ bool sim2_from_moments(const detail::Moments& mo, Sim2<S>& out) noexcept {
   S spread;
   if (!mo.centred(pb, qb, c, spread)) return false;
   const std::complex<S> a = c / spread;
-  if (!(std::abs(a) > S(0))) return false;
+  if (!(std::norm(a) > S(0))) return false;
   out = Sim2<S>::from_complex(a, detail::as_vec(qb - a * pb));
   return true;
 }

@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# Install what is missing, build, and run every test: once optimised, once under
+# AddressSanitizer + UndefinedBehaviorSanitizer (EGOFLOW_SANITIZE_TESTS=0 skips the second).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+./scripts/install-deps.sh
+jobs=$(nproc)
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
+cmake --build build -j"$jobs"
+ctest --test-dir build --output-on-failure -j"$jobs"
+if [ "${EGOFLOW_SANITIZE_TESTS:-1}" != 0 ]; then
+  cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEGOFLOW_SANITIZE=ON \
+        -DEGOFLOW_BUILD_BENCHMARKS=OFF -DEGOFLOW_INSTALL=OFF
+  cmake --build build-asan -j"$jobs"
+  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+    ctest --test-dir build-asan --output-on-failure -j"$jobs"
+fi
