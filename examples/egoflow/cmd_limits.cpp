@@ -18,9 +18,8 @@ struct SourceLimits {
   double max_px, quantum_px;
 };
 constexpr SourceLimits kSources[] = {
-    {"pi-encoder (vectors.bin, 2 px, +-64 px)", 64.0, 2.0},
-    {"h264 decoder (quarter-pel, +-64 px search)", 64.0, 0.25},
-    {"block matching (1/8 px refinement, +-64 px)", 64.0, 0.125},
+    {"Pi encoder vectors (2 px, +-64 px)", 64.0, 2.0},
+    {"H.264 quarter-pel vectors (+-64 px search)", 64.0, 0.25},
 };
 }  // namespace
 
