@@ -16,6 +16,7 @@ option(EGOFLOW_BUILD_EXAMPLES "Build the egoflow command-line tools" ${EGOFLOW_T
 option(EGOFLOW_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${EGOFLOW_TOP_LEVEL})
 option(EGOFLOW_INSTALL "Generate the install target" ${EGOFLOW_TOP_LEVEL})
 option(EGOFLOW_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(EGOFLOW_BUILD_FUZZERS "Build the libFuzzer targets (clang)" OFF)
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES AND EGOFLOW_TOP_LEVEL)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -60,6 +61,9 @@ if(EGOFLOW_BUILD_TESTS)
 endif()
 if(EGOFLOW_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
+endif()
+if(EGOFLOW_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
 endif()
 
 # ---------------------------------------------------------------- packaging
