@@ -25,6 +25,9 @@ target_link_libraries(egoflow_umbrella_check PRIVATE egoflow::core egoflow_warni
 if(TARGET egoflow_recorded)
   add_subdirectory(pipeline)
 endif()
+if(TARGET egoflow_ffmpeg)
+  add_subdirectory(ffmpeg)
+endif()
 
 # Packaging: a consumer against the installed package, one through add_subdirectory.
 if(EGOFLOW_INSTALL)

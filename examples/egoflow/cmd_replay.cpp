@@ -9,6 +9,9 @@
 
 #include "commands.hpp"
 #include "egoflow/recorded/replay.hpp"
+#ifdef EGOFLOW_HAVE_FFMPEG
+#include "egoflow/ffmpeg/replay_source.hpp"
+#endif
 
 namespace egoflow::tool {
 
@@ -42,7 +45,8 @@ void add_replay(CLI::App& app) {
   cmd->add_option("dir", a->dir, "Recording directory")->required();
   cmd->add_option("--output,-o", a->output, "Estimate CSV (one row per frame pair)");
   cmd->add_option("--plot", a->plot, "Draw trajectory and velocities to this PNG (needs python3-matplotlib)");
-  cmd->add_option("--source", a->source, "Motion source: vectors (vectors.bin)");
+  cmd->add_option("--source", a->source, "Motion source: vectors (vectors.bin), h264 (video.h264 through FFmpeg)")
+      ->check(CLI::IsMember({"vectors", "h264"}));
   cmd->add_option("--model", a->model, "Motion model: se2 (scale from range) or similarity")
       ->check(CLI::IsMember({"se2", "similarity"}));
   cmd->add_option("--height", a->height, "Fixed height in metres (no range.csv needed)");
@@ -53,6 +57,13 @@ void add_replay(CLI::App& app) {
   cmd->callback([a]() {
     recorded::ReplayOptions opt;
     opt.source = a->source;
+    if (a->source == "h264") {
+#ifdef EGOFLOW_HAVE_FFMPEG
+      opt.source_factory = ffmpeg::h264_replay_source();
+#else
+      throw std::runtime_error("--source h264: this build has no FFmpeg component (EGOFLOW_WITH_FFMPEG)");
+#endif
+    }
     opt.use_gyro = !a->no_gyro;
     opt.use_attitude = !a->no_attitude;
     opt.single_precision = a->single;

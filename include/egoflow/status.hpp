@@ -22,6 +22,8 @@ enum class Status : std::uint8_t {
   no_range,             ///< no usable range reading has ever arrived
   range_stale,          ///< last good range older than the allowed age
   range_out_of_bounds,  ///< range outside the sensor limits
+  intra_frame,          ///< the frame was coded intra: no motion vectors
+  refused_reference,    ///< vectors refer to a frame other than the previous one (B-frames)
 };
 
 constexpr const char* to_string(Status s) noexcept {
@@ -40,6 +42,8 @@ constexpr const char* to_string(Status s) noexcept {
     case Status::no_range: return "no_range";
     case Status::range_stale: return "range_stale";
     case Status::range_out_of_bounds: return "range_out_of_bounds";
+    case Status::intra_frame: return "intra_frame";
+    case Status::refused_reference: return "refused_reference";
   }
   return "unknown";
 }

@@ -2,6 +2,7 @@
 // Replay of a recording directory through the ego-motion pipeline, and scoring against truth.csv.
 #include <cstdio>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -10,8 +11,31 @@
 
 namespace egoflow::recorded {
 
+/// One camera frame from a motion source: either raspivid inline records or a partition list,
+/// or no field at all (the first frame, an intra frame) with the reason.
+struct MotionFrame {
+  double t_s = 0;
+  const std::uint8_t* inline_records = nullptr;  ///< raspivid layout, or
+  const MotionVector<float>* vectors = nullptr;  ///< a partition list of `count` entries
+  std::size_t count = 0;
+  Status no_field_reason = Status::ok;  ///< != ok: this frame has no usable field
+};
+
+/// A source of motion-vector fields for replay (vectors.bin here; video.h264 in egoflow::ffmpeg).
+class MotionSource {
+ public:
+  virtual ~MotionSource() = default;
+  /// The next frame (all frames, the first included); false at the end.
+  virtual bool next(MotionFrame& out) = 0;
+  /// Problems met so far that did not stop the source (damaged packets, stream warnings).
+  virtual std::vector<std::string> warnings() const { return {}; }
+};
+using MotionSourceFactory = std::function<std::unique_ptr<MotionSource>(
+    const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& frame_times_s)>;
+
 struct ReplayOptions {
-  std::string source = "vectors";  ///< motion source: "vectors" (vectors.bin)
+  std::string source = "vectors";  ///< motion source: "vectors" (vectors.bin) or a factory's name
+  MotionSourceFactory source_factory;  ///< used when source != "vectors"
   bool use_gyro = true;
   bool use_attitude = true;
   bool single_precision = false;  ///< run the core in float (as on the Pi) instead of double

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <memory>
 #include <sstream>
+#include <type_traits>
 
 namespace egoflow::recorded {
 
@@ -53,6 +54,32 @@ class SensorFeed {
   int gyro_has_ = 0, range_has_ = 0, att_has_ = 0;
 };
 
+// vectors.bin as a motion source.
+class InlineVectorSource final : public MotionSource {
+ public:
+  InlineVectorSource(const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& times)
+      : times_(times), reader_(dir + "/vectors.bin", InlineVectorLayout{cam.width_px, cam.height_px, 16}) {
+    if (reader_.frames() + 1 != times.size())
+      throw FormatError(dir + "/vectors.bin: holds " + std::to_string(reader_.frames()) +
+                        " frames of vectors but frames.pts lists " + std::to_string(times.size()) +
+                        " frames: expected one block fewer than frames (" + std::to_string(times.size() - 1) + ")");
+  }
+  bool next(MotionFrame& out) override {
+    if (k_ >= times_.size()) return false;
+    out = MotionFrame{};
+    out.t_s = times_[k_];
+    if (k_ == 0) out.no_field_reason = Status::first_frame;
+    else out.inline_records = reader_.next();
+    ++k_;
+    return true;
+  }
+
+ private:
+  std::vector<double> times_;
+  InlineVectorReader reader_;
+  std::size_t k_ = 0;
+};
+
 template <class S>
 ReplaySummary run(const std::string& dir, const ReplayOptions& opt, const EstimateSink& sink,
                   const ProgressSink& progress) {
@@ -60,36 +87,59 @@ ReplaySummary run(const std::string& dir, const ReplayOptions& opt, const Estima
   const CameraModel<double> cam = read_camera_yaml(dir + "/camera.yaml");
   const std::vector<double> times = read_frames_pts(dir + "/frames.pts");
   summary.frames = times.size();
-  if (opt.source != "vectors")
-    throw FormatError("unknown source '" + opt.source + "' (this build has: vectors)");
-  InlineVectorLayout layout{cam.width_px, cam.height_px, 16};
-  InlineVectorReader vectors(dir + "/vectors.bin", layout);
-  if (vectors.frames() + 1 != times.size())
-    throw FormatError(dir + "/vectors.bin: holds " + std::to_string(vectors.frames()) +
-                      " frames of vectors but frames.pts lists " + std::to_string(times.size()) +
-                      " frames: expected one block fewer than frames (" + std::to_string(times.size() - 1) + ")");
+  std::unique_ptr<MotionSource> source;
+  if (opt.source == "vectors") source = std::make_unique<InlineVectorSource>(dir, cam, times);
+  else if (opt.source_factory) source = opt.source_factory(dir, cam, times);
+  else throw FormatError("unknown motion source '" + opt.source + "' (this build has: vectors)");
+  const InlineVectorLayout layout{cam.width_px, cam.height_px, 16};
   EgoMotionOptions eo = opt.estimator;
   eo.camera = cam;
   if (opt.fixed_height_m > 0) eo.fixed_height_m = opt.fixed_height_m;
-  eo.max_vectors = std::max(eo.max_vectors, layout.blocks());
+  eo.max_vectors = std::max(eo.max_vectors, 4 * layout.blocks());  // partitions: up to four 8×8 per block
   SensorFeed feed(dir, opt, summary);
   EgoMotionEstimator<S> est(eo);
+  std::vector<MotionVector<S>> converted(opt.single_precision ? 0 : eo.max_vectors);
   // The gyro is read slightly past the frame (its samples must cover the interval, as a live
   // program waits a few ms for them); range and attitude strictly up to the frame time (causal).
   const double gyro_lead_s = 0.02;
-  for (std::size_t k = 0; k < times.size(); ++k) {
-    feed.feed_until(est, times[k] + gyro_lead_s - eo.gyro_time_offset_s, times[k]);
-    if (k == 0) {
-      est.update_without_field(times[0], Status::first_frame);
-      continue;
+  MotionFrame frame;
+  std::size_t k = 0;
+  bool first = true;
+  while (source->next(frame)) {
+    feed.feed_until(est, frame.t_s + gyro_lead_s - eo.gyro_time_offset_s, frame.t_s);
+    EgoMotionEstimate e;
+    if (first) {
+      est.update_without_field(frame.t_s, Status::first_frame);
+      first = false;
+    } else {
+      if (frame.no_field_reason != Status::ok) {
+        e = est.update_without_field(frame.t_s, frame.no_field_reason);
+      } else if (frame.inline_records) {
+        e = est.update(InlineVectorFieldView<S>(frame.inline_records, layout, frame.t_s));
+      } else if constexpr (std::is_same<S, float>::value) {
+        e = est.update(MotionFieldView<float>(frame.vectors, frame.count, frame.t_s));
+      } else {
+        const std::size_t n = std::min(frame.count, converted.size());
+        for (std::size_t i = 0; i < n; ++i) {
+          const MotionVector<float>& v = frame.vectors[i];
+          MotionVector<S>& c = converted[i];
+          c.centre_px = v.centre_px.template cast<S>();
+          c.displacement_px = v.displacement_px.template cast<S>();
+          c.weight = S(v.weight);
+          c.sad = v.sad;
+          c.width_px = v.width_px, c.height_px = v.height_px;
+          c.valid = v.valid;
+        }
+        e = est.update(MotionFieldView<S>(converted.data(), n, frame.t_s));
+      }
+      ++summary.pairs;
+      summary.valid += e.valid;
+      sink(e);
     }
-    const std::uint8_t* bytes = vectors.next();
-    const EgoMotionEstimate e = est.update(InlineVectorFieldView<S>(bytes, layout, times[k]));
-    ++summary.pairs;
-    summary.valid += e.valid;
-    sink(e);
-    if (progress && (k % 16 == 0 || k + 1 == times.size())) progress(k + 1, times.size());
+    ++k;
+    if (progress && (k % 16 == 0 || k == times.size())) progress(k, times.size());
   }
+  for (const auto& w : source->warnings()) summary.warnings.push_back(w);
   return summary;
 }
 

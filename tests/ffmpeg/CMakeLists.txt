@@ -1,0 +1,1 @@
+egoflow_test(test_h264_vectors SOURCES test_h264_vectors.cpp LIBS egoflow::ffmpeg PkgConfig::EGOFLOW_FFMPEG)

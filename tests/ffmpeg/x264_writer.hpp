@@ -1,0 +1,102 @@
+#pragma once
+// Test helper: renders a procedural ground texture under a known similarity per frame and
+// encodes the frames with libx264 through libavcodec into a raw Annex B file.
+extern "C" {
+#include <libavcodec/avcodec.h>
+#include <libavutil/opt.h>
+}
+#include <Eigen/Core>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <functional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "egoflow/geometry/se2.hpp"
+
+namespace egoflow::testing {
+
+/// Value noise with 4 octaves: rich texture at many scales, deterministic.
+inline double texture(double x, double y) {
+  auto hash = [](int i, int j) {
+    std::uint32_t h = std::uint32_t(i) * 374761393u + std::uint32_t(j) * 668265263u;
+    h = (h ^ (h >> 13)) * 1274126177u;
+    return double((h ^ (h >> 16)) & 0xffff) / 65535.0;
+  };
+  auto smooth = [&](double u, double v) {
+    const int i = int(std::floor(u)), j = int(std::floor(v));
+    const double fu = u - i, fv = v - j;
+    const double su = fu * fu * (3 - 2 * fu), sv = fv * fv * (3 - 2 * fv);
+    const double a = hash(i, j), b = hash(i + 1, j), c = hash(i, j + 1), d = hash(i + 1, j + 1);
+    return (a * (1 - su) + b * su) * (1 - sv) + (c * (1 - su) + d * su) * sv;
+  };
+  double v = 0, amp = 0.5, freq = 1.0 / 24.0;
+  for (int o = 0; o < 4; ++o, amp *= 0.5, freq *= 2.1) v += amp * smooth(x * freq + 17.3 * o, y * freq - 5.1 * o);
+  return v;
+}
+
+/// Frame k shows the texture through world_T_frame(k): pixel p shows texture(world_T_frame(k)·p).
+/// The true vector of a block at p in frame k (to its content in frame k−1) is then
+/// world_T_frame(k−1)⁻¹·world_T_frame(k)·p − p.
+inline void write_h264(const std::string& path, int w, int h, int frames, const std::function<Sim2d(int)>& world_T_frame,
+                       const std::string& x264_params = "partitions=none:keyint=100000:min-keyint=100000:scenecut=0:me=umh:merange=64",
+                       const std::string& preset = "fast") {
+  const AVCodec* codec = avcodec_find_encoder_by_name("libx264");
+  if (!codec) throw std::runtime_error("no libx264 encoder in libavcodec");
+  AVCodecContext* c = avcodec_alloc_context3(codec);
+  c->width = w;
+  c->height = h;
+  c->pix_fmt = AV_PIX_FMT_YUV420P;
+  c->time_base = AVRational{1, 30};
+  c->framerate = AVRational{30, 1};
+  c->max_b_frames = 0;
+  c->refs = 1;
+  c->thread_count = 1;
+  av_opt_set(c->priv_data, "preset", preset.c_str(), 0);
+  av_opt_set(c->priv_data, "tune", "zerolatency", 0);
+  av_opt_set(c->priv_data, "x264-params", x264_params.c_str(), 0);
+  av_opt_set(c->priv_data, "crf", "18", 0);
+  if (avcodec_open2(c, codec, nullptr) < 0) throw std::runtime_error("cannot open libx264");
+  AVFrame* f = av_frame_alloc();
+  f->format = c->pix_fmt;
+  f->width = w;
+  f->height = h;
+  av_frame_get_buffer(f, 0);
+  AVPacket* pkt = av_packet_alloc();
+  std::FILE* out = std::fopen(path.c_str(), "wb");
+  auto drain = [&]() {
+    while (avcodec_receive_packet(c, pkt) == 0) {
+      std::fwrite(pkt->data, 1, std::size_t(pkt->size), out);
+      av_packet_unref(pkt);
+    }
+  };
+  for (int k = 0; k < frames; ++k) {
+    av_frame_make_writable(f);
+    const Sim2d T = world_T_frame(k);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        // 2×2 supersampling against aliasing
+        double v = 0;
+        for (int s = 0; s < 4; ++s) {
+          const Eigen::Vector2d p = T * Eigen::Vector2d(x + 0.25 + 0.5 * (s & 1) - 0.5, y + 0.25 + 0.5 * (s >> 1) - 0.5);
+          v += texture(p.x(), p.y());
+        }
+        f->data[0][y * f->linesize[0] + x] = std::uint8_t(std::lround(16 + 219 * v / 4.0 / 1.0));
+      }
+    for (int y = 0; y < h / 2; ++y)
+      for (int x = 0; x < w / 2; ++x) f->data[1][y * f->linesize[1] + x] = f->data[2][y * f->linesize[2] + x] = 128;
+    f->pts = k;
+    avcodec_send_frame(c, f);
+    drain();
+  }
+  avcodec_send_frame(c, nullptr);
+  drain();
+  std::fclose(out);
+  av_packet_free(&pkt);
+  av_frame_free(&f);
+  avcodec_free_context(&c);
+}
+
+}  // namespace egoflow::testing
