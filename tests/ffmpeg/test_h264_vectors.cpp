@@ -191,6 +191,7 @@ TEST_CASE("--source h264 on the bundled sample meets the agile-flight targets", 
   recorded::ReplayOptions opt;
   opt.source = "h264";
   opt.source_factory = ffmpeg::h264_replay_source();
+  opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::quarter_pel_vision_sigma_floor_rad;
   const std::string dir = std::string(EGOFLOW_TEST_DATA_DIR) + "/sample";
   std::vector<recorded::EstimateRow> rows;
   const auto sum = recorded::replay(dir, opt, [&](const EgoMotionEstimate& e) {

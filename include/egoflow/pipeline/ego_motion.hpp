@@ -73,10 +73,12 @@ struct YawFusionOptions {
   double initial_bias_sigma_rps = 0.01;
   double bias_walk_rps_per_sqrt_s = 2e-4;  ///< random walk of the z bias
   double min_inlier_ratio = 0.15;          ///< vision yaw used only from fits at least this good
-  /// Floor on the per-frame σ of the vision yaw increment: the fit's covariance assumes
-  /// independent residuals, but rounded encoder vectors err together (measured on 2-px vectors:
-  /// ~1e-3 rad per frame of systematic error against 2e-4 from the covariance).
+  /// Floor on the per-frame σ of the vision yaw increment, a property of the vector source: the
+  /// fit's covariance assumes independent residuals, but encoder vectors err together (2-px Pi
+  /// vectors: ~1e-3 rad per frame against 2e-4 from the covariance; quarter-pel decoder vectors:
+  /// see quarter_pel_vision_sigma_floor_rad).
   double vision_sigma_floor_rad = 1e-3;
+  static constexpr double quarter_pel_vision_sigma_floor_rad = 2.5e-4;
 };
 
 struct EgoMotionOptions {
