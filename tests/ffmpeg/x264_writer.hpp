@@ -43,6 +43,7 @@ inline double texture(double x, double y) {
 inline void write_h264(const std::string& path, int w, int h, int frames, const std::function<Sim2d(int)>& world_T_frame,
                        const std::string& x264_params = "partitions=none:keyint=100000:min-keyint=100000:scenecut=0:me=umh:merange=64",
                        const std::string& preset = "fast") {
+  av_log_set_level(AV_LOG_ERROR);
   const AVCodec* codec = avcodec_find_encoder_by_name("libx264");
   if (!codec) throw std::runtime_error("no libx264 encoder in libavcodec");
   AVCodecContext* c = avcodec_alloc_context3(codec);

@@ -1,5 +1,7 @@
 #include "egoflow/ffmpeg/h264_vectors.hpp"
 
+#include "internal.hpp"
+
 extern "C" {
 #include <libavcodec/avcodec.h>
 #include <libavformat/avformat.h>
@@ -10,13 +12,49 @@ extern "C" {
 
 namespace egoflow::ffmpeg {
 
-namespace {
-std::string av_error(int err) {
+std::string detail::av_error(int err) {
   char buf[AV_ERROR_MAX_STRING_SIZE] = {0};
   av_strerror(err, buf, sizeof(buf));
   return buf;
 }
-}  // namespace
+using detail::av_error;
+
+namespace detail {
+// Exported vectors of a decoded frame → egoflow's field (shared by the file and live sources).
+void fill_vectors(const AVFrame* frame, int width_px, int height_px, VectorFrame& out) {
+    if (const AVFrameSideData* sd = av_frame_get_side_data(frame, AV_FRAME_DATA_MOTION_VECTORS)) {
+      const auto* mv = reinterpret_cast<const AVMotionVector*>(sd->data);
+      const std::size_t n = sd->size / sizeof(AVMotionVector);
+      out.vectors.reserve(n);
+      std::size_t future = 0;
+      double area = 0;
+      for (std::size_t i = 0; i < n; ++i) {
+        const AVMotionVector& m = mv[i];
+        if (m.source > 0) {  // from the future: a B-frame reference
+          ++future;
+          continue;
+        }
+        MotionVector<float> v;
+        // FFmpeg's dst is the block centre on pixel edges (mb_x·16 + 8); ours is on pixel centres.
+        v.centre_px = {float(m.dst_x) - 0.5f, float(m.dst_y) - 0.5f};
+        const float scale = m.motion_scale ? float(m.motion_scale) : 4.0f;
+        v.displacement_px = {float(m.motion_x) / scale, float(m.motion_y) / scale};  // src = dst + motion/scale
+        v.width_px = m.w;
+        v.height_px = m.h;
+        v.weight = float(m.w) * float(m.h) / 256.0f;
+        area += double(m.w) * double(m.h);
+        out.vectors.push_back(v);
+      }
+      const double mbs = std::ceil(width_px / 16.0) * std::ceil(height_px / 16.0);
+      out.intra_or_skipped = std::size_t(std::max(0.0, mbs - area / 256.0) + 0.5);
+      if (future) {
+        out.vectors.clear();
+        out.status = Status::refused_reference;
+      }
+    }
+    if (out.vectors.empty() && out.status == Status::ok) out.status = out.index == 0 ? Status::first_frame : Status::intra_frame;
+}
+}  // namespace detail
 
 struct H264VectorSource::Impl {
   std::string url;
@@ -116,37 +154,7 @@ struct H264VectorSource::Impl {
       const std::int64_t pts = frame->best_effort_timestamp;
       out.t_s = pts == AV_NOPTS_VALUE ? double(out.index) / 30.0 : double(pts) * info.time_base_s;
     }
-    if (const AVFrameSideData* sd = av_frame_get_side_data(frame, AV_FRAME_DATA_MOTION_VECTORS)) {
-      const auto* mv = reinterpret_cast<const AVMotionVector*>(sd->data);
-      const std::size_t n = sd->size / sizeof(AVMotionVector);
-      out.vectors.reserve(n);
-      std::size_t future = 0;
-      double area = 0;
-      for (std::size_t i = 0; i < n; ++i) {
-        const AVMotionVector& m = mv[i];
-        if (m.source > 0) {  // from the future: a B-frame reference
-          ++future;
-          continue;
-        }
-        MotionVector<float> v;
-        // FFmpeg's dst is the block centre on pixel edges (mb_x·16 + 8); ours is on pixel centres.
-        v.centre_px = {float(m.dst_x) - 0.5f, float(m.dst_y) - 0.5f};
-        const float scale = m.motion_scale ? float(m.motion_scale) : 4.0f;
-        v.displacement_px = {float(m.motion_x) / scale, float(m.motion_y) / scale};  // src = dst + motion/scale
-        v.width_px = m.w;
-        v.height_px = m.h;
-        v.weight = float(m.w) * float(m.h) / 256.0f;
-        area += double(m.w) * double(m.h);
-        out.vectors.push_back(v);
-      }
-      const double mbs = std::ceil(info.width_px / 16.0) * std::ceil(info.height_px / 16.0);
-      out.intra_or_skipped = std::size_t(std::max(0.0, mbs - area / 256.0) + 0.5);
-      if (future) {
-        out.vectors.clear();
-        out.status = Status::refused_reference;
-      }
-    }
-    if (out.vectors.empty() && out.status == Status::ok) out.status = out.index == 0 ? Status::first_frame : Status::intra_frame;
+    detail::fill_vectors(frame, info.width_px, info.height_px, out);
     av_frame_unref(frame);
     return true;
   }

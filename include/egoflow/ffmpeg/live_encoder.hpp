@@ -1,0 +1,45 @@
+#pragma once
+// Live encoding source, for cameras without encoder vectors of their own: grey frames are encoded
+// with libavcodec — h264_v4l2m2m (the Pi 3/4 hardware encoder on current Raspberry Pi OS) where
+// it opens, libx264 elsewhere (ultrafast, zerolatency, one reference, no B-frames) — and the
+// packets decoded again with vector export; each pushed frame's field comes back at once. The
+// encoded stream can be written to a file at the same time (the flight video comes free).
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "egoflow/ffmpeg/h264_vectors.hpp"
+
+namespace egoflow::ffmpeg {
+
+struct LiveEncoderOptions {
+  int width_px = 0, height_px = 0;
+  double fps = 30.0;
+  std::string encoder = "auto";  ///< "auto", "libx264" or "h264_v4l2m2m"
+  std::string record_path;       ///< write the Annex B stream here too (empty: no)
+  int intra_period = 0;          ///< 0: a single initial I-frame (best for motion vectors)
+  int bitrate_kbps = 2000;       ///< h264_v4l2m2m (libx264 uses constant quality, crf 20)
+  /// libx264 options on top of ultrafast/zerolatency: one reference, no B-frames, no scene cuts,
+  /// quarter-pel refinement (ultrafast alone searches full pixels only).
+  std::string x264_params = "ref=1:bframes=0:scenecut=0:subme=2:me=hex:merange=32";
+};
+
+class LiveEncoder {
+ public:
+  explicit LiveEncoder(const LiveEncoderOptions& opt);  ///< throws Error if no encoder opens
+  ~LiveEncoder();
+  LiveEncoder(const LiveEncoder&) = delete;
+  LiveEncoder& operator=(const LiveEncoder&) = delete;
+
+  /// The encoder actually used ("libx264" or "h264_v4l2m2m").
+  const std::string& encoder() const noexcept;
+  /// Encodes one 8-bit grey frame (luma, `stride` bytes per row) taken at t_s and decodes it
+  /// back: false if the encoder holds the frame (it should not, with these settings).
+  bool push(const std::uint8_t* luma, int stride, double t_s, VectorFrame& out);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace egoflow::ffmpeg

@@ -1,0 +1,78 @@
+// The live encoding source: rendered grey frames of known motion in, fields out, frame by frame;
+// the recorded stream decodes to the same frames.
+#include <catch2/catch.hpp>
+#include <cmath>
+
+#include "egoflow/egoflow.hpp"
+#include "egoflow/ffmpeg/live_encoder.hpp"
+#include "ffmpeg/x264_writer.hpp"
+#include "support/recording_writer.hpp"
+
+using namespace egoflow;
+using namespace egoflow::testing;
+using Catch::Matchers::Contains;
+
+namespace {
+std::vector<std::uint8_t> render(int w, int h, const Sim2d& T) {
+  std::vector<std::uint8_t> img(std::size_t(w * h));
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      double v = 0;
+      for (int s = 0; s < 4; ++s) {
+        const Eigen::Vector2d p = T * Eigen::Vector2d(x + 0.25 + 0.5 * (s & 1) - 0.5, y + 0.25 + 0.5 * (s >> 1) - 0.5);
+        v += texture(p.x(), p.y());
+      }
+      img[std::size_t(y * w + x)] = std::uint8_t(std::lround(16 + 219 * v / 4.0));
+    }
+  return img;
+}
+}  // namespace
+
+TEST_CASE("Live encoding: each pushed frame's field comes back at once, and is right", "[ffmpeg][live]") {
+  const int w = 256, h = 192;
+  ffmpeg::LiveEncoderOptions o;
+  o.width_px = w;
+  o.height_px = h;
+  o.record_path = make_temp_dir("live") + "/flight.h264";
+  ffmpeg::LiveEncoder enc(o);
+  CHECK((enc.encoder() == "libx264" || enc.encoder() == "h264_v4l2m2m"));
+  ffmpeg::VectorFrame f;
+  const int frames = 8;
+  for (int k = 0; k < frames; ++k) {
+    const Sim2d T(1.0, 0.0, Eigen::Vector2d(2.75 * k, -1.25 * k));
+    const auto img = render(w, h, T);
+    REQUIRE(enc.push(img.data(), w, k / 30.0, f));  // no delay: the field of this very frame
+    CHECK(f.index == k);
+    CHECK(f.t_s == Approx(k / 30.0));
+    if (k == 0) {
+      CHECK(f.status == Status::first_frame);
+      continue;
+    }
+    REQUIRE(f.status == Status::ok);
+    FieldFitWorkspace<float> ws(f.vectors.size());
+    const auto r = fit_field_se2(MotionFieldView<float>(f.vectors.data(), f.vectors.size(), f.t_s), RansacOptions{}, ws);
+    REQUIRE(r.ok());
+    CHECK(r.model.translation().x() == Approx(2.75).margin(0.15));
+    CHECK(r.model.translation().y() == Approx(-1.25).margin(0.15));
+  }
+  // The recorded stream is a normal H.264 file with the same frames.
+  ffmpeg::H264Options ho;
+  ho.format = "h264";
+  ffmpeg::H264VectorSource back(o.record_path, ho);
+  int n = 0;
+  while (back.next(f)) ++n;
+  CHECK(n == frames);
+}
+
+TEST_CASE("Live encoding: clear errors", "[ffmpeg][live][errors]") {
+  ffmpeg::LiveEncoderOptions o;
+  o.width_px = 255;
+  o.height_px = 192;
+  CHECK_THROWS_WITH(ffmpeg::LiveEncoder(o), Contains("even"));
+  o.width_px = 256;
+  o.encoder = "mpeg2";
+  CHECK_THROWS_WITH(ffmpeg::LiveEncoder(o), Contains("unknown encoder"));
+  o.encoder = "libx264";
+  o.record_path = "/nonexistent/dir/x.h264";
+  CHECK_THROWS_WITH(ffmpeg::LiveEncoder(o), Contains("/nonexistent/dir/x.h264"));
+}
