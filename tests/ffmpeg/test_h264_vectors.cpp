@@ -187,7 +187,7 @@ TEST_CASE("Bad input: missing, not H.264, garbage, truncated", "[ffmpeg][errors]
   CHECK(dd.frames.size() >= 5);
 }
 
-TEST_CASE("--source h264 on the bundled sample meets the agile-flight targets", "[ffmpeg][e2e]") {
+TEST_CASE("The bundled sample through the h264 source meets the agile-flight targets", "[ffmpeg][e2e]") {
   recorded::ReplayOptions opt;
   opt.source = "h264";
   opt.source_factory = ffmpeg::h264_replay_source();
