@@ -60,7 +60,7 @@ void add_replay(CLI::App& app) {
     if (a->source == "h264") {
 #ifdef EGOFLOW_HAVE_FFMPEG
       opt.source_factory = ffmpeg::h264_replay_source();
-      opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::quarter_pel_vision_sigma_floor_rad;
+      opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
 #else
       throw std::runtime_error("--source h264: this build has no FFmpeg component (EGOFLOW_WITH_FFMPEG)");
 #endif

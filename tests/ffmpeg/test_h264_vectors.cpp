@@ -191,7 +191,7 @@ TEST_CASE("The bundled sample through the h264 source meets the agile-flight tar
   recorded::ReplayOptions opt;
   opt.source = "h264";
   opt.source_factory = ffmpeg::h264_replay_source();
-  opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::quarter_pel_vision_sigma_floor_rad;
+  opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
   const std::string dir = std::string(EGOFLOW_TEST_DATA_DIR) + "/sample";
   std::vector<recorded::EstimateRow> rows;
   const auto sum = recorded::replay(dir, opt, [&](const EgoMotionEstimate& e) {
@@ -203,4 +203,5 @@ TEST_CASE("The bundled sample through the h264 source meets the agile-flight tar
   CHECK(s.invalid_share() <= 0.02);
   CHECK(s.mean_velocity_error_mps <= 0.012);
   CHECK(s.yaw_rate_rms_dps <= 0.15);
+  CHECK(s.final_position_error_m <= std::max(0.01 * s.path_length_m, 0.03));
 }

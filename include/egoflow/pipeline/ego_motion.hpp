@@ -75,10 +75,10 @@ struct YawFusionOptions {
   double min_inlier_ratio = 0.15;          ///< vision yaw used only from fits at least this good
   /// Floor on the per-frame σ of the vision yaw increment, a property of the vector source: the
   /// fit's covariance assumes independent residuals, but encoder vectors err together (2-px Pi
-  /// vectors: ~1e-3 rad per frame against 2e-4 from the covariance; quarter-pel decoder vectors:
-  /// see quarter_pel_vision_sigma_floor_rad).
+  /// vectors: ~1e-3 rad per frame against 2e-4 from the covariance). Other sources: scale with
+  /// their quantum, floor_for_quantum(0.25) for quarter-pel decoder vectors.
   double vision_sigma_floor_rad = 1e-3;
-  static constexpr double quarter_pel_vision_sigma_floor_rad = 2.5e-4;
+  static constexpr double floor_for_quantum(double quantum_px) noexcept { return 1e-3 * quantum_px / 2.0; }
 };
 
 struct EgoMotionOptions {
@@ -437,7 +437,12 @@ class EgoMotionEstimator {
           th_var = std::max(th_var, opt_.yaw.vision_sigma_floor_rad * opt_.yaw.vision_sigma_floor_rad);
           if (gyro_ok && opt_.yaw.estimate_bias && inlier_ratio >= opt_.yaw.min_inlier_ratio) {
             P_bz_ += opt_.yaw.bias_walk_rps_per_sqrt_s * opt_.yaw.bias_walk_rps_per_sqrt_s * dt;
-            const double r_meas = (th_var + g_var) / (dt * dt);
+            // A tilt error δ makes a translation at v over height h look like a rotation of about
+            // (v/h)·δ: the vision yaw says less about the bias while the tilt is uncertain (early in
+            // a flight, before the attitude filter has separated tilt from the source's offset).
+            const double sig_tilt2 = 0.5 * (P_att_(0, 0) + P_att_(1, 1));
+            const double vh = e.velocity_mps.norm() / std::max(h_cur, 0.1);
+            const double r_meas = (th_var + g_var) / (dt * dt) + vh * vh * sig_tilt2;
             const double K = P_bz_ / (P_bz_ + r_meas);
             bias_.z() -= K * eps / dt;
             P_bz_ *= (1 - K);
