@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <thread>
+#include <unistd.h>
 
 #include "egoflow/egoflow.hpp"
 #include "egoflow/ffmpeg/h264_vectors.hpp"
@@ -81,6 +83,48 @@ TEST_CASE("Translation: sign, block centres, quarter-pel accuracy, first frame",
     CHECK(fit.model.translation().x() == Approx(3.25).margin(0.08));
     CHECK(fit.model.translation().y() == Approx(-1.75).margin(0.08));
   }
+}
+
+TEST_CASE("Containers (MKV, MP4) give their own timestamps; pipes work", "[ffmpeg]") {
+  const auto motion = [](int k) { return Sim2d(1.0, 0.0, Eigen::Vector2d(-2.5 * k, 1.5 * k)); };
+  const std::string dir = make_temp_dir("container");
+  for (const char* ext : {".mkv", ".mp4"}) {
+    const std::string path = dir + "/flight" + ext;
+    write_h264(path, W, H, 6, motion);
+    ffmpeg::H264VectorSource src(path);
+    CHECK(src.info().container != "h264");
+    ffmpeg::VectorFrame f;
+    int k = 0;
+    while (src.next(f)) {
+      CHECK(f.t_s == Approx(k / 30.0).margin(1e-3));  // from the container, not invented
+      if (k > 0) {
+        REQUIRE(f.status == Status::ok);
+        CHECK(median_error(f, motion, k) < 0.3);
+      }
+      ++k;
+    }
+    CHECK(k == 6);
+  }
+  // A pipe (as from a camera program): pipe:N, fed by another thread.
+  const std::string raw = encode("pipe", 6, motion);
+  std::ifstream in(raw, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  int fds[2];
+  REQUIRE(pipe(fds) == 0);
+  std::thread writer([&] {
+    std::size_t off = 0;
+    while (off < bytes.size()) {
+      const ssize_t w = write(fds[1], bytes.data() + off, std::min<std::size_t>(4096, bytes.size() - off));
+      if (w <= 0) break;
+      off += std::size_t(w);
+    }
+    close(fds[1]);
+  });
+  const auto d = decode("pipe:" + std::to_string(fds[0]));
+  writer.join();
+  close(fds[0]);
+  CHECK(d.frames.size() == 6);
+  CHECK(median_error(d.frames[3], motion, 3) < 0.3);
 }
 
 TEST_CASE("Rotation and scale are recovered from the decoded vectors", "[ffmpeg]") {

@@ -3,6 +3,7 @@
 // encodes the frames with libx264 through libavcodec into a raw Annex B file.
 extern "C" {
 #include <libavcodec/avcodec.h>
+#include <libavformat/avformat.h>
 #include <libavutil/opt.h>
 }
 #include <Eigen/Core>
@@ -59,17 +60,39 @@ inline void write_h264(const std::string& path, int w, int h, int frames, const 
   av_opt_set(c->priv_data, "tune", "zerolatency", 0);
   av_opt_set(c->priv_data, "x264-params", x264_params.c_str(), 0);
   av_opt_set(c->priv_data, "crf", "18", 0);
+  // A .mkv or .mp4 path is muxed through libavformat; anything else is raw Annex B.
+  const bool container = path.size() > 4 && (path.substr(path.size() - 4) == ".mkv" || path.substr(path.size() - 4) == ".mp4");
+  AVFormatContext* oc = nullptr;
+  AVStream* st = nullptr;
+  if (container) {
+    avformat_alloc_output_context2(&oc, nullptr, nullptr, path.c_str());
+    if (!oc) throw std::runtime_error("no muxer for " + path);
+    c->flags |= AV_CODEC_FLAG_GLOBAL_HEADER;
+  }
   if (avcodec_open2(c, codec, nullptr) < 0) throw std::runtime_error("cannot open libx264");
+  if (container) {
+    st = avformat_new_stream(oc, nullptr);
+    avcodec_parameters_from_context(st->codecpar, c);
+    st->time_base = c->time_base;
+    if (avio_open(&oc->pb, path.c_str(), AVIO_FLAG_WRITE) < 0 || avformat_write_header(oc, nullptr) < 0)
+      throw std::runtime_error("cannot write " + path);
+  }
   AVFrame* f = av_frame_alloc();
   f->format = c->pix_fmt;
   f->width = w;
   f->height = h;
   av_frame_get_buffer(f, 0);
   AVPacket* pkt = av_packet_alloc();
-  std::FILE* out = std::fopen(path.c_str(), "wb");
+  std::FILE* out = container ? nullptr : std::fopen(path.c_str(), "wb");
   auto drain = [&]() {
     while (avcodec_receive_packet(c, pkt) == 0) {
-      std::fwrite(pkt->data, 1, std::size_t(pkt->size), out);
+      if (container) {
+        av_packet_rescale_ts(pkt, c->time_base, st->time_base);
+        pkt->stream_index = st->index;
+        av_interleaved_write_frame(oc, pkt);
+      } else {
+        std::fwrite(pkt->data, 1, std::size_t(pkt->size), out);
+      }
       av_packet_unref(pkt);
     }
   };
@@ -94,7 +117,13 @@ inline void write_h264(const std::string& path, int w, int h, int frames, const 
   }
   avcodec_send_frame(c, nullptr);
   drain();
-  std::fclose(out);
+  if (container) {
+    av_write_trailer(oc);
+    avio_closep(&oc->pb);
+    avformat_free_context(oc);
+  } else {
+    std::fclose(out);
+  }
   av_packet_free(&pkt);
   av_frame_free(&f);
   avcodec_free_context(&c);
