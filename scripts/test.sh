@@ -17,7 +17,6 @@ if [ "${EGOFLOW_SANITIZE_TESTS:-1}" != 0 ]; then
   cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEGOFLOW_SANITIZE=ON \
         -DEGOFLOW_BUILD_BENCHMARKS=OFF -DEGOFLOW_INSTALL=OFF
   cmake --build build-asan -j"$jobs"
-  # alloc_dealloc_mismatch=0: the allocation-counting tests replace operator new with malloc.
-  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
     ctest --test-dir build-asan --output-on-failure -j"$jobs"
 fi

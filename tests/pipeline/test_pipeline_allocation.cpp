@@ -1,27 +1,14 @@
 // The pipeline allocates nothing per frame once constructed: the global operator new of this
 // program counts every allocation while 60 frames (fields prepared beforehand) go through it.
 #include <catch2/catch.hpp>
-#include <atomic>
-#include <cstdlib>
-#include <new>
 
 #include "egoflow/field/motion_field.hpp"
 #include "egoflow/pipeline/ego_motion.hpp"
 #include "support/scene.hpp"
 
-namespace {
-std::atomic<long> g_allocations{0};
-}
-void* operator new(std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) { return operator new(n); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+#include "support/count_allocations.hpp"
+
+using egoflow::testing::g_allocations;
 
 using namespace egoflow;
 using namespace egoflow::testing;
