@@ -375,17 +375,22 @@ class EgoMotionEstimator {
         double h0 = h_prev, tx = 0, ty = 0, theta = 0, cxx = 0, cxy = 0, cyy = 0, th_var = 0;
         RansacOptions ro = opt_.ransac;
         ro.seed = opt_.ransac.seed ^ frame_index_;  // reproducible, but not the same samples every frame
+        // What both models give: translation, rotation, their covariance, the inliers.
+        auto take = [&](const auto& r) {
+          status = r.status;
+          if (!r.ok()) return false;
+          tx = double(r.model.translation().x()), ty = double(r.model.translation().y());
+          theta = double(r.model.angle());
+          cxx = double(r.covariance(0, 0)), cxy = double(r.covariance(0, 1)), cyy = double(r.covariance(1, 1));
+          th_var = double(r.covariance(2, 2));
+          e.inliers = r.num_inliers;
+          e.residual_rms_px = double(r.residual_rms);
+          copy_mask(r.inlier_mask);
+          return true;
+        };
         if (opt_.model == MotionModel::se2) {
           const auto r = ransac(SE2Estimator<S>(corr), ro, ransac_ws_);
-          status = r.status;
-          if (r.ok()) {
-            tx = double(r.model.translation().x()), ty = double(r.model.translation().y());
-            theta = double(r.model.angle());
-            cxx = double(r.covariance(0, 0)), cxy = double(r.covariance(0, 1)), cyy = double(r.covariance(1, 1));
-            th_var = double(r.covariance(2, 2));
-            e.inliers = r.num_inliers;
-            e.residual_rms_px = double(r.residual_rms);
-            copy_mask(r.inlier_mask);
+          if (take(r)) {
             // The scale left after the range pre-scale (least-squares Sim(2) on the same inliers,
             // one pass) is the height rate the range filter missed: feed it back as ḣ.
             if (opt_.fixed_height_m <= 0 && opt_.vision_height_rate) {
@@ -405,15 +410,7 @@ class EgoMotionEstimator {
           }
         } else {
           const auto r = ransac(Sim2Estimator<S>(corr), ro, ransac_ws_);
-          status = r.status;
-          if (r.ok()) {
-            tx = double(r.model.translation().x()), ty = double(r.model.translation().y());
-            theta = double(r.model.angle());
-            cxx = double(r.covariance(0, 0)), cxy = double(r.covariance(0, 1)), cyy = double(r.covariance(1, 1));
-            th_var = double(r.covariance(2, 2));
-            e.inliers = r.num_inliers;
-            e.residual_rms_px = double(r.residual_rms);
-            copy_mask(r.inlier_mask);
+          if (take(r)) {
             // m_prev = (h₁/h₀)·m_cur + …: the scale gives h₀ = h₁/s and the vertical velocity.
             const double s = double(r.model.scale());
             if (s > 0.5 && s < 2.0) {
