@@ -148,21 +148,30 @@ TEST_CASE("Rotation and scale are recovered from the decoded vectors", "[ffmpeg]
   }
 }
 
-TEST_CASE("Partitions smaller than 16x16 keep their centres and area weights", "[ffmpeg]") {
-  // Two halves moving differently make x264 split macroblocks along the boundary.
+TEST_CASE("Partitions smaller than 16x16 keep their centres, area weights and accuracy", "[ffmpeg]") {
+  // A rotation with translation and all partition sizes allowed: x264 splits many macroblocks.
   const auto motion = [](int k) { return Sim2d(1.0, 0.004 * k, Eigen::Vector2d(2.5 * k, 0.75 * k)); };
   const auto d = decode(encode("partitions", 6, motion, "partitions=all:keyint=100000:min-keyint=100000:scenecut=0:me=umh:subme=7"));
-  std::size_t small = 0;
-  for (std::size_t k = 1; k < d.frames.size(); ++k)
+  REQUIRE(d.frames.size() == 6);
+  std::vector<double> small_err;
+  for (std::size_t k = 1; k < d.frames.size(); ++k) {
+    const Sim2d prev_T_cur = motion(int(k) - 1).inverse() * motion(int(k));
     for (const auto& v : d.frames[k].vectors) {
-      CHECK((v.width_px == 8 || v.width_px == 16 || v.width_px == 4));
+      CHECK((v.width_px == 4 || v.width_px == 8 || v.width_px == 16));
       CHECK(v.weight == Approx(v.width_px * v.height_px / 256.0f));
-      // centre = top-left + half size, on the partition grid
+      // centre = top-left + half size, on the partition grid (pixel-centre coordinates)
       CHECK(std::fmod(v.centre_px.x() + 0.5f - v.width_px / 2.0f, float(v.width_px)) == 0.0f);
-      small += v.width_px < 16 || v.height_px < 16;
+      CHECK(std::fmod(v.centre_px.y() + 0.5f - v.height_px / 2.0f, float(v.height_px)) == 0.0f);
+      if (v.width_px < 16 || v.height_px < 16) {
+        const Eigen::Vector2d c = v.centre_px.cast<double>();
+        small_err.push_back((v.displacement_px.cast<double>() - (prev_T_cur * c - c)).norm());
+      }
     }
-  INFO("partitions below 16x16: " << small);
-  CHECK(d.frames.size() == 6);
+  }
+  INFO("partitions below 16x16: " << small_err.size());
+  REQUIRE(small_err.size() > 50);
+  std::nth_element(small_err.begin(), small_err.begin() + long(small_err.size() / 2), small_err.end());
+  CHECK(small_err[small_err.size() / 2] < 0.5);  // their own vectors, at their own centres
 }
 
 TEST_CASE("Intra frames carry no vectors and say so", "[ffmpeg]") {
