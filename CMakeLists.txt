@@ -87,6 +87,9 @@ if(EGOFLOW_INSTALL)
     COMPATIBILITY SameMinorVersion)
   install(FILES ${PROJECT_BINARY_DIR}/egoflowConfig.cmake ${PROJECT_BINARY_DIR}/egoflowConfigVersion.cmake
           DESTINATION ${EGOFLOW_CMAKE_DIR})
+  # Relocatable: the prefix is found relative to the installed .pc file.
+  file(RELATIVE_PATH EGOFLOW_PC_TO_PREFIX "/${CMAKE_INSTALL_LIBDIR}/pkgconfig" "/")
+  string(REGEX REPLACE "/$" "" EGOFLOW_PC_TO_PREFIX "${EGOFLOW_PC_TO_PREFIX}")
   configure_file(cmake/egoflow.pc.in ${PROJECT_BINARY_DIR}/egoflow.pc @ONLY)
   install(FILES ${PROJECT_BINARY_DIR}/egoflow.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
 endif()
