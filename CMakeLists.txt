@@ -63,6 +63,7 @@ if(EGOFLOW_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
 endif()
 if(EGOFLOW_BUILD_FUZZERS)
+  enable_testing()
   add_subdirectory(fuzz)
 endif()
 

@@ -7,7 +7,6 @@ target_link_libraries(fuzz_recording PRIVATE egoflow::core)
 target_include_directories(fuzz_recording PRIVATE ${PROJECT_SOURCE_DIR}/include)
 target_compile_options(fuzz_recording PRIVATE -fsanitize=fuzzer,address,undefined -g -O1)
 target_link_options(fuzz_recording PRIVATE -fsanitize=fuzzer,address,undefined)
-enable_testing()
 # New inputs go to a scratch corpus in the build tree (the first directory), never the seeds.
 file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/corpus_recording ${CMAKE_CURRENT_BINARY_DIR}/corpus_h264)
 add_test(NAME fuzz_recording_smoke

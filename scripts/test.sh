@@ -7,16 +7,16 @@ cd "$(dirname "$0")/.."
 jobs=$(nproc)
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$jobs"
-ctest --test-dir build --output-on-failure -j"$jobs"
+ctest --test-dir build --output-on-failure --no-tests=error -j"$jobs"
 # The parsers' fuzz target (libFuzzer, Debian's clang): a bounded smoke run over the seed corpus.
 cmake -S . -B build-fuzz -DCMAKE_CXX_COMPILER=clang++ -DEGOFLOW_BUILD_FUZZERS=ON -DEGOFLOW_BUILD_TESTS=OFF \
       -DEGOFLOW_BUILD_EXAMPLES=OFF -DEGOFLOW_BUILD_BENCHMARKS=OFF -DEGOFLOW_INSTALL=OFF
 cmake --build build-fuzz -j"$jobs"
-ctest --test-dir build-fuzz --output-on-failure
+ctest --test-dir build-fuzz --output-on-failure --no-tests=error
 if [ "${EGOFLOW_SANITIZE_TESTS:-1}" != 0 ]; then
   cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEGOFLOW_SANITIZE=ON \
         -DEGOFLOW_BUILD_BENCHMARKS=OFF -DEGOFLOW_INSTALL=OFF
   cmake --build build-asan -j"$jobs"
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-    ctest --test-dir build-asan --output-on-failure -j"$jobs"
+    ctest --test-dir build-asan --output-on-failure --no-tests=error -j"$jobs"
 fi
