@@ -28,6 +28,9 @@ endif()
 if(TARGET egoflow_ffmpeg)
   add_subdirectory(ffmpeg)
 endif()
+if(TARGET egoflow)
+  add_subdirectory(cli)
+endif()
 
 # Packaging: a consumer against the installed package, one through add_subdirectory.
 if(EGOFLOW_INSTALL)
