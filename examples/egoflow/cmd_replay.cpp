@@ -9,13 +9,42 @@
 
 #include "commands.hpp"
 #include "egoflow/recorded/replay.hpp"
-#ifdef EGOFLOW_HAVE_FFMPEG
-#include "egoflow/ffmpeg/replay_source.hpp"
-#endif
+#include <dlfcn.h>
 
 namespace egoflow::tool {
 
 namespace {
+
+// The H.264 source module: next to the tool, else where the build put it.
+recorded::MotionSourceFactory load_h264_source() {
+  std::string candidates[2];
+  char exe[4096];
+  const ssize_t n = readlink("/proc/self/exe", exe, sizeof(exe) - 1);
+  if (n > 0) {
+    std::string dir(exe, std::size_t(n));
+    candidates[0] = dir.substr(0, dir.rfind('/')) + "/egoflow_h264_plugin.so";
+  }
+#ifdef EGOFLOW_H264_PLUGIN_BUILD_PATH
+  candidates[1] = EGOFLOW_H264_PLUGIN_BUILD_PATH;
+#endif
+  std::string errors;
+  for (const auto& path : candidates) {
+    if (path.empty()) continue;
+    void* h = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
+    if (!h) {
+      errors += std::string(" ") + dlerror() + ";";
+      continue;
+    }
+    using Make = void* (*)();
+    if (auto make = reinterpret_cast<Make>(dlsym(h, "egoflow_h264_source_factory"))) {
+      std::unique_ptr<recorded::MotionSourceFactory> f(static_cast<recorded::MotionSourceFactory*>(make()));
+      return *f;  // the module stays loaded for the life of the process
+    }
+    errors += " " + path + ": no egoflow_h264_source_factory;";
+  }
+  throw std::runtime_error("--source h264: the H.264 module is not available (this build has no FFmpeg component, "
+                           "or egoflow_h264_plugin.so is missing):" + errors);
+}
 
 void print_score(const std::string& name, const recorded::Score& s) {
   std::printf("\n| recording | pairs | valid | mean velocity error (m/s) | std (m/s) | yaw-rate RMS (deg/s) | final position error | path |\n");
@@ -58,12 +87,8 @@ void add_replay(CLI::App& app) {
     recorded::ReplayOptions opt;
     opt.source = a->source;
     if (a->source == "h264") {
-#ifdef EGOFLOW_HAVE_FFMPEG
-      opt.source_factory = ffmpeg::h264_replay_source();
-      opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
-#else
-      throw std::runtime_error("--source h264: this build has no FFmpeg component (EGOFLOW_WITH_FFMPEG)");
-#endif
+      opt.source_factory = load_h264_source();
+      opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);  // quarter-pel vectors
     }
     opt.use_gyro = !a->no_gyro;
     opt.use_attitude = !a->no_attitude;

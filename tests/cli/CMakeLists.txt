@@ -9,8 +9,8 @@ else()
 endif()
 add_test(NAME cli_replay_vectors_memory
          COMMAND run_limited ${_max_kb} $<TARGET_FILE:egoflow> replay ${_sample} -q -o ${CMAKE_CURRENT_BINARY_DIR}/est.csv)
-set_tests_properties(cli_replay_vectors_memory PROPERTIES PASS_REGULAR_EXPRESSION "599 valid.*\\| sample \\| 599 \\| 599"
-                     FIXTURES_SETUP cli_estimates)
+# Exit code decides (run_limited fails over the limit); the output is checked by cli_score.
+set_tests_properties(cli_replay_vectors_memory PROPERTIES FIXTURES_SETUP cli_estimates)
 add_test(NAME cli_score COMMAND egoflow score ${_sample} ${CMAKE_CURRENT_BINARY_DIR}/est.csv)
 set_tests_properties(cli_score PROPERTIES FIXTURES_REQUIRED cli_estimates PASS_REGULAR_EXPRESSION "\\| sample \\| 599 \\| 599 \\| 0\\.01")
 add_test(NAME cli_limits COMMAND egoflow limits --fps 30 --height 1)
