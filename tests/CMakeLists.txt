@@ -10,8 +10,7 @@ function(egoflow_test name)
   add_executable(${name} ${T_SOURCES})
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE egoflow::core egoflow_catch_main egoflow_warnings ${T_LIBS})
-  target_compile_definitions(${name} PRIVATE EGOFLOW_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/data"
-                                             EGOFLOW_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared")
+  target_compile_definitions(${name} PRIVATE EGOFLOW_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
   catch_discover_tests(${name} TEST_PREFIX "${name}: " PROPERTIES TIMEOUT 600)
 endfunction()
 

@@ -12,21 +12,6 @@ using namespace egoflow;
 using namespace egoflow::testing;
 using Catch::Matchers::Contains;
 
-namespace {
-std::vector<std::uint8_t> render(int w, int h, const Sim2d& T) {
-  std::vector<std::uint8_t> img(std::size_t(w * h));
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) {
-      double v = 0;
-      for (int s = 0; s < 4; ++s) {
-        const Eigen::Vector2d p = T * Eigen::Vector2d(x + 0.25 + 0.5 * (s & 1) - 0.5, y + 0.25 + 0.5 * (s >> 1) - 0.5);
-        v += texture(p.x(), p.y());
-      }
-      img[std::size_t(y * w + x)] = std::uint8_t(std::lround(16 + 219 * v / 4.0));
-    }
-  return img;
-}
-}  // namespace
 
 TEST_CASE("Live encoding: each pushed frame's field comes back at once, and is right", "[ffmpeg][live]") {
   const int w = 256, h = 192;
@@ -40,7 +25,7 @@ TEST_CASE("Live encoding: each pushed frame's field comes back at once, and is r
   const int frames = 8;
   for (int k = 0; k < frames; ++k) {
     const Sim2d T(1.0, 0.0, Eigen::Vector2d(2.75 * k, -1.25 * k));
-    const auto img = render(w, h, T);
+    const auto img = render_luma(w, h, T);
     REQUIRE(enc.push(img.data(), w, k / 30.0, f));  // no delay: the field of this very frame
     CHECK(f.index == k);
     CHECK(f.t_s == Approx(k / 30.0));

@@ -10,6 +10,7 @@ extern "C" {
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <functional>
 #include <stdexcept>
 #include <string>
@@ -36,6 +37,22 @@ inline double texture(double x, double y) {
   double v = 0, amp = 0.5, freq = 1.0 / 24.0;
   for (int o = 0; o < 4; ++o, amp *= 0.5, freq *= 2.1) v += amp * smooth(x * freq + 17.3 * o, y * freq - 5.1 * o);
   return v;
+}
+
+/// One grey frame showing the texture through world_T_frame: pixel p shows texture(T·p), with
+/// 2×2 supersampling against aliasing.
+inline std::vector<std::uint8_t> render_luma(int w, int h, const Sim2d& T) {
+  std::vector<std::uint8_t> img(std::size_t(w) * std::size_t(h));
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      double v = 0;
+      for (int s = 0; s < 4; ++s) {
+        const Eigen::Vector2d p = T * Eigen::Vector2d(x + 0.25 + 0.5 * (s & 1) - 0.5, y + 0.25 + 0.5 * (s >> 1) - 0.5);
+        v += texture(p.x(), p.y());
+      }
+      img[std::size_t(y) * std::size_t(w) + std::size_t(x)] = std::uint8_t(std::lround(16 + 219 * v / 4.0));
+    }
+  return img;
 }
 
 /// Frame k shows the texture through world_T_frame(k): pixel p shows texture(world_T_frame(k)·p).
@@ -98,17 +115,8 @@ inline void write_h264(const std::string& path, int w, int h, int frames, const 
   };
   for (int k = 0; k < frames; ++k) {
     av_frame_make_writable(f);
-    const Sim2d T = world_T_frame(k);
-    for (int y = 0; y < h; ++y)
-      for (int x = 0; x < w; ++x) {
-        // 2×2 supersampling against aliasing
-        double v = 0;
-        for (int s = 0; s < 4; ++s) {
-          const Eigen::Vector2d p = T * Eigen::Vector2d(x + 0.25 + 0.5 * (s & 1) - 0.5, y + 0.25 + 0.5 * (s >> 1) - 0.5);
-          v += texture(p.x(), p.y());
-        }
-        f->data[0][y * f->linesize[0] + x] = std::uint8_t(std::lround(16 + 219 * v / 4.0 / 1.0));
-      }
+    const std::vector<std::uint8_t> luma = render_luma(w, h, world_T_frame(k));
+    for (int y = 0; y < h; ++y) std::memcpy(f->data[0] + y * f->linesize[0], luma.data() + y * w, std::size_t(w));
     for (int y = 0; y < h / 2; ++y)
       for (int x = 0; x < w / 2; ++x) f->data[1][y * f->linesize[1] + x] = f->data[2][y * f->linesize[2] + x] = 128;
     f->pts = k;
