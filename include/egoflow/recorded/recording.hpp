@@ -94,4 +94,7 @@ std::vector<TruthRow> read_truth(const std::string& path);
 
 bool file_exists(const std::string& path);
 
+/// Reads one line of f (without the newline; a trailing '\r' removed); false at the end.
+bool read_line(std::FILE* f, std::string& out);
+
 }  // namespace egoflow::recorded

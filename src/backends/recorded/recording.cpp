@@ -25,6 +25,8 @@ std::FILE* open_or_throw(const std::string& path, const char* mode) {
   return f;
 }
 
+}  // namespace
+
 // Reads one line (without the newline, a trailing '\r' removed); false at EOF.
 bool read_line(std::FILE* f, std::string& out) {
   out.clear();
@@ -38,6 +40,8 @@ bool read_line(std::FILE* f, std::string& out) {
   if (!out.empty() && out.back() == '\r') out.pop_back();
   return any;
 }
+
+namespace {
 
 std::string trim(const std::string& s) {
   const auto b = s.find_first_not_of(" \t");

@@ -172,18 +172,7 @@ std::vector<EstimateRow> read_estimates(const std::string& path) {
   std::FILE* f = std::fopen(path.c_str(), "rb");
   if (!f) throw FormatError(path + ": cannot open");
   std::unique_ptr<std::FILE, int (*)(std::FILE*)> guard(f, &std::fclose);
-  auto getline = [&](std::string& s) {
-    s.clear();
-    int c;
-    bool any = false;
-    while ((c = std::fgetc(f)) != EOF) {
-      any = true;
-      if (c == '\n') break;
-      s.push_back(char(c));
-    }
-    if (!s.empty() && s.back() == '\r') s.pop_back();
-    return any;
-  };
+  auto getline = [&](std::string& s) { return read_line(f, s); };
   std::string line;
   if (!getline(line)) throw FormatError(path + ": empty file, expected an estimate CSV header");
   std::vector<std::string> cols;
