@@ -237,3 +237,43 @@ TEST_CASE("Quality means something", "[pipeline]") {
   CHECK(E::quality(true, 0.9, 0.2, 0.05) < 10);
   CHECK(E::quality(true, 0.0, 10.0, 0.05) >= 1);  // valid estimates never read as 0
 }
+
+TEST_CASE("reset() forgets the flight: the same flight again gives the same estimates", "[pipeline]") {
+  const Trajectory traj = [](double t) {
+    Pose p;
+    p.centre_w = Eigen::Vector3d(0.5 * t, 0.1 * t, -1.0);
+    p.yaw = 0.4 * t;
+    p.roll = 0.05 * std::sin(3 * t);
+    return p;
+  };
+  EgoMotionOptions opt;
+  opt.camera = test_camera();
+  EgoMotionEstimator<double> est(opt);
+  auto fly_once = [&]() {
+    std::vector<EgoMotionEstimate> out;
+    double tg = -0.5, tr = -0.5, ta = -0.5;
+    for (int k = 0; k <= 30; ++k) {
+      const double t = k / 30.0;
+      for (; tg <= t + 0.02; tg += 0.005) est.add_gyro({tg, body_rate(traj, tg) + Eigen::Vector3d(0.004, -0.003, 0.002)});
+      for (; ta <= t; ta += 0.02) est.add_attitude({ta, traj(ta).roll, traj(ta).pitch});
+      for (; tr <= t; tr += 0.1) est.add_range({tr, traj(tr).height() / std::cos(traj(tr).roll), RangeStatus::good});
+      if (k == 0) {
+        est.update_without_field(t, Status::first_frame);
+        continue;
+      }
+      const auto f = render_field(traj, test_camera(), (k - 1) / 30.0, t);
+      out.push_back(est.update(MotionFieldView<double>(f.data(), f.size(), t)));
+    }
+    return out;
+  };
+  const auto a = fly_once();
+  est.reset();
+  const auto b = fly_once();
+  REQUIRE(a.size() == b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    CHECK(a[i].velocity_mps == b[i].velocity_mps);
+    CHECK(a[i].x_m == b[i].x_m);
+    CHECK(a[i].yaw_rad == b[i].yaw_rad);
+    CHECK(a[i].gyro_bias_rps == b[i].gyro_bias_rps);
+  }
+}

@@ -134,8 +134,28 @@ struct EgoMotionEstimate {
   Eigen::Vector3d gyro_bias_rps = Eigen::Vector3d::Zero();
 };
 
+namespace detail {
+// Everything an EgoMotionEstimator learns during a flight (no buffers): reset() assigns a fresh one.
+struct EgoMotionState {
+  using Matrix6 = Eigen::Matrix<double, 6, 6>;
+  using Vector6 = Eigen::Matrix<double, 6, 1>;
+  bool have_prev_ = false;
+  double t_prev_ = 0;
+  std::uint64_t frame_index_ = 0;
+  Eigen::Matrix3d R_wc_ = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d bias_ = Eigen::Vector3d::Zero();
+  double P_bz_ = 1e-4;
+  Matrix6 P_att_ = Matrix6::Identity();
+  Eigen::Vector2d offset_ = Eigen::Vector2d::Zero();
+  double gyro_var_ = 0, gyro_dt_ = 0.005;
+  std::size_t noise_n_ = 0;
+  Eigen::Vector2d last_velocity_ = Eigen::Vector2d::Zero();
+  double x_ = 0, y_ = 0, yaw_ = 0;
+};
+}  // namespace detail
+
 template <class S>
-class EgoMotionEstimator {
+class EgoMotionEstimator : private detail::EgoMotionState {
  public:
   using Vec2 = Eigen::Matrix<S, 2, 1>;
   using Vec3 = Eigen::Matrix<S, 3, 1>;
@@ -202,7 +222,6 @@ class EgoMotionEstimator {
   }
 
   bool add_attitude(const AttitudeSample& s) noexcept {
-    have_attitude_source_ = true;
     return attitude_.push(s);
   }
 
@@ -220,12 +239,12 @@ class EgoMotionEstimator {
     return step<MotionFieldView<S>>(t_s, nullptr, reason);
   }
 
-  /// Forget everything but the options.
+  /// Forget everything but the options: state, pose, filters and buffered sensor samples.
   void reset() noexcept {
-    have_prev_ = false;
-    R_wc_.setIdentity();
-    bias_.setZero();
-    x_ = y_ = 0;
+    static_cast<detail::EgoMotionState&>(*this) = detail::EgoMotionState{};
+    gyro_.clear();
+    attitude_.clear();
+    height_ = HeightFilter(opt_.range);
   }
 
   /// Quality 0–255: 255 · min(1, 2·inlier ratio) · exp(−σ_v / quality_sigma_mps), with σ_v the
@@ -599,20 +618,6 @@ class EgoMotionEstimator {
   std::vector<std::uint8_t> field_inlier_ = std::vector<std::uint8_t>(opt_.max_vectors, 0);
   RansacWorkspace ransac_ws_;
 
-  bool have_prev_ = false, have_attitude_source_ = false;
-  double t_prev_ = 0;
-  std::uint64_t frame_index_ = 0;
-  Eigen::Matrix3d R_wc_ = Eigen::Matrix3d::Identity();
-  Eigen::Vector3d bias_ = Eigen::Vector3d::Zero();
-  double P_bz_ = 1e-4;
-  using Matrix6 = Eigen::Matrix<double, 6, 6>;
-  using Vector6 = Eigen::Matrix<double, 6, 1>;
-  Matrix6 P_att_ = Matrix6::Identity();
-  Eigen::Vector2d offset_ = Eigen::Vector2d::Zero();
-  double gyro_var_ = 0, gyro_dt_ = 0.005;
-  std::size_t noise_n_ = 0;
-  Eigen::Vector2d last_velocity_ = Eigen::Vector2d::Zero();
-  double x_ = 0, y_ = 0, yaw_ = 0;
 };
 
 }  // namespace egoflow

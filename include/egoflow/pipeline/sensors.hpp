@@ -62,6 +62,7 @@ class GyroBuffer {
     return true;
   }
   bool empty() const noexcept { return buf_.empty(); }
+  void clear() noexcept { buf_.clear(); }
   std::size_t size() const noexcept { return buf_.size(); }
   const GyroSample& operator[](std::size_t i) const noexcept { return buf_[i]; }
   double newest_s() const noexcept { return buf_.empty() ? -HUGE_VAL : buf_.back().t_s; }
@@ -279,6 +280,7 @@ class AttitudeBuffer {
     return true;
   }
   bool empty() const noexcept { return buf_.empty(); }
+  void clear() noexcept { buf_.clear(); }
   /// Interpolated (roll, pitch) at t if a sample lies within max_gap_s of t.
   bool at(double t, double max_gap_s, double& roll, double& pitch) const noexcept {
     if (buf_.empty()) return false;
