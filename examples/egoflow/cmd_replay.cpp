@@ -15,18 +15,21 @@ namespace egoflow::tool {
 
 namespace {
 
-// The H.264 source module: next to the tool, else where the build put it.
-recorded::MotionSourceFactory load_h264_source() {
+// Motion sources that pull in large libraries (FFmpeg, OpenCV) live in modules loaded only when
+// asked for: egoflow_<name>_plugin.so next to the tool, else where the build put it.
+recorded::MotionSourceFactory load_source_module(const std::string& name) {
+  const std::string file = "egoflow_" + name + "_plugin.so";
   std::string candidates[2];
   char exe[4096];
   const ssize_t n = readlink("/proc/self/exe", exe, sizeof(exe) - 1);
   if (n > 0) {
     std::string dir(exe, std::size_t(n));
-    candidates[0] = dir.substr(0, dir.rfind('/')) + "/egoflow_h264_plugin.so";
+    candidates[0] = dir.substr(0, dir.rfind('/')) + "/" + file;
   }
-#ifdef EGOFLOW_H264_PLUGIN_BUILD_PATH
-  candidates[1] = EGOFLOW_H264_PLUGIN_BUILD_PATH;
+#ifdef EGOFLOW_PLUGIN_BUILD_DIR
+  candidates[1] = std::string(EGOFLOW_PLUGIN_BUILD_DIR) + "/" + file;
 #endif
+  const std::string symbol = "egoflow_" + name + "_source_factory";
   std::string errors;
   for (const auto& path : candidates) {
     if (path.empty()) continue;
@@ -36,14 +39,14 @@ recorded::MotionSourceFactory load_h264_source() {
       continue;
     }
     using Make = void* (*)();
-    if (auto make = reinterpret_cast<Make>(dlsym(h, "egoflow_h264_source_factory"))) {
+    if (auto make = reinterpret_cast<Make>(dlsym(h, symbol.c_str()))) {
       std::unique_ptr<recorded::MotionSourceFactory> f(static_cast<recorded::MotionSourceFactory*>(make()));
       return *f;  // the module stays loaded for the life of the process
     }
-    errors += " " + path + ": no egoflow_h264_source_factory;";
+    errors += " " + path + ": no " + symbol + ";";
   }
-  throw std::runtime_error("--source h264: the H.264 module is not available (this build has no FFmpeg component, "
-                           "or egoflow_h264_plugin.so is missing):" + errors);
+  throw std::runtime_error("--source " + name + ": the module is not available (this build lacks its component, "
+                           "or " + file + " is missing):" + errors);
 }
 
 void print_score(const std::string& name, const recorded::Score& s) {
@@ -74,8 +77,9 @@ void add_replay(CLI::App& app) {
   cmd->add_option("dir", a->dir, "Recording directory")->required();
   cmd->add_option("--output,-o", a->output, "Estimate CSV (one row per frame pair)");
   cmd->add_option("--plot", a->plot, "Draw trajectory and velocities to this PNG (needs python3-matplotlib)");
-  cmd->add_option("--source", a->source, "Motion source: vectors (vectors.bin), h264 (video.h264 through FFmpeg)")
-      ->check(CLI::IsMember({"vectors", "h264"}));
+  cmd->add_option("--source", a->source, "Motion source: vectors (vectors.bin), h264 (video.h264's own vectors through FFmpeg), "
+                  "frames (video.h264 decoded, egoflow's block matching)")
+      ->check(CLI::IsMember({"vectors", "h264", "frames"}));
   cmd->add_option("--model", a->model, "Motion model: se2 (scale from range) or similarity")
       ->check(CLI::IsMember({"se2", "similarity"}));
   cmd->add_option("--height", a->height, "Fixed height in metres (no range.csv needed)");
@@ -87,8 +91,12 @@ void add_replay(CLI::App& app) {
     recorded::ReplayOptions opt;
     opt.source = a->source;
     if (a->source == "h264") {
-      opt.source_factory = load_h264_source();
+      opt.source_factory = load_source_module(a->source);
       opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);  // quarter-pel vectors
+    } else if (a->source == "frames") {
+      opt.source_factory = load_source_module(a->source);
+      // Sub-pixel block matching errs together about as much as quarter-pel vectors.
+      opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
     }
     opt.use_gyro = !a->no_gyro;
     opt.use_attitude = !a->no_attitude;

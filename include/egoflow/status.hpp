@@ -24,6 +24,8 @@ enum class Status : std::uint8_t {
   range_out_of_bounds,  ///< range outside the sensor limits
   intra_frame,          ///< the frame was coded intra: no motion vectors
   refused_reference,    ///< vectors refer to a frame other than the previous one (B-frames)
+  // frame sources
+  bad_frame,            ///< image empty, not 8-bit grey, or not the configured size
 };
 
 constexpr const char* to_string(Status s) noexcept {
@@ -44,6 +46,7 @@ constexpr const char* to_string(Status s) noexcept {
     case Status::range_out_of_bounds: return "range_out_of_bounds";
     case Status::intra_frame: return "intra_frame";
     case Status::refused_reference: return "refused_reference";
+    case Status::bad_frame: return "bad_frame";
   }
   return "unknown";
 }
