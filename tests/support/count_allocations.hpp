@@ -3,6 +3,7 @@
 // and delete (plain, array, nothrow, aligned) with malloc/free and counts the allocations.
 // Replacing all variants keeps new/delete pairs consistent for AddressSanitizer too.
 #include <atomic>
+#include <cstddef>
 #include <cstdlib>
 #include <new>
 

@@ -2,7 +2,8 @@
 // egoflow::opencv — the macroblock motion field computed from raw grey frames, for cameras
 // without an H.264 encoder. SAD block matching as in the paper's Eq. 1, made fast and robust:
 //
-//  1. Gaussian pyramid (cv::pyrDown) so that a ±64 px search is ±8 px at the top level.
+//  1. Binomial pyramid (one [1 2 1]² reduction per level) so that a ±64 px search is ±8 px at the
+//     top level.
 //  2. Top level: exhaustive SAD search of a coarse node grid around the prediction (caller's
 //     gyro prediction, else the previous frame's global motion, else zero); a robust Sim(2) fit of
 //     the nodes (egoflow's RANSAC) gives a global motion that seeds blocks the local search lost.
@@ -58,12 +59,18 @@ struct BlockMatcherOptions {
   int top_radius_px = 8;      ///< exhaustive radius at the top level (sets the pyramid depth)
   int level_radius_px = 3;    ///< search radius at intermediate levels
   int final_radius_px = 2;    ///< search radius at full resolution
-  /// Smallest eigenvalue of the block's structure tensor per pixel, (grey levels / px)², below which
-  /// a block is `flat`. At image noise σ the vector's standard deviation is about σ/√(N·value).
-  double min_texture = 6.0;
+  /// A block is `flat` when its texture cannot give a vector better than max_vector_sigma_px at
+  /// this pair's image noise σ (estimated from the median refinement residual): the smallest
+  /// eigenvalue λ of its window's structure tensor per pixel ((grey levels / px)², after brightness
+  /// normalisation) must reach σ²·(1/2 + 2/(N·σ_max²)) — noise alone gives σ²/2 — and min_texture.
+  double max_vector_sigma_px = 0.1;
+  double min_texture = 0.5;
   /// (best + slack) / (second minimum + slack) above which a block is `ambiguous`.
   double max_ambiguity = 0.8;
   int refine_iterations = 4;  ///< Lucas-Kanade steps (0: integer vectors)
+  /// Side of the window the sub-pixel step and the texture test use, centred on the block (at
+  /// least the block): a larger one averages more noise away (error ∝ 1/side) at some cost.
+  int refine_window_px = 24;
   /// Scale every frame to a common mean and contrast before matching (global brightness changes).
   bool normalise_brightness = true;
   /// Without a caller prediction, centre the search on the previous pair's global motion.
@@ -80,6 +87,7 @@ struct MatchPrediction {
 struct MatchStats {
   int levels = 0;  ///< pyramid levels used (0 = full resolution only)
   std::size_t ok = 0, flat = 0, ambiguous = 0, out_of_range = 0, diverged = 0;
+  double noise_sigma = 0;  ///< image noise estimated from the refinement residuals (grey levels)
   bool global_valid = false;  ///< the robust fit of the coarse field succeeded
   Sim2<double> global_prev_T_curr_px = Sim2<double>::identity();  ///< at full resolution
 };

@@ -49,6 +49,12 @@ std::uint32_t sad_simd(const std::uint8_t* a, std::ptrdiff_t sa, const std::uint
 #if CV_SSE2
   // x86: psadbw sums 16 absolute differences into two 64-bit lanes in one instruction.
   __m128i acc = _mm_setzero_si128();
+  if (w == 16) {  // the macroblock case: one psadbw per row
+    for (int y = 0; y < h; ++y, a += sa, b += sb)
+      acc = _mm_add_epi64(acc, _mm_sad_epu8(_mm_loadu_si128(reinterpret_cast<const __m128i*>(a)),
+                                            _mm_loadu_si128(reinterpret_cast<const __m128i*>(b))));
+    return static_cast<std::uint32_t>(_mm_cvtsi128_si32(acc) + _mm_cvtsi128_si32(_mm_unpackhi_epi64(acc, acc)));
+  }
   for (int y = 0; y < h; ++y, a += sa, b += sb) {
     for (int x = 0; x < w16; x += 16)
       acc = _mm_add_epi64(acc, _mm_sad_epu8(_mm_loadu_si128(reinterpret_cast<const __m128i*>(a + x)),
@@ -103,7 +109,7 @@ struct SearchResult {
   bool found = false;
   int dx = 0, dy = 0;
   std::uint32_t best = kNoCost;
-  std::uint32_t rise = kNoCost;  ///< smallest cost increase to a 4-neighbour (texture)
+  std::uint32_t rise = kNoCost;  ///< smaller second difference of the cost along x and y (texture)
   bool at_edge = false;          ///< minimum on the window border that the image did not clip
   float sub_x = 0, sub_y = 0;    ///< parabolic sub-pixel offset
   // Local minima nearly as good as the global one (the global one included): more than one
@@ -141,6 +147,13 @@ struct BlockMatcher::Impl {
   bool have_prev = false;
   bool last_valid = false;
   int frames_since_valid = 0;
+  int refine_px = 16;  // side of the refinement window
+  int top_radius = 8;  // exhaustive search radius at the top level
+  // Per block at full resolution: texture (smallest structure-tensor eigenvalue per pixel) and
+  // the refinement's residual variance; the median residual gives the pair's noise level.
+  std::vector<float> block_texture, block_residual, scratch;
+  std::vector<BlockStatus> block_status;
+  std::vector<std::uint16_t> row_sum;  // reduce()'s vertical sums, with a pixel of border each side
   static constexpr int kMaxPredictionAge = 5;  // frames a previous motion is trusted as prediction
   Sim2<double> last_global = Sim2<double>::identity();
   MatchStats stats;
@@ -154,7 +167,9 @@ struct BlockMatcher::Impl {
     if (!(b == 8 || b == 16 || b == 32) || opt.search_range_px < 1 || opt.top_radius_px < 1 ||
         opt.level_radius_px < 1 || opt.final_radius_px < 1 || opt.refine_iterations < 0)
       return Status::bad_frame;
+    if (opt.refine_window_px < 0) return Status::bad_frame;
     if (w < b + 2 || h < b + 2) return Status::bad_frame;
+    refine_px = std::min({std::max(b, (opt.refine_window_px + 3) / 4 * 4), w & ~3, h & ~3});
     width = w;
     height = h;
     cols = (w + b - 1) / b;
@@ -197,13 +212,22 @@ struct BlockMatcher::Impl {
       pyr_curr[static_cast<std::size_t>(l)].create(L.height, L.width, CV_8UC1);
       if (l > 0) max_nodes = std::max(max_nodes, L.nodes.size());
     }
-    const int rmax = std::max({opt.top_radius_px, opt.level_radius_px, opt.final_radius_px});
+    // A shallow pyramid (small frames) searches the whole range at its top.
+    // Two pixels of margin, so that a minimum at the range's end is not on the window's edge.
+    top_radius = std::max(opt.top_radius_px, (opt.search_range_px + (1 << top) - 1) >> top) + 2;
+    if (top == 0) top_radius = std::max(top_radius, opt.final_radius_px);
+    const int rmax = std::max({top_radius, opt.level_radius_px, opt.final_radius_px});
     costs.assign(static_cast<std::size_t>((2 * rmax + 1) * (2 * rmax + 1)), kNoCost);
     src_x.assign(max_nodes, 0);
     src_y.assign(max_nodes, 0);
     dst_x.assign(max_nodes, 0);
     dst_y.assign(max_nodes, 0);
     ransac_ws.reserve(std::max<std::size_t>(max_nodes, 1));
+    block_texture.assign(static_cast<std::size_t>(cols * rows), 0.f);
+    block_residual.assign(block_texture.size(), 0.f);
+    scratch.assign(block_texture.size(), 0.f);
+    block_status.assign(block_texture.size(), BlockStatus::ok);
+    row_sum.assign(static_cast<std::size_t>(w + 3), 0);
     f_prev.create(h, w, CV_32FC1);
     f_curr.create(h, w, CV_32FC1);
     grad_x.create(h, w, CV_32FC1);
@@ -232,12 +256,13 @@ struct BlockMatcher::Impl {
       // frames does not bias SAD (the refinement also fits a per-block offset).
       cv::Scalar mean, sd;
       cv::meanStdDev(in, mean, sd);
-      const double alpha = sd[0] > 1.0 ? 48.0 / sd[0] : 1.0;
+      // The gain is bounded: stretching a low-contrast frame further would clip its texture.
+      const double alpha = sd[0] > 1.0 ? std::clamp(48.0 / sd[0], 0.25, 4.0) : 1.0;
       in.convertTo(l0, CV_8U, alpha, 128.0 - alpha * mean[0]);
     } else {
       in.copyTo(l0);
     }
-    for (std::size_t l = 1; l < pyr.size(); ++l) cv::pyrDown(pyr[l - 1], pyr[l], pyr[l].size());
+    for (std::size_t l = 1; l < pyr.size(); ++l) reduce(pyr[l - 1], pyr[l]);
     l0.convertTo(f32, CV_32F);
   }
 
@@ -249,6 +274,43 @@ struct BlockMatcher::Impl {
     const int n = 2 * win.r + 1, i = dx - win.sx + win.r, j = dy - win.sy + win.r;
     if (i < 0 || j < 0 || i >= n || j >= n) return kNoCost;
     return costs[static_cast<std::size_t>(j * n + i)];
+  }
+
+  // Central differences of f_curr, halved, the border replicated: the texture test's and the
+  // refinement's Jacobian. (cv::Sobel computes the same but allocates scratch on every call.)
+  void gradients() {
+    const int W = f_curr.cols, H = f_curr.rows;
+    for (int y = 0; y < H; ++y) {
+      const float* up = f_curr.ptr<float>(std::max(y - 1, 0));
+      const float* row = f_curr.ptr<float>(y);
+      const float* dn = f_curr.ptr<float>(std::min(y + 1, H - 1));
+      float* gx = grad_x.ptr<float>(y);
+      float* gy = grad_y.ptr<float>(y);
+      for (int x = 1; x + 1 < W; ++x) gx[x] = 0.5f * (row[x + 1] - row[x - 1]);
+      gx[0] = 0.5f * (row[1] - row[0]);
+      gx[W - 1] = 0.5f * (row[W - 1] - row[W - 2]);
+      for (int x = 0; x < W; ++x) gy[x] = 0.5f * (dn[x] - up[x]);
+    }
+  }
+
+  // One pyramid level down: [1 2 1]⊗[1 2 1]/16 at every second pixel, so that level pixel x
+  // lies at 2x below (as cv::pyrDown's). Written here because cv::pyrDown hands stripes to its
+  // thread pool and allocates on every call; this is single-threaded, allocation-free, and the
+  // loops vectorise.
+  void reduce(const cv::Mat& in, cv::Mat& out) {
+    const int W = in.cols, H = in.rows;
+    std::uint16_t* v = row_sum.data();
+    for (int y = 0; y < out.rows; ++y) {
+      const std::uint8_t* a = in.ptr<std::uint8_t>(std::max(2 * y - 1, 0));
+      const std::uint8_t* b = in.ptr<std::uint8_t>(std::min(2 * y, H - 1));
+      const std::uint8_t* c = in.ptr<std::uint8_t>(std::min(2 * y + 1, H - 1));
+      for (int x = 0; x < W; ++x) v[x + 1] = static_cast<std::uint16_t>(a[x] + 2 * b[x] + c[x]);
+      v[0] = v[1];
+      v[W + 1] = v[W];
+      std::uint8_t* o = out.ptr<std::uint8_t>(y);
+      for (int x = 0; x < out.cols; ++x)
+        o[x] = static_cast<std::uint8_t>((v[2 * x] + 2 * v[2 * x + 1] + v[2 * x + 2] + 8) >> 4);
+    }
   }
 
   // SAD search of the current patch at (tx, ty) for displacements seed ± r inside `prev`.
@@ -304,8 +366,14 @@ struct BlockMatcher::Impl {
     res.at_edge = (dx == win.sx - win.r && win.x_lo == dx) || (dx == win.sx + win.r && win.x_hi == dx) ||
                   (dy == win.sy - win.r && win.y_lo == dy) || (dy == win.sy + win.r && win.y_hi == dy);
     const std::uint32_t l = cost(dx - 1, dy), rr = cost(dx + 1, dy), u = cost(dx, dy - 1), d = cost(dx, dy + 1);
-    res.rise = std::min({l, rr, u, d});
-    if (res.rise != kNoCost) res.rise -= std::min(res.rise, res.best);
+    // Texture: the SAD surface's second difference along each axis (a minimum between two whole
+    // pixels rises steeply on one side only, so a one-sided rise would call it flat).
+    auto curvature = [&](std::uint32_t cm, std::uint32_t cp) -> std::uint32_t {
+      if (cm == kNoCost && cp == kNoCost) return kNoCost;
+      const double a = cm == kNoCost ? 2.0 * cp : double(cm), b = cp == kNoCost ? 2.0 * cm : double(cp);
+      return static_cast<std::uint32_t>(std::max(0.0, a + b - 2.0 * res.best));
+    };
+    res.rise = std::min(curvature(l, rr), curvature(u, d));
     auto parabola = [](std::uint32_t cm, std::uint32_t c0, std::uint32_t cp) -> float {
       if (cm == kNoCost || cp == kNoCost) return 0.f;
       const double den = double(cm) + double(cp) - 2.0 * double(c0);
@@ -372,13 +440,22 @@ struct BlockMatcher::Impl {
   }
 
   // Sub-pixel refinement and texture test of a full-resolution block; returns its status.
-  BlockStatus refine(const Node& n, const SearchResult& s, double& dx, double& dy) const {
+  // (Texture first: noise in a flat block also looks "ambiguous", but flat is the reason.)
+  // `texture` gets λ_min per pixel, `residual` the final residual variance (−1 if not refined);
+  // the flat test needs the whole field's noise level and is made by the caller.
+  BlockStatus refine(const Node& n, const SearchResult& s, bool ambiguous, double& dx, double& dy, float& texture,
+                     float& residual) const {
     using cv::v_float32x4;
-    const int b = opt.block_px;  // a multiple of 4
+    // The refinement window: the block, or a larger one centred on it (less noise, same grid).
+    const int b = refine_px;  // a multiple of 4
+    // One pixel in from the image border, so that small sub-pixel moves stay inside the previous
+    // frame's bilinear support.
+    const int tx = std::clamp(n.tl_x - (b - opt.block_px) / 2, 1, f_curr.cols - b - 1);
+    const int ty = std::clamp(n.tl_y - (b - opt.block_px) / 2, 1, f_curr.rows - b - 1);
     v_float32x4 vxx = cv::v_setzero_f32(), vxy = vxx, vyy = vxx, vgx = vxx, vgy = vxx;
     for (int y = 0; y < b; ++y) {
-      const float* g1 = grad_x.ptr<float>(n.tl_y + y) + n.tl_x;
-      const float* g2 = grad_y.ptr<float>(n.tl_y + y) + n.tl_x;
+      const float* g1 = grad_x.ptr<float>(ty + y) + tx;
+      const float* g2 = grad_y.ptr<float>(ty + y) + tx;
       for (int x = 0; x < b; x += 4) {
         const v_float32x4 a = cv::v_load(g1 + x), c = cv::v_load(g2 + x);
         vxx = cv::v_muladd(a, a, vxx);
@@ -396,7 +473,10 @@ struct BlockMatcher::Impl {
     const double lmin = 0.5 * (a + c) - std::sqrt(0.25 * (a - c) * (a - c) + bb * bb);
     dx = double(s.dx) + double(s.sub_x);
     dy = double(s.dy) + double(s.sub_y);
+    texture = static_cast<float>(lmin / N);
+    residual = -1.f;
     if (lmin / N < opt.min_texture) return BlockStatus::flat;
+    if (ambiguous) return BlockStatus::ambiguous;
     if (opt.refine_iterations == 0) return BlockStatus::ok;
     // Inverse-compositional Lucas-Kanade for translation + offset: the Jacobian J = [gx gy 1] is
     // the template's, so the 3×3 normal matrix is built once (Baker & Matthews 2004).
@@ -404,19 +484,19 @@ struct BlockMatcher::Impl {
     G << sxx, sxy, sgx, sxy, syy, sgy, sgx, sgy, N;
     const Eigen::Matrix3d Ginv = G.inverse();
     for (int it = 0; it < opt.refine_iterations; ++it) {
-      const double px = n.tl_x + dx, py = n.tl_y + dy;
+      const double px = tx + dx, py = ty + dy;
       const int ix = static_cast<int>(std::floor(px)), iy = static_cast<int>(std::floor(py));
-      if (ix < 0 || iy < 0 || ix + b >= f_prev.cols || iy + b >= f_prev.rows) return BlockStatus::out_of_range;
+      if (ix < 0 || iy < 0 || ix + b + 1 > f_prev.cols || iy + b + 1 > f_prev.rows) return BlockStatus::out_of_range;
       const float fx = static_cast<float>(px - ix), fy = static_cast<float>(py - iy);
       const v_float32x4 w00 = cv::v_setall_f32((1 - fx) * (1 - fy)), w01 = cv::v_setall_f32(fx * (1 - fy));
       const v_float32x4 w10 = cv::v_setall_f32((1 - fx) * fy), w11 = cv::v_setall_f32(fx * fy);
-      v_float32x4 ex = cv::v_setzero_f32(), ey = ex, e1 = ex;
+      v_float32x4 ex = cv::v_setzero_f32(), ey = ex, e1 = ex, e2 = ex;
       for (int y = 0; y < b; ++y) {
         const float* r0 = f_prev.ptr<float>(iy + y) + ix;
         const float* r1 = f_prev.ptr<float>(iy + y + 1) + ix;
-        const float* t = f_curr.ptr<float>(n.tl_y + y) + n.tl_x;
-        const float* g1 = grad_x.ptr<float>(n.tl_y + y) + n.tl_x;
-        const float* g2 = grad_y.ptr<float>(n.tl_y + y) + n.tl_x;
+        const float* t = f_curr.ptr<float>(ty + y) + tx;
+        const float* g1 = grad_x.ptr<float>(ty + y) + tx;
+        const float* g2 = grad_y.ptr<float>(ty + y) + tx;
         for (int x = 0; x < b; x += 4) {
           const v_float32x4 p = cv::v_muladd(cv::v_load(r0 + x), w00,
                                              cv::v_muladd(cv::v_load(r0 + x + 1), w01,
@@ -425,9 +505,13 @@ struct BlockMatcher::Impl {
           ex = cv::v_muladd(cv::v_load(g1 + x), e, ex);
           ey = cv::v_muladd(cv::v_load(g2 + x), e, ey);
           e1 += e;
+          e2 = cv::v_muladd(e, e, e2);
         }
       }
-      const Eigen::Vector3d delta = Ginv * Eigen::Vector3d(cv::v_reduce_sum(ex), cv::v_reduce_sum(ey), cv::v_reduce_sum(e1));
+      const Eigen::Vector3d rhs(cv::v_reduce_sum(ex), cv::v_reduce_sum(ey), cv::v_reduce_sum(e1));
+      const Eigen::Vector3d delta = Ginv * rhs;
+      // Residual variance after this step's fit (Gauss-Newton: Σe² − rhsᵀ·δ).
+      residual = static_cast<float>(std::max(0.0, (cv::v_reduce_sum(e2) - rhs.dot(delta)) / N));
       dx += delta.x();
       dy += delta.y();
       if (std::abs(dx - s.dx) > 1.5 || std::abs(dy - s.dy) > 1.5) return BlockStatus::diverged;
@@ -436,13 +520,45 @@ struct BlockMatcher::Impl {
     return BlockStatus::ok;
   }
 
+  // The flat test against this pair's noise: the median refinement residual variance over the
+  // field estimates 2σ² (noise in both frames). Noise alone gives λ ≈ σ²/2 per pixel; what
+  // texture adds beyond it sets the vector's σ_d² = 2σ²/(N·(λ − σ²/2)), so a block needs
+  // λ ≥ σ²·(1/2 + 2/(N·σ_max²)). Then the statistics.
+  void finish_flat_test(Span<MotionVector<float>> out, Span<BlockStatus> status) {
+    std::size_t k = 0;
+    for (std::size_t i = 0; i < block_residual.size(); ++i)
+      if (block_residual[i] >= 0.f) scratch[k++] = block_residual[i];
+    double threshold = opt.min_texture, noise_var = 0;
+    if (k >= 8) {
+      auto mid = scratch.begin() + static_cast<std::ptrdiff_t>(k / 2);
+      std::nth_element(scratch.begin(), mid, scratch.begin() + static_cast<std::ptrdiff_t>(k));
+      noise_var = 0.5 * double(*mid);
+      const double N = double(refine_px) * refine_px;
+      threshold = std::max(threshold, noise_var * (0.5 + 2.0 / (N * opt.max_vector_sigma_px * opt.max_vector_sigma_px)));
+    }
+    for (std::size_t i = 0; i < block_status.size(); ++i) {
+      BlockStatus& bs = block_status[i];
+      if ((bs == BlockStatus::ok || bs == BlockStatus::diverged || bs == BlockStatus::ambiguous) &&
+          double(block_texture[i]) < threshold)
+        bs = BlockStatus::flat;
+      out[i].valid = bs == BlockStatus::ok;
+      if (status.size() > i) status[i] = bs;
+      switch (bs) {
+        case BlockStatus::ok: ++stats.ok; break;
+        case BlockStatus::flat: ++stats.flat; break;
+        case BlockStatus::ambiguous: ++stats.ambiguous; break;
+        case BlockStatus::out_of_range: ++stats.out_of_range; break;
+        case BlockStatus::diverged: ++stats.diverged; break;
+      }
+    }
+    stats.noise_sigma = std::sqrt(noise_var);
+  }
+
   Status run(Span<MotionVector<float>> out, Span<BlockStatus> status, const MatchPrediction& prediction) {
     stats = MatchStats{};
     stats.levels = top;
-    // Central differences (Sobel with ksize 1 is [-1 0 1], no smoothing), halved: the texture
-    // test and the refinement's Jacobian.
-    cv::Sobel(f_curr, grad_x, CV_32F, 1, 0, 1, 0.5, 0, cv::BORDER_REPLICATE);
-    cv::Sobel(f_curr, grad_y, CV_32F, 0, 1, 1, 0.5, 0, cv::BORDER_REPLICATE);
+    gradients();
+
     Sim2<double> prior = Sim2<double>::identity();
     bool have_prediction = false;
     if (prediction.valid) {
@@ -458,8 +574,7 @@ struct BlockMatcher::Impl {
       Level& L = levels[static_cast<std::size_t>(l)];
       const cv::Mat& P = pyr_prev[static_cast<std::size_t>(l)];
       const cv::Mat& C = pyr_curr[static_cast<std::size_t>(l)];
-      const int radius = l == top ? std::max(opt.top_radius_px, (opt.search_range_px + L.group - 1) / L.group)
-                                  : (l == 0 ? opt.final_radius_px : opt.level_radius_px);
+      const int radius = l == top ? top_radius : (l == 0 ? opt.final_radius_px : opt.level_radius_px);
       const Level* parent = l < top ? &levels[static_cast<std::size_t>(l + 1)] : nullptr;
       for (int r = 0; r < L.rows; ++r)
         for (int c = 0; c < L.cols; ++c) {
@@ -468,6 +583,7 @@ struct BlockMatcher::Impl {
           // better. A seed is confident when it comes from an unambiguous source.
           int sx = 0, sy = 0;
           predict(global, L, n, sx, sy);
+          const int global_sx = sx, global_sy = sy;
           bool confident = global_valid || have_prediction;
           bool inherited_ambiguity = false, inherited_range = false;
           if (parent) {
@@ -504,8 +620,8 @@ struct BlockMatcher::Impl {
           n.dx = s.dx;
           n.dy = s.dy;
           n.out_of_range = !s.found || (l == top && s.at_edge) || inherited_range;
-          // Coarse-level texture test from the SAD surface: a 1-px shift must cost at least a
-          // grey level per pixel.
+          // Coarse-level texture test from the SAD surface: shifting by a pixel either way must
+          // cost at least a grey level per pixel.
           const bool textured = s.rise != kNoCost && s.rise >= std::uint32_t(L.patch * L.patch);
           n.valid = s.found && !n.ambiguous && !n.out_of_range && textured;
           if (l > 0) continue;
@@ -519,22 +635,20 @@ struct BlockMatcher::Impl {
           mv.sad = s.best;
           double dx = s.dx, dy = s.dy;
           BlockStatus bs = BlockStatus::ok;
-          if (!s.found || n.out_of_range)
+          block_texture[i] = 0.f;
+          block_residual[i] = -1.f;
+          // Where the global motion moves the block's content out of the previous frame, whatever
+          // matched is something else.
+          const bool leaves_view = global_valid && (n.tl_x + global_sx < 0 || n.tl_y + global_sy < 0 ||
+                                                    n.tl_x + global_sx + opt.block_px > P.cols ||
+                                                    n.tl_y + global_sy + opt.block_px > P.rows);
+          if (!s.found || n.out_of_range || leaves_view)
             bs = BlockStatus::out_of_range;
-          else if (n.ambiguous)
-            bs = BlockStatus::ambiguous;
           else
-            bs = refine(n, s, dx, dy);
+            bs = refine(n, s, n.ambiguous, dx, dy, block_texture[i], block_residual[i]);
+          if (bs == BlockStatus::out_of_range || bs == BlockStatus::ambiguous) block_residual[i] = -1.f;
           mv.displacement_px = {static_cast<float>(dx), static_cast<float>(dy)};
-          mv.valid = bs == BlockStatus::ok;
-          if (status.size() > i) status[i] = bs;
-          switch (bs) {
-            case BlockStatus::ok: ++stats.ok; break;
-            case BlockStatus::flat: ++stats.flat; break;
-            case BlockStatus::ambiguous: ++stats.ambiguous; break;
-            case BlockStatus::out_of_range: ++stats.out_of_range; break;
-            case BlockStatus::diverged: ++stats.diverged; break;
-          }
+          block_status[i] = bs;
         }
       if (l > 0) {
         Sim2<double> m;
@@ -544,6 +658,7 @@ struct BlockMatcher::Impl {
         }
       }
     }
+    finish_flat_test(out, status);
     stats.global_valid = global_valid;
     stats.global_prev_T_curr_px = global;
     last_valid = last_valid || global_valid;
