@@ -1,0 +1,1 @@
+egoflow_test(test_v4l2_capture SOURCES test_capture.cpp LIBS egoflow::v4l2)
