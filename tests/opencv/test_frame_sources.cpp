@@ -12,6 +12,7 @@
 #include "egoflow/opencv/frame_source.hpp"
 #include "egoflow/recorded/replay.hpp"
 #include "support/render.hpp"
+#include "support/replay_score.hpp"
 
 using namespace egoflow;
 namespace fs = std::filesystem;
@@ -88,12 +89,7 @@ TEST_CASE("A recording's video through --source frames meets the agile-flight ta
   opt.source = "frames";
   opt.source_factory = opencv::frames_replay_source();
   opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
-  const std::string dir = std::string(EGOFLOW_TEST_DATA_DIR) + "/sample";
-  std::vector<recorded::EstimateRow> rows;
-  const auto sum = recorded::replay(dir, opt, [&](const EgoMotionEstimate& e) {
-    rows.push_back({e.t_s, e.velocity_mps.x(), e.velocity_mps.y(), e.yaw_rate_rps, e.x_m, e.y_m, e.yaw_rad, e.valid});
-  });
-  const auto s = recorded::score(recorded::read_truth(dir + "/truth.csv"), rows);
+  const auto [sum, s] = testing::replay_and_score(std::string(EGOFLOW_TEST_DATA_DIR) + "/sample", opt);
   INFO("mean " << s.mean_velocity_error_mps << " yaw " << s.yaw_rate_rms_dps << " pos " << s.final_position_error_pct());
   CHECK(sum.pairs == 599);
   CHECK(s.invalid_share() <= 0.02);

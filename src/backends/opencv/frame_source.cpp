@@ -23,6 +23,16 @@ void to_grey(const cv::Mat& in, cv::Mat& grey) {
     throw Error("unsupported pixel type " + cv::typeToString(in.type()) + " (expected 8-bit grey, BGR or BGRA)");
 }
 
+// Frame `index`'s time: from the given list, else `fallback` (the file's own clock or index/fps).
+// A list that ends before the frames do is an error, not a guess.
+double frame_time(const FrameSourceOptions& opt, std::size_t index, const std::string& what, double fallback) {
+  if (index < opt.frame_times_s.size()) return opt.frame_times_s[index];
+  if (!opt.frame_times_s.empty())
+    throw Error(what + ": frame " + std::to_string(index) + " has no time (the frame times list " +
+                std::to_string(opt.frame_times_s.size()) + " frames)");
+  return fallback;
+}
+
 class VideoSource final : public FrameSource {
  public:
   VideoSource(const std::string& path, const FrameSourceOptions& opt) : path_(path), opt_(opt) {
@@ -38,13 +48,7 @@ class VideoSource final : public FrameSource {
     } catch (const Error& e) {
       throw Error(path_ + ": frame " + std::to_string(index_) + ": " + e.what());
     }
-    if (index_ < opt_.frame_times_s.size())
-      t_s = opt_.frame_times_s[index_];
-    else if (!opt_.frame_times_s.empty())
-      throw Error(path_ + ": frame " + std::to_string(index_) + " has no time (the frame times list " +
-                  std::to_string(opt_.frame_times_s.size()) + " frames)");
-    else
-      t_s = cap_.get(cv::CAP_PROP_POS_MSEC) * 1e-3;
+    t_s = frame_time(opt_, index_, path_, cap_.get(cv::CAP_PROP_POS_MSEC) * 1e-3);
     ++index_;
     return true;
   }
@@ -98,12 +102,7 @@ class ImageSequence final : public FrameSource {
                   std::to_string(size_.width) + "x" + std::to_string(size_.height));
     size_ = img.size();
     img.copyTo(grey);
-    if (index_ < opt_.frame_times_s.size())
-      t_s = opt_.frame_times_s[index_];
-    else if (!opt_.frame_times_s.empty())
-      throw Error(f + ": no frame time for image " + std::to_string(index_));
-    else
-      t_s = double(index_) / opt_.fps;
+    t_s = frame_time(opt_, index_, f, double(index_) / opt_.fps);
     ++index_;
     return true;
   }
