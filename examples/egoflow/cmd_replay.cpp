@@ -90,12 +90,9 @@ void add_replay(CLI::App& app) {
   cmd->callback([a]() {
     recorded::ReplayOptions opt;
     opt.source = a->source;
-    if (a->source == "h264") {
+    if (a->source != "vectors") {
       opt.source_factory = load_source_module(a->source);
-      opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);  // quarter-pel vectors
-    } else if (a->source == "frames") {
-      opt.source_factory = load_source_module(a->source);
-      // Sub-pixel block matching errs together about as much as quarter-pel vectors.
+      // Quarter-pel decoder vectors and sub-pixel block matching err together about alike.
       opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
     }
     opt.use_gyro = !a->no_gyro;

@@ -246,11 +246,5 @@ TEST_CASE("The bundled sample through the h264 source meets the agile-flight tar
   opt.source = "h264";
   opt.source_factory = ffmpeg::h264_replay_source();
   opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
-  const auto [sum, s] = testing::replay_and_score(std::string(EGOFLOW_TEST_DATA_DIR) + "/sample", opt);
-  INFO("mean " << s.mean_velocity_error_mps << " yaw " << s.yaw_rate_rms_dps << " pos " << s.final_position_error_pct());
-  CHECK(sum.pairs == 599);
-  CHECK(s.invalid_share() <= 0.02);
-  CHECK(s.mean_velocity_error_mps <= 0.012);
-  CHECK(s.yaw_rate_rms_dps <= 0.15);
-  CHECK(s.final_position_error_m <= std::max(0.01 * s.path_length_m, 0.03));
+  testing::check_agile_targets(testing::replay_and_score(std::string(EGOFLOW_TEST_DATA_DIR) + "/sample", opt));
 }

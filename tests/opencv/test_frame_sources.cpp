@@ -89,21 +89,13 @@ TEST_CASE("A recording's video through --source frames meets the agile-flight ta
   opt.source = "frames";
   opt.source_factory = opencv::frames_replay_source();
   opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
-  const auto [sum, s] = testing::replay_and_score(std::string(EGOFLOW_TEST_DATA_DIR) + "/sample", opt);
-  INFO("mean " << s.mean_velocity_error_mps << " yaw " << s.yaw_rate_rms_dps << " pos " << s.final_position_error_pct());
-  CHECK(sum.pairs == 599);
-  CHECK(s.invalid_share() <= 0.02);
-  CHECK(s.mean_velocity_error_mps <= 0.012);
-  CHECK(s.yaw_rate_rms_dps <= 0.15);
-  CHECK(s.final_position_error_m <= std::max(0.01 * s.path_length_m, 0.03));
+  testing::check_agile_targets(testing::replay_and_score(std::string(EGOFLOW_TEST_DATA_DIR) + "/sample", opt));
 }
 
-TEST_CASE("A video whose frames differ from camera.yaml is refused with the file named", "[opencv][errors]") {
+TEST_CASE("A recording whose video.h264 is not a video is refused with the file named", "[opencv][errors]") {
   const std::string src = std::string(EGOFLOW_TEST_DATA_DIR) + "/sample";
   const std::string dir = temp_dir("wrong_size");
   for (const char* f : {"camera.yaml", "frames.pts", "gyro.csv", "range.csv"}) fs::copy(src + "/" + f, dir + "/" + f);
-  // camera.yaml says 480x480; write a 320x240 video.h264 via an image sequence is not possible
-  // without an encoder here, so give a video that is not H.264 at all.
   { std::ofstream(dir + "/video.h264") << std::string(4096, '\x55'); }
   recorded::ReplayOptions opt;
   opt.source = "frames";

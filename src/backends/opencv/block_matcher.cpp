@@ -67,7 +67,7 @@ std::uint32_t sad_simd(const std::uint8_t* a, std::ptrdiff_t sa, const std::uint
   return s + static_cast<std::uint32_t>(_mm_cvtsi128_si32(acc) + _mm_cvtsi128_si32(_mm_unpackhi_epi64(acc, acc)));
 #elif CV_SIMD128
   // Elsewhere (NEON on the Pi): OpenCV's universal intrinsics, |a−b| widened into 16-bit lanes.
-  // A 32×32 patch adds at most 2·32·255 = 16,320 per lane, inside uint16.
+  // A 32×32 patch adds at most 32 rows · 2 chunks · 2·255 = 32,640 per lane, inside uint16.
   cv::v_uint16x8 acc = cv::v_setzero_u16();
   for (int y = 0; y < h; ++y, a += sa, b += sb) {
     for (int x = 0; x < w16; x += 16) {
@@ -145,8 +145,8 @@ struct BlockMatcher::Impl {
   cv::Mat f_prev, f_curr;  // full resolution as float, for the sub-pixel refinement
   cv::Mat grad_x, grad_y;  // central-difference gradients of f_curr
   bool have_prev = false;
-  bool last_valid = false;
-  int frames_since_valid = 0;
+  static constexpr int kNever = std::numeric_limits<int>::max();
+  int frames_since_valid = kNever;  // pairs since the last valid global motion (kNever: none yet)
   int refine_px = 16;  // side of the refinement window
   int top_radius = 8;  // exhaustive search radius at the top level
   // Per block at full resolution: texture (smallest structure-tensor eigenvalue per pixel) and
@@ -200,7 +200,7 @@ struct BlockMatcher::Impl {
             n.tl_x = std::min(c * b, w - b);
             n.tl_y = std::min(r * b, h - b);
           } else {
-            // Centre of the group of blocks, in this level's pixels (pyrDown: x_l = x_0 / 2^l).
+            // Centre of the group of blocks, in this level's pixels (reduce(): x_l = x_0 / 2^l).
             const double cx0 = (c * L.group + 0.5 * L.group) * b - 0.5, cy0 = (r * L.group + 0.5 * L.group) * b - 0.5;
             const int tx = static_cast<int>(std::lround(cx0 / L.group - 0.5 * (L.patch - 1)));
             const int ty = static_cast<int>(std::lround(cy0 / L.group - 0.5 * (L.patch - 1)));
@@ -233,7 +233,7 @@ struct BlockMatcher::Impl {
     grad_x.create(h, w, CV_32FC1);
     grad_y.create(h, w, CV_32FC1);
     have_prev = false;
-    last_valid = false;
+    frames_since_valid = kNever;
     return Status::ok;
   }
 
@@ -313,6 +313,14 @@ struct BlockMatcher::Impl {
     }
   }
 
+  // SAD of the current patch at (tx, ty) against `prev` displaced by (dx, dy); kNoCost where the
+  // displaced patch leaves `prev`.
+  static std::uint32_t sad_at(const cv::Mat& prev, const cv::Mat& curr, int tx, int ty, int p, int dx, int dy) {
+    if (tx + dx < 0 || ty + dy < 0 || tx + dx + p > prev.cols || ty + dy + p > prev.rows) return kNoCost;
+    return sad_simd(curr.ptr<std::uint8_t>(ty) + tx, static_cast<std::ptrdiff_t>(curr.step[0]),
+                    prev.ptr<std::uint8_t>(ty + dy) + tx + dx, static_cast<std::ptrdiff_t>(prev.step[0]), p, p);
+  }
+
   // SAD search of the current patch at (tx, ty) for displacements seed ± r inside `prev`.
   SearchResult search(const cv::Mat& prev, const cv::Mat& curr, int tx, int ty, int p, int sx, int sy, int r) {
     SearchResult res;
@@ -321,11 +329,9 @@ struct BlockMatcher::Impl {
            std::min(sy + r, prev.rows - p - ty)};
     if (win.x_lo > win.x_hi || win.y_lo > win.y_hi) return res;
     std::fill(costs.begin(), costs.begin() + n * n, kNoCost);
-    const std::uint8_t* c = curr.ptr<std::uint8_t>(ty) + tx;
-    const std::ptrdiff_t sc = static_cast<std::ptrdiff_t>(curr.step[0]), sp = static_cast<std::ptrdiff_t>(prev.step[0]);
     for (int dy = win.y_lo; dy <= win.y_hi; ++dy)
       for (int dx = win.x_lo; dx <= win.x_hi; ++dx) {
-        const std::uint32_t v = sad_simd(c, sc, prev.ptr<std::uint8_t>(ty + dy) + tx + dx, sp, p, p);
+        const std::uint32_t v = sad_at(prev, curr, tx, ty, p, dx, dy);
         costs[static_cast<std::size_t>((dy - sy + r) * n + (dx - sx + r))] = v;
         if (v < res.best) {
           res.best = v;
@@ -486,7 +492,10 @@ struct BlockMatcher::Impl {
     for (int it = 0; it < opt.refine_iterations; ++it) {
       const double px = tx + dx, py = ty + dy;
       const int ix = static_cast<int>(std::floor(px)), iy = static_cast<int>(std::floor(py));
-      if (ix < 0 || iy < 0 || ix + b + 1 > f_prev.cols || iy + b + 1 > f_prev.rows) return BlockStatus::out_of_range;
+      if (ix < 0 || iy < 0 || ix + b + 1 > f_prev.cols || iy + b + 1 > f_prev.rows) {
+        residual = -1.f;
+        return BlockStatus::out_of_range;
+      }
       const float fx = static_cast<float>(px - ix), fy = static_cast<float>(py - iy);
       const v_float32x4 w00 = cv::v_setall_f32((1 - fx) * (1 - fy)), w01 = cv::v_setall_f32(fx * (1 - fy));
       const v_float32x4 w10 = cv::v_setall_f32((1 - fx) * fy), w11 = cv::v_setall_f32(fx * fy);
@@ -523,8 +532,8 @@ struct BlockMatcher::Impl {
   // The flat test against this pair's noise: the median refinement residual variance over the
   // field estimates 2σ² (noise in both frames). Noise alone gives λ ≈ σ²/2 per pixel; what
   // texture adds beyond it sets the vector's σ_d² = 2σ²/(N·(λ − σ²/2)), so a block needs
-  // λ ≥ σ²·(1/2 + 2/(N·σ_max²)). Then the statistics.
-  void finish_flat_test(Span<MotionVector<float>> out, Span<BlockStatus> status) {
+  // λ ≥ σ²·(1/2 + 2/(N·σ_max²)). Then every block's validity, status and count.
+  void classify_blocks(Span<MotionVector<float>> out, Span<BlockStatus> status) {
     std::size_t k = 0;
     for (std::size_t i = 0; i < block_residual.size(); ++i)
       if (block_residual[i] >= 0.f) scratch[k++] = block_residual[i];
@@ -564,7 +573,7 @@ struct BlockMatcher::Impl {
     if (prediction.valid) {
       prior = prediction.prev_T_curr_px;
       have_prediction = true;
-    } else if (opt.predict_from_previous && last_valid && frames_since_valid <= kMaxPredictionAge) {
+    } else if (opt.predict_from_previous && frames_since_valid <= kMaxPredictionAge) {
       prior = last_global;
       have_prediction = true;
     }
@@ -595,15 +604,8 @@ struct BlockMatcher::Impl {
                 sy = py;
                 confident = true;
               } else if (std::max(std::abs(px - sx), std::abs(py - sy)) > 1) {
-                const auto cost_at = [&](int dx, int dy) {
-                  if (n.tl_x + dx < 0 || n.tl_y + dy < 0 || n.tl_x + dx + L.patch > P.cols ||
-                      n.tl_y + dy + L.patch > P.rows)
-                    return kNoCost;
-                  return sad_simd(C.ptr<std::uint8_t>(n.tl_y) + n.tl_x, static_cast<std::ptrdiff_t>(C.step[0]),
-                                  P.ptr<std::uint8_t>(n.tl_y + dy) + n.tl_x + dx, static_cast<std::ptrdiff_t>(P.step[0]),
-                                  L.patch, L.patch);
-                };
-                if (cost_at(px, py) < cost_at(sx, sy)) {
+                // Two seeds: keep the one that matches better here.
+                if (sad_at(P, C, n.tl_x, n.tl_y, L.patch, px, py) < sad_at(P, C, n.tl_x, n.tl_y, L.patch, sx, sy)) {
                   sx = px;
                   sy = py;
                 }
@@ -634,7 +636,7 @@ struct BlockMatcher::Impl {
           mv.weight = 1.f;
           mv.sad = s.best;
           double dx = s.dx, dy = s.dy;
-          BlockStatus bs = BlockStatus::ok;
+          BlockStatus bs;
           block_texture[i] = 0.f;
           block_residual[i] = -1.f;
           // Where the global motion moves the block's content out of the previous frame, whatever
@@ -646,7 +648,6 @@ struct BlockMatcher::Impl {
             bs = BlockStatus::out_of_range;
           else
             bs = refine(n, s, n.ambiguous, dx, dy, block_texture[i], block_residual[i]);
-          if (bs == BlockStatus::out_of_range || bs == BlockStatus::ambiguous) block_residual[i] = -1.f;
           mv.displacement_px = {static_cast<float>(dx), static_cast<float>(dy)};
           block_status[i] = bs;
         }
@@ -658,14 +659,13 @@ struct BlockMatcher::Impl {
         }
       }
     }
-    finish_flat_test(out, status);
+    classify_blocks(out, status);
     stats.global_valid = global_valid;
     stats.global_prev_T_curr_px = global;
-    last_valid = last_valid || global_valid;
     if (global_valid) {
       last_global = global;
       frames_since_valid = 0;
-    } else {
+    } else if (frames_since_valid != kNever) {
       ++frames_since_valid;
     }
     return Status::ok;
@@ -685,7 +685,7 @@ const MatchStats& BlockMatcher::stats() const noexcept { return impl_->stats; }
 
 void BlockMatcher::reset() noexcept {
   impl_->have_prev = false;
-  impl_->last_valid = false;
+  impl_->frames_since_valid = Impl::kNever;
   impl_->last_global = Sim2<double>::identity();
 }
 
