@@ -9,44 +9,17 @@
 
 #include "commands.hpp"
 #include "egoflow/recorded/replay.hpp"
-#include <dlfcn.h>
+#include "modules.hpp"
 
 namespace egoflow::tool {
 
 namespace {
 
-// Motion sources that pull in large libraries (FFmpeg, OpenCV) live in modules loaded only when
-// asked for: egoflow_<name>_plugin.so next to the tool, else where the build put it.
 recorded::MotionSourceFactory load_source_module(const std::string& name) {
-  const std::string file = "egoflow_" + name + "_plugin.so";
-  std::string candidates[2];
-  char exe[4096];
-  const ssize_t n = readlink("/proc/self/exe", exe, sizeof(exe) - 1);
-  if (n > 0) {
-    std::string dir(exe, std::size_t(n));
-    candidates[0] = dir.substr(0, dir.rfind('/')) + "/" + file;
-  }
-#ifdef EGOFLOW_PLUGIN_BUILD_DIR
-  candidates[1] = std::string(EGOFLOW_PLUGIN_BUILD_DIR) + "/" + file;
-#endif
-  const std::string symbol = "egoflow_" + name + "_source_factory";
-  std::string errors;
-  for (const auto& path : candidates) {
-    if (path.empty()) continue;
-    void* h = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
-    if (!h) {
-      errors += std::string(" ") + dlerror() + ";";
-      continue;
-    }
-    using Make = void* (*)();
-    if (auto make = reinterpret_cast<Make>(dlsym(h, symbol.c_str()))) {
-      std::unique_ptr<recorded::MotionSourceFactory> f(static_cast<recorded::MotionSourceFactory*>(make()));
-      return *f;  // the module stays loaded for the life of the process
-    }
-    errors += " " + path + ": no " + symbol + ";";
-  }
-  throw std::runtime_error("--source " + name + ": the module is not available (this build lacks its component, "
-                           "or " + file + " is missing):" + errors);
+  using Make = void* (*)();
+  const auto make = reinterpret_cast<Make>(module_symbol(name, "egoflow_" + name + "_source_factory", "--source " + name));
+  std::unique_ptr<recorded::MotionSourceFactory> f(static_cast<recorded::MotionSourceFactory*>(make()));
+  return *f;
 }
 
 void print_score(const std::string& name, const recorded::Score& s) {

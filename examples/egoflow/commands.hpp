@@ -6,4 +6,5 @@ namespace egoflow::tool {
 void add_replay(CLI::App& app);
 void add_score(CLI::App& app);
 void add_limits(CLI::App& app);
+void add_sim(CLI::App& app);
 }  // namespace egoflow::tool

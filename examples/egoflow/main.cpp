@@ -12,6 +12,7 @@ int main(int argc, char** argv) {
   egoflow::tool::add_replay(app);
   egoflow::tool::add_score(app);
   egoflow::tool::add_limits(app);
+  egoflow::tool::add_sim(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -49,9 +49,9 @@ struct LiveEncoder::Impl {
     c->thread_count = 1;
     c->gop_size = opt.intra_period > 0 ? opt.intra_period : 1 << 30;
     if (which == "libx264") {
-      av_opt_set(c->priv_data, "preset", "ultrafast", 0);
+      av_opt_set(c->priv_data, "preset", opt.x264_preset.c_str(), 0);
       av_opt_set(c->priv_data, "tune", "zerolatency", 0);
-      av_opt_set(c->priv_data, "crf", "20", 0);
+      av_opt_set(c->priv_data, "crf", std::to_string(opt.crf).c_str(), 0);
       std::string params = opt.x264_params;
       params += opt.intra_period > 0 ? ":keyint=" + std::to_string(opt.intra_period) : ":keyint=infinite";
       av_opt_set(c->priv_data, "x264-params", params.c_str(), 0);

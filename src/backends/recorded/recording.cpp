@@ -6,11 +6,14 @@
 
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <map>
+#include <memory>
 #include <sstream>
 
 namespace egoflow::recorded {
@@ -305,6 +308,59 @@ std::vector<TruthRow> read_truth(const std::string& path) {
   std::vector<TruthRow> rows;
   while (r.next(v)) rows.push_back({v[0], v[1], v[2], v[3], v[4], v[5], v[6]});
   return rows;
+}
+
+NamedCsv read_csv_by_name(const std::string& path, const std::vector<std::string>& required,
+                          const std::vector<std::string>& optional) {
+  std::FILE* f = open_or_throw(path, "rb");
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> guard(f, &std::fclose);
+  auto split = [](const std::string& line) {
+    std::vector<std::string> out;
+    std::stringstream ss(line);
+    std::string c;
+    while (std::getline(ss, c, ',')) out.push_back(c);
+    if (!line.empty() && line.back() == ',') out.emplace_back();
+    return out;
+  };
+  std::string line;
+  if (!read_line(f, line)) throw FormatError(path + ": empty file, expected a CSV header");
+  const std::vector<std::string> cols = split(line);
+  std::vector<int> idx;
+  std::vector<std::string> names;
+  NamedCsv out;
+  for (const auto& name : required) {
+    const auto it = std::find(cols.begin(), cols.end(), name);
+    if (it == cols.end()) throw FormatError(path + ":1: missing column '" + name + "' in the header '" + line + "'");
+    idx.push_back(int(it - cols.begin()));
+    names.push_back(name);
+  }
+  for (const auto& name : optional) {
+    const auto it = std::find(cols.begin(), cols.end(), name);
+    out.optional_present.push_back(it != cols.end());
+    idx.push_back(it == cols.end() ? -1 : int(it - cols.begin()));
+    names.push_back(name);
+  }
+  std::size_t n = 1;
+  while (read_line(f, line)) {
+    ++n;
+    if (line.empty()) continue;
+    const std::vector<std::string> fields = split(line);
+    if (fields.size() != cols.size())
+      throw FormatError(path + ":" + std::to_string(n) + ": expected " + std::to_string(cols.size()) + " fields, found " +
+                        std::to_string(fields.size()));
+    std::vector<double> v(idx.size(), std::numeric_limits<double>::quiet_NaN());
+    for (std::size_t i = 0; i < idx.size(); ++i) {
+      if (idx[i] < 0) continue;
+      const std::string& s = fields[std::size_t(idx[i])];
+      char* end = nullptr;
+      v[i] = std::strtod(s.c_str(), &end);
+      if (s.empty() || *end != '\0' || !std::isfinite(v[i]))
+        throw FormatError(path + ":" + std::to_string(n) + ": column '" + names[i] + "': expected a finite number, found '" + s + "'");
+    }
+    out.rows.push_back(std::move(v));
+    out.lines.push_back(n);
+  }
+  return out;
 }
 
 // ------------------------------------------------------------------------------ vectors.bin

@@ -169,49 +169,10 @@ void write_estimate_row(std::FILE* f, const EgoMotionEstimate& e) {
 }
 
 std::vector<EstimateRow> read_estimates(const std::string& path) {
-  std::FILE* f = std::fopen(path.c_str(), "rb");
-  if (!f) throw FormatError(path + ": cannot open");
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> guard(f, &std::fclose);
-  auto getline = [&](std::string& s) { return read_line(f, s); };
-  std::string line;
-  if (!getline(line)) throw FormatError(path + ": empty file, expected an estimate CSV header");
-  std::vector<std::string> cols;
-  {
-    std::stringstream ss(line);
-    std::string c;
-    while (std::getline(ss, c, ',')) cols.push_back(c);
-  }
-  const char* need[] = {"t_s", "vx_mps", "vy_mps", "yaw_rate_rps", "x_m", "y_m", "yaw_rad", "valid"};
-  int idx[8];
-  for (int i = 0; i < 8; ++i) {
-    idx[i] = -1;
-    for (std::size_t j = 0; j < cols.size(); ++j)
-      if (cols[j] == need[i]) idx[i] = int(j);
-    if (idx[i] < 0) throw FormatError(path + ":1: missing column '" + need[i] + "' in the header");
-  }
+  const NamedCsv csv = read_csv_by_name(path, {"t_s", "vx_mps", "vy_mps", "yaw_rate_rps", "x_m", "y_m", "yaw_rad", "valid"});
   std::vector<EstimateRow> rows;
-  std::size_t n = 1;
-  std::vector<std::string> fields;
-  while (getline(line)) {
-    ++n;
-    if (line.empty()) continue;
-    fields.clear();
-    std::stringstream ss(line);
-    std::string c;
-    while (std::getline(ss, c, ',')) fields.push_back(c);
-    if (fields.size() != cols.size())
-      throw FormatError(path + ":" + std::to_string(n) + ": expected " + std::to_string(cols.size()) +
-                        " fields, found " + std::to_string(fields.size()));
-    double v[8];
-    for (int i = 0; i < 8; ++i) {
-      const std::string& s = fields[std::size_t(idx[i])];
-      char* end = nullptr;
-      v[i] = std::strtod(s.c_str(), &end);
-      if (s.empty() || *end != '\0' || !std::isfinite(v[i]))
-        throw FormatError(path + ":" + std::to_string(n) + ": column '" + need[i] + "': expected a finite number, found '" + s + "'");
-    }
-    rows.push_back({v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7] != 0});
-  }
+  rows.reserve(csv.rows.size());
+  for (const auto& v : csv.rows) rows.push_back({v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7] != 0});
   return rows;
 }
 

@@ -1,0 +1,90 @@
+// egoflow sim --preset NAME --texture IMAGE --texel-m M --seconds S --seed N --out DIR [...]
+// egoflow sim --list
+#include <unistd.h>
+
+#include <cstdio>
+#include <memory>
+
+#include "commands.hpp"
+#include "modules.hpp"
+#include "sim_module.hpp"
+
+namespace egoflow::tool {
+
+void add_sim(CLI::App& app) {
+  auto* cmd = app.add_subcommand("sim", "Render a flight over textured ground into a recording (video, Pi-style vectors, sensors, truth)");
+  struct Args {
+    sim::SimOptions o;
+    std::string tilt = "multirotor", tile = "mirror";
+    double exposure_ms = 4, jitter_ms = 0, gyro_bias_dps = 0, gyro_noise_dps = 0, range_noise_mm = 3;
+    bool list = false, quiet = false, no_attitude = false;
+  };
+  auto a = std::make_shared<Args>();
+  sim::SimOptions& opt = a->o;
+  a->gyro_bias_dps = opt.sensors.gyro_bias_sigma_rps * 180 / M_PI;
+  a->gyro_noise_dps = opt.sensors.gyro_noise_rps * 180 / M_PI;
+  cmd->add_flag("--list", a->list, "List the trajectory presets and exit");
+  cmd->add_option("--out,-o", opt.out_dir, "Recording directory to write (created if missing)");
+  cmd->add_option("--preset", opt.preset, "Trajectory preset (see --list)")->capture_default_str();
+  cmd->add_option("--trajectory", opt.trajectory_path,
+                  "Waypoint/trajectory CSV: t_s,x_m,y_m,height_m,yaw_rad[,roll_rad,pitch_rad] (a truth.csv works)");
+  cmd->add_option("--tilt", a->tilt, "Attitude for a trajectory file without roll/pitch: multirotor (from acceleration) or level")
+      ->check(CLI::IsMember({"multirotor", "level"}))->capture_default_str();
+  cmd->add_option("--seconds", opt.seconds, "Length of a preset flight")->capture_default_str();
+  cmd->add_option("--seed", opt.seed, "Random seed (noise, sensors, dropped frames); same seed, same recording")->capture_default_str();
+  cmd->add_option("--camera", opt.camera_path, "camera.yaml with intrinsics and distortion (default 480x480, f = 530 px)");
+  cmd->add_option("--fps", opt.fps, "Frame rate (default: the camera file's, else 30)");
+  cmd->add_option("--texture", opt.ground.texture_path, "Ground image (grey is used); default a procedural texture");
+  cmd->add_option("--texel-m", opt.ground.texel_m, "Ground size of one texture pixel, metres")->capture_default_str();
+  cmd->add_option("--tile", a->tile, "How the image covers the ground: mirror or repeat")
+      ->check(CLI::IsMember({"mirror", "repeat"}))->capture_default_str();
+  cmd->add_option("--contrast", opt.ground.contrast, "Texture contrast around mid-grey")->capture_default_str();
+  cmd->add_option("--noise", opt.render.noise_dn, "Image noise, sigma in grey levels")->capture_default_str();
+  cmd->add_option("--exposure-ms", a->exposure_ms, "Exposure time (motion blur); 0 for none")->capture_default_str();
+  cmd->add_option("--supersample", opt.render.supersample, "Samples per pixel along each axis (1-4)")->capture_default_str();
+  cmd->add_option("--brightness", opt.brightness_amplitude, "Brightness change: relative amplitude of a slow sinusoid")->capture_default_str();
+  cmd->add_option("--brightness-period", opt.brightness_period_s, "Period of the brightness change, s")->capture_default_str();
+  cmd->add_option("--objects", opt.moving_objects, "Moving objects on the ground near the vehicle")->capture_default_str();
+  cmd->add_option("--object-radius-m", opt.object_radius_m, "Radius of each moving object")->capture_default_str();
+  cmd->add_option("--drop", opt.drop_probability, "Probability that a frame is lost")->capture_default_str();
+  cmd->add_option("--jitter-ms", a->jitter_ms, "Capture-time jitter, sigma in ms")->capture_default_str();
+  cmd->add_option("--x264-preset", opt.x264_preset, "libx264 speed preset")->capture_default_str();
+  cmd->add_option("--crf", opt.crf, "libx264 constant quality")->capture_default_str();
+  cmd->add_option("--gyro-bias-dps", a->gyro_bias_dps, "Gyro bias: sigma of each axis' constant, deg/s")->capture_default_str();
+  cmd->add_option("--gyro-noise-dps", a->gyro_noise_dps, "Gyro white noise per sample, deg/s")->capture_default_str();
+  cmd->add_option("--range-noise-mm", a->range_noise_mm, "Range noise floor, mm (plus 0.5 % of the range)")->capture_default_str();
+  cmd->add_option("--no-echo", opt.sensors.range_no_echo_probability, "Share of range readings without echo")->capture_default_str();
+  cmd->add_flag("--no-attitude", a->no_attitude, "Do not write attitude.csv (no autopilot attitude)");
+  cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
+  cmd->callback([a]() {
+    using Get = void* (*)();
+    const auto get = reinterpret_cast<Get>(module_symbol("sim", "egoflow_sim_module", "egoflow sim"));
+    const auto* m = static_cast<const SimModule*>(get());
+    if (a->list) {
+      for (const auto& p : m->presets()) std::printf("%-8s %s\n", p.name.c_str(), p.description.c_str());
+      return;
+    }
+    sim::SimOptions o = a->o;
+    if (o.out_dir.empty()) throw CLI::RequiredError("--out");
+    o.file_attitude = a->tilt == "level" ? sim::Attitude::level : sim::Attitude::multirotor;
+    o.ground.mirror = a->tile == "mirror";
+    o.render.exposure_s = a->exposure_ms * 1e-3;
+    o.jitter_s = a->jitter_ms * 1e-3;
+    o.sensors.gyro_bias_sigma_rps = a->gyro_bias_dps * M_PI / 180;
+    o.sensors.gyro_noise_rps = a->gyro_noise_dps * M_PI / 180;
+    o.sensors.range_noise_m = a->range_noise_mm * 1e-3;
+    o.write_attitude = !a->no_attitude;
+    const bool tty = !a->quiet && isatty(STDERR_FILENO);
+    const sim::SimSummary s = m->simulate(o, [&](std::size_t done, std::size_t total) {
+      if (!tty || (done % 8 != 0 && done != total)) return;
+      std::fprintf(stderr, "\rrendering %zu/%zu frames", done, total);
+      if (done == total) std::fprintf(stderr, "\n");
+    });
+    std::printf("wrote %s: %zu frames (%zu dropped), path %.2f m, %s %s, in %.1f s\n", o.out_dir.c_str(), s.frames, s.dropped,
+                s.path_length_m, s.encoder.c_str(), o.x264_preset.c_str(), s.seconds_wall);
+    std::printf("encoder vectors against the true flow: median error %.2f px, %.1f %% of blocks off by > 4 px or intra\n",
+                s.median_vector_error_px, 100.0 * s.outlier_share);
+  });
+}
+
+}  // namespace egoflow::tool

@@ -1,0 +1,71 @@
+#pragma once
+// `egoflow sim`: renders a flight over textured ground, encodes it with libx264 and writes a
+// complete recording (docs/recording-format.md) with emulated sensors and ground truth.
+//
+// The vectors in vectors.bin are the encoder's own (decoded back with vector export) reduced to
+// what the Pi's encoder gives: one per 16×16 macroblock, rounded to its 2-pixel resolution,
+// clamped to ±64 px, with the SAD of the block against the previous frame at that vector; blocks
+// the encoder coded intra carry an arbitrary vector (and their SAD), as on the Pi.
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "egoflow/sim/render.hpp"
+#include "egoflow/sim/trajectory.hpp"
+
+namespace egoflow::sim {
+
+struct SensorErrors {
+  double gyro_rate_hz = 200;
+  double gyro_bias_sigma_rps = 0.005;    ///< per-axis constant bias drawn with this σ (~0.3 °/s)
+  double gyro_noise_rps = 0.002;         ///< white noise per sample (~0.11 °/s: the L3GD20H at 200 Hz)
+  double range_rate_hz = 10;
+  double range_noise_m = 0.003;          ///< σ = range_noise_m + range_noise_rel · range
+  double range_noise_rel = 0.005;
+  double range_resolution_m = 0.001;
+  double range_min_m = 0.30, range_max_m = 5.0;  ///< HRLV-EZ4: below → the minimum, beyond → the maximum
+  double range_no_echo_probability = 0.01;       ///< a reading of range_max_m (no echo)
+  double attitude_rate_hz = 50;
+  double attitude_offset_sigma_rad = 0.005;  ///< constant per-axis offset of the autopilot's estimate
+  double attitude_noise_rad = 0.002;
+};
+
+struct SimOptions {
+  std::string out_dir;
+  std::string preset = "squares";  ///< used when trajectory_path is empty
+  std::string trajectory_path;     ///< a waypoint/trajectory CSV (see load_trajectory)
+  Attitude file_attitude = Attitude::multirotor;  ///< tilt for a trajectory file without attitude columns
+  double seconds = 20;             ///< preset length; a file's own length otherwise
+  std::uint64_t seed = 1;
+  std::string camera_path;         ///< camera.yaml; empty: 480×480, f = 530 px, no distortion
+  double fps = 0;                  ///< 0: camera.yaml's fps (30 without one)
+  GroundOptions ground;
+  RenderOptions render;
+  double brightness_amplitude = 0;    ///< gain = 1 + a·sin(2πt / period) (auto-exposure, clouds)
+  double brightness_period_s = 5;
+  int moving_objects = 0;             ///< discs moving on the ground near the vehicle
+  double object_radius_m = 0.12;
+  double drop_probability = 0;        ///< each frame after the first is lost with this probability
+  double jitter_s = 0;                ///< σ of the capture time around its nominal slot
+  std::string x264_preset = "medium";
+  int crf = 20;
+  SensorErrors sensors;
+  bool write_attitude = true;
+};
+
+struct SimSummary {
+  std::size_t frames = 0, dropped = 0;
+  double path_length_m = 0;
+  double seconds_wall = 0;
+  std::string encoder;
+  /// How good the encoder's vectors were against the true flow (before the 2-px rounding):
+  /// median error, and the share of blocks off by more than 4 px or coded intra.
+  double median_vector_error_px = 0, outlier_share = 0;
+  Eigen::Vector3d gyro_bias_rps = Eigen::Vector3d::Zero();  ///< the constant bias drawn for gyro.csv
+};
+
+/// Writes the recording into opt.out_dir (created if missing). Throws std::runtime_error or
+/// recorded::FormatError with a message naming the bad input.
+SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t done, std::size_t total)>& progress = {});
+
+}  // namespace egoflow::sim

@@ -1,0 +1,298 @@
+#include "egoflow/sim/simulator.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <random>
+#include <stdexcept>
+
+#include "egoflow/ffmpeg/live_encoder.hpp"
+#include "egoflow/pipeline/rotation.hpp"
+#include "egoflow/recorded/recording.hpp"
+
+namespace egoflow::sim {
+
+namespace {
+
+using File = std::unique_ptr<std::FILE, int (*)(std::FILE*)>;
+
+File create(const std::string& path) {
+  std::FILE* f = std::fopen(path.c_str(), "wb");
+  if (!f) throw std::runtime_error(path + ": cannot create");
+  return File(f, &std::fclose);
+}
+
+void close_checked(File& f, const std::string& path) {
+  if (std::fflush(f.get()) != 0 || std::ferror(f.get())) throw std::runtime_error(path + ": write failed (disk full?)");
+  f.reset();
+}
+
+CameraModel<double> default_camera() {
+  CameraModel<double> c;
+  c.width_px = c.height_px = 480;
+  c.fx = c.fy = 530;
+  c.cx = c.cy = 239.5;
+  c.fps = 30;
+  return c;
+}
+
+// Where the ground point seen at pixel `px` at pose b is seen at pose a (nullopt-free: a huge
+// value if it is behind the camera).
+Eigen::Vector2d reproject(const CameraModel<double>& cam, const Pose& a, const Pose& b, const Eigen::Vector2d& px) {
+  const Eigen::Vector2d n = cam.undistort(px, 20);
+  const Eigen::Vector3d ray = b.world_R_cam() * Eigen::Vector3d(n.x(), n.y(), 1);
+  if (ray.z() <= 1e-9) return Eigen::Vector2d(1e9, 1e9);
+  const Eigen::Vector3d X = b.centre_w + (-b.centre_w.z() / ray.z()) * ray;
+  const Eigen::Vector3d xa = a.world_R_cam().transpose() * (X - a.centre_w);
+  if (xa.z() <= 1e-9) return Eigen::Vector2d(1e9, 1e9);
+  return cam.project(Eigen::Vector2d(xa.x() / xa.z(), xa.y() / xa.z()));
+}
+
+// The Pi encoder's view of one frame: per macroblock the encoder's vector (area-weighted over
+// its partitions), rounded to 2 px, clamped to ±64, and the SAD at that vector.
+class PiVectorWriter {
+ public:
+  PiVectorWriter(const CameraModel<double>& cam, std::FILE* out, std::uint64_t seed)
+      : cam_(cam), layout_{cam.width_px, cam.height_px, 16}, out_(out), rng_(seed ^ 0x1b7a),
+        sum_(std::size_t(layout_.mb_cols()) * std::size_t(layout_.mb_rows())),
+        weight_(sum_.size()), records_(layout_.bytes_per_frame()) {}
+
+  void write(const ffmpeg::VectorFrame& vf, const std::uint8_t* prev, const std::uint8_t* cur, const Pose& pose_prev,
+             const Pose& pose_cur, std::vector<double>& errors, std::size_t& outliers) {
+    const int cols = layout_.mb_cols(), rows = layout_.mb_rows();
+    std::fill(sum_.begin(), sum_.end(), Eigen::Vector2d::Zero());
+    std::fill(weight_.begin(), weight_.end(), 0.0);
+    for (const auto& v : vf.vectors) {
+      const int c = std::clamp(int(v.centre_px.x() / 16), 0, cols - 1), r = std::clamp(int(v.centre_px.y() / 16), 0, rows - 1);
+      const double w = double(v.width_px) * double(v.height_px);
+      sum_[std::size_t(r * cols + c)] += w * v.displacement_px.cast<double>();
+      weight_[std::size_t(r * cols + c)] += w;
+    }
+    std::uniform_int_distribution<int> garbage(-32, 32);
+    std::fill(records_.begin(), records_.end(), std::uint8_t(0));
+    for (int r = 0; r < rows; ++r)
+      for (int c = 0; c < cols; ++c) {
+        const std::size_t b = std::size_t(r * cols + c);
+        int vx, vy;
+        const Eigen::Vector2d centre(16.0 * c + 7.5, 16.0 * r + 7.5);
+        if (weight_[b] > 0) {
+          const Eigen::Vector2d d = sum_[b] / weight_[b];
+          const Eigen::Vector2d truth = reproject(cam_, pose_prev, pose_cur, centre) - centre;
+          const double e = (d - truth).norm();
+          errors.push_back(e);
+          if (e > 4) ++outliers;
+          vx = 2 * int(std::lround(std::clamp(d.x(), -64.0, 64.0) / 2));
+          vy = 2 * int(std::lround(std::clamp(d.y(), -64.0, 64.0) / 2));
+        } else {
+          ++outliers;  // intra: the Pi still reports its search result, unrelated to the motion
+          vx = 2 * garbage(rng_);
+          vy = 2 * garbage(rng_);
+        }
+        std::uint8_t* rec = &records_[(std::size_t(r) * std::size_t(layout_.stride_records()) + std::size_t(c)) * 4];
+        const unsigned sad = std::min(65535u, block_sad(prev, cur, 16 * c, 16 * r, vx, vy));
+        rec[0] = std::uint8_t(std::int8_t(vx));
+        rec[1] = std::uint8_t(std::int8_t(vy));
+        rec[2] = std::uint8_t(sad & 0xff);
+        rec[3] = std::uint8_t(sad >> 8);
+      }
+    if (std::fwrite(records_.data(), 1, records_.size(), out_) != records_.size()) throw std::runtime_error("vectors.bin: write failed");
+  }
+
+ private:
+  unsigned block_sad(const std::uint8_t* prev, const std::uint8_t* cur, int x0, int y0, int vx, int vy) const {
+    const int W = cam_.width_px, H = cam_.height_px;
+    unsigned s = 0;
+    for (int y = y0; y < std::min(y0 + 16, H); ++y)
+      for (int x = x0; x < std::min(x0 + 16, W); ++x) {
+        const int px = std::clamp(x + vx, 0, W - 1), py = std::clamp(y + vy, 0, H - 1);
+        s += unsigned(std::abs(int(cur[std::size_t(y) * std::size_t(W) + std::size_t(x)]) - int(prev[std::size_t(py) * std::size_t(W) + std::size_t(px)])));
+      }
+    return s;
+  }
+  CameraModel<double> cam_;
+  InlineVectorLayout layout_;
+  std::FILE* out_;
+  std::mt19937_64 rng_;
+  std::vector<Eigen::Vector2d> sum_;
+  std::vector<double> weight_;
+  std::vector<std::uint8_t> records_;
+};
+
+Eigen::Vector3d write_sensors(const SimOptions& opt, const Trajectory& traj, double t_end, std::mt19937_64& rng) {
+  const SensorErrors& se = opt.sensors;
+  std::normal_distribution<double> N(0, 1);
+  std::uniform_real_distribution<double> U(0, 1);
+  const std::string dir = opt.out_dir;
+  Eigen::Vector3d gyro_bias;
+  {
+    const std::string path = dir + "/gyro.csv";
+    File f = create(path);
+    std::fprintf(f.get(), "t_s,wx_rps,wy_rps,wz_rps\n");
+    const Eigen::Vector3d bias = se.gyro_bias_sigma_rps * Eigen::Vector3d(N(rng), N(rng), N(rng));
+    gyro_bias = bias;
+    for (long i = 0;; ++i) {
+      const double t = -0.5 + double(i) / se.gyro_rate_hz;
+      if (t > t_end + 0.5) break;
+      const Eigen::Vector3d w = traj.body_rate_rps(t) + bias + se.gyro_noise_rps * Eigen::Vector3d(N(rng), N(rng), N(rng));
+      std::fprintf(f.get(), "%.6f,%.7f,%.7f,%.7f\n", t, w.x(), w.y(), w.z());
+    }
+    close_checked(f, path);
+  }
+  {
+    const std::string path = dir + "/range.csv";
+    File f = create(path);
+    std::fprintf(f.get(), "t_s,range_m\n");
+    const double phase = U(rng) / se.range_rate_hz;
+    for (long i = 0;; ++i) {
+      const double t = -0.5 + phase + double(i) / se.range_rate_hz;
+      if (t > t_end + 0.5) break;
+      const Pose p = traj.pose(t);
+      // Along the optical axis: the axis meets the ground at height / cos(tilt).
+      const double axis_z = std::max(1e-3, p.world_R_cam()(2, 2));
+      double r = p.height_m() / axis_z;
+      r += (se.range_noise_m + se.range_noise_rel * r) * N(rng);
+      r = std::round(r / se.range_resolution_m) * se.range_resolution_m;
+      r = std::clamp(r, se.range_min_m, se.range_max_m);
+      if (U(rng) < se.range_no_echo_probability) r = se.range_max_m;
+      std::fprintf(f.get(), "%.6f,%.3f\n", t, r);
+    }
+    close_checked(f, path);
+  }
+  if (opt.write_attitude) {
+    const std::string path = dir + "/attitude.csv";
+    File f = create(path);
+    std::fprintf(f.get(), "t_s,roll_rad,pitch_rad\n");
+    const double off_r = se.attitude_offset_sigma_rad * N(rng), off_p = se.attitude_offset_sigma_rad * N(rng);
+    for (long i = 0;; ++i) {
+      const double t = -0.5 + double(i) / se.attitude_rate_hz;
+      if (t > t_end + 0.5) break;
+      const Pose p = traj.pose(t);
+      std::fprintf(f.get(), "%.6f,%.7f,%.7f\n", t, p.roll_rad + off_r + se.attitude_noise_rad * N(rng),
+                   p.pitch_rad + off_p + se.attitude_noise_rad * N(rng));
+    }
+    close_checked(f, path);
+  }
+  return gyro_bias;
+}
+
+}  // namespace
+
+SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t, std::size_t)>& progress) {
+  const auto wall0 = std::chrono::steady_clock::now();
+  if (opt.out_dir.empty()) throw std::runtime_error("no output directory given");
+  CameraModel<double> cam = opt.camera_path.empty() ? default_camera() : recorded::read_camera_yaml(opt.camera_path);
+  const double fps = opt.fps > 0 ? opt.fps : (cam.fps > 0 ? cam.fps : 30.0);
+  cam.fps = fps;
+  if ((cam.width_px & 1) || (cam.height_px & 1))
+    throw std::runtime_error("camera image " + std::to_string(cam.width_px) + "x" + std::to_string(cam.height_px) +
+                             ": H.264 (4:2:0) needs an even width and height");
+  if (!(opt.drop_probability >= 0 && opt.drop_probability < 1)) throw std::runtime_error("drop probability must be in [0, 1)");
+  const Trajectory traj = opt.trajectory_path.empty() ? make_preset(opt.preset, opt.seconds)
+                                                      : load_trajectory(opt.trajectory_path, opt.file_attitude);
+  std::error_code ec;
+  std::filesystem::create_directories(opt.out_dir, ec);
+  if (ec) throw std::runtime_error(opt.out_dir + ": cannot create the directory: " + ec.message());
+
+  std::mt19937_64 rng(opt.seed);
+  std::normal_distribution<double> N(0, 1);
+  std::uniform_real_distribution<double> U(0, 1);
+  // Capture times: nominal slots, jittered (never reordered), some slots lost.
+  SimSummary sum;
+  std::vector<double> times;
+  const long slots = long(std::floor(traj.duration_s() * fps + 1e-9)) + 1;
+  for (long k = 0; k < slots; ++k) {
+    const double jitter = std::clamp(opt.jitter_s * N(rng), -0.3 / fps, 0.3 / fps);
+    const bool drop = k > 0 && U(rng) < opt.drop_probability;
+    if (drop) {
+      ++sum.dropped;
+      continue;
+    }
+    times.push_back(double(k) / fps + (k > 0 ? jitter : 0.0));
+  }
+  recorded::write_camera_yaml(opt.out_dir + "/camera.yaml", cam);
+  recorded::write_frames_pts(opt.out_dir + "/frames.pts", times);
+
+  GroundOptions go = opt.ground;
+  if (go.texture_path.empty()) go.seed = opt.seed;
+  const Ground ground(go);
+  const Renderer renderer(cam, ground, opt.render);
+  std::vector<MovingObject> objects;
+  for (int i = 0; i < opt.moving_objects; ++i) {
+    MovingObject o;
+    o.radius_m = opt.object_radius_m;
+    o.orbit_m = 0.2 + 0.12 * (i % 3) + 0.1 * U(rng);
+    o.angular_rate_rps = (i % 2 ? -1 : 1) * (0.8 + 0.8 * U(rng));
+    o.phase_rad = 2 * M_PI * U(rng);
+    objects.push_back(o);
+  }
+
+  ffmpeg::LiveEncoderOptions eo;
+  eo.width_px = cam.width_px;
+  eo.height_px = cam.height_px;
+  eo.fps = fps;
+  eo.encoder = "libx264";
+  eo.record_path = opt.out_dir + "/video.h264";
+  eo.x264_preset = opt.x264_preset;
+  eo.crf = opt.crf;
+  // As the reference stream settings (README): 16×16 partitions, one reference, no B-frames, a
+  // single I-frame, a wide search so that fast flights stay inside the Pi's ±64 px.
+  eo.x264_params = "partitions=none:ref=1:bframes=0:scenecut=0:me=umh:merange=64";
+  ffmpeg::LiveEncoder encoder(eo);
+  sum.encoder = encoder.encoder();
+
+  const std::string vpath = opt.out_dir + "/vectors.bin";
+  File vf = create(vpath);
+  PiVectorWriter pi(cam, vf.get(), opt.seed);
+  const std::size_t npx = std::size_t(cam.width_px) * std::size_t(cam.height_px);
+  std::vector<std::uint8_t> prev(npx), cur(npx);
+  ffmpeg::VectorFrame decoded;
+  std::vector<double> errors;
+  std::size_t outliers = 0, blocks = 0;
+  Pose pose_prev;
+  for (std::size_t k = 0; k < times.size(); ++k) {
+    const double t = times[k];
+    const double gain = 1.0 + opt.brightness_amplitude * std::sin(2 * M_PI * t / opt.brightness_period_s);
+    renderer.render(traj, t, gain, objects, opt.seed, std::uint64_t(k), cur.data());
+    if (!encoder.push(cur.data(), cam.width_px, t, decoded))
+      throw std::runtime_error("libx264 held a frame back (it must not with zerolatency)");
+    const Pose pose = traj.pose(t);
+    if (k > 0) {
+      pi.write(decoded, prev.data(), cur.data(), pose_prev, pose, errors, outliers);
+      blocks += std::size_t(InlineVectorLayout{cam.width_px, cam.height_px, 16}.blocks());
+    }
+    pose_prev = pose;
+    std::swap(prev, cur);
+    if (progress) progress(k + 1, times.size());
+  }
+  close_checked(vf, vpath);
+
+  {
+    const std::string path = opt.out_dir + "/truth.csv";
+    File f = create(path);
+    std::fprintf(f.get(), "t_s,x_m,y_m,height_m,roll_rad,pitch_rad,yaw_rad\n");
+    Eigen::Vector3d last = traj.pose(times.front()).centre_w;
+    for (double t : times) {
+      const Pose p = traj.pose(t);
+      std::fprintf(f.get(), "%.6f,%.7f,%.7f,%.7f,%.9f,%.9f,%.9f\n", t, p.centre_w.x(), p.centre_w.y(), p.height_m(), p.roll_rad,
+                   p.pitch_rad, wrap_angle(p.yaw_rad));
+      sum.path_length_m += (p.centre_w - last).head<2>().norm();
+      last = p.centre_w;
+    }
+    close_checked(f, path);
+  }
+  sum.gyro_bias_rps = write_sensors(opt, traj, times.back(), rng);
+
+  sum.frames = times.size();
+  if (!errors.empty()) {
+    std::nth_element(errors.begin(), errors.begin() + std::ptrdiff_t(errors.size() / 2), errors.end());
+    sum.median_vector_error_px = errors[errors.size() / 2];
+  }
+  sum.outlier_share = blocks ? double(outliers) / double(blocks) : 0;
+  sum.seconds_wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  return sum;
+}
+
+}  // namespace egoflow::sim

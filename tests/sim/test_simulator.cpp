@@ -1,0 +1,242 @@
+// egoflow sim end to end: a rendered flight through the vectors, h264 and frames sources, scored
+// against thresholds derived from the simulated noise; the files it writes; determinism; effects.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <fstream>
+#include <iterator>
+#include <sys/stat.h>
+
+#include "egoflow/ffmpeg/replay_source.hpp"
+#include "egoflow/opencv/frame_source.hpp"
+#include "egoflow/recorded/recording.hpp"
+#include "egoflow/sim/simulator.hpp"
+#include "support/recording_writer.hpp"
+#include "support/replay_score.hpp"
+
+using namespace egoflow;
+
+namespace {
+
+std::string slurp(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(f), {});
+}
+
+// A small camera keeps the tests in seconds: 320×240, f = 300 px (a 56° field like the Pi's).
+std::string small_camera_yaml(const std::string& dir) {
+  CameraModel<double> c;
+  c.width_px = 320;
+  c.height_px = 240;
+  c.fx = c.fy = 300;
+  c.cx = 159.5;
+  c.cy = 119.5;
+  c.k1 = -0.05;  // a little barrel distortion, undistorted by the pipeline
+  c.fps = 30;
+  recorded::write_camera_yaml(dir + "/cam.yaml", c);
+  return dir + "/cam.yaml";
+}
+
+sim::SimOptions flight_options(const std::string& name, double seconds) {
+  const std::string base = testing::make_temp_dir(name);
+  sim::SimOptions o;
+  o.out_dir = base + "/rec";
+  o.camera_path = small_camera_yaml(base);
+  o.preset = "flight";
+  o.seconds = seconds;
+  o.seed = 11;
+  o.x264_preset = "fast";
+  o.ground.texel_m = 0.003;
+  return o;
+}
+
+// What the simulated errors allow (per frame pair, at the flight's mean height h):
+//   vision:   σ_px · h · fps / f / √(N/4)   — the encoder's per-vector error over a quarter of
+//             the blocks (inliers, and their errors are not independent);
+//   rounding: 0.77 px · h · fps / f          — the mean error of one 2-px-rounded translation
+//             (E|r| for r uniform in ±1 px per axis); only for vectors.bin;
+//   gyro:     σ_g · h · √(fps / rate)         — rotation noise left over one interval;
+//   bias:     |b| · h                         — a gyro bias the estimator has not yet learnt.
+struct Tolerance {
+  double velocity_mps, yaw_dps;
+};
+Tolerance tolerance(const sim::SimOptions& o, const sim::SimSummary& s, double h, bool rounded) {
+  const CameraModel<double> cam = recorded::read_camera_yaml(o.camera_path);
+  const double fps = cam.fps, f = cam.focal();
+  const double blocks = double((cam.width_px / 16) * (cam.height_px / 16));
+  const double sigma_px = 1.4826 * s.median_vector_error_px;
+  const double vision = sigma_px * h * fps / f / std::sqrt(blocks / 4);
+  const double rounding = rounded ? 0.77 * h * fps / f : 0.0;
+  const double gyro = o.sensors.gyro_noise_rps * std::sqrt(fps / o.sensors.gyro_rate_hz);
+  const double bias = s.gyro_bias_rps.norm();
+  Tolerance t;
+  t.velocity_mps = 3 * std::hypot(vision, gyro * h) + rounding + bias * h;
+  t.yaw_dps = (3 * gyro + std::abs(s.gyro_bias_rps.z())) * 180 / M_PI;
+  return t;
+}
+
+void check_score(const testing::ReplayScore& r, const Tolerance& tol, double max_invalid = 0.02) {
+  const recorded::Score& s = r.score;
+  INFO("mean " << s.mean_velocity_error_mps << " (tol " << tol.velocity_mps << ") yaw " << s.yaw_rate_rms_dps << " (tol "
+               << tol.yaw_dps << ") pos " << s.final_position_error_m << " of " << s.path_length_m << " invalid "
+               << s.invalid_share());
+  CHECK(s.invalid_share() <= max_invalid);
+  CHECK(s.mean_velocity_error_mps <= tol.velocity_mps);
+  CHECK(s.yaw_rate_rms_dps <= tol.yaw_dps);
+  CHECK(s.final_position_error_m <= 0.02 * s.path_length_m + 0.03);
+}
+
+}  // namespace
+
+// One 6-s flight, rendered once for all sections.
+struct Flight {
+  sim::SimOptions o = flight_options("sim_flight", 6);
+  sim::SimSummary s = sim::simulate(o);
+};
+const Flight& flight() {
+  static const Flight f;
+  return f;
+}
+
+TEST_CASE("a simulated flight replays through all three motion sources within its noise", "[sim][e2e]") {
+  const sim::SimOptions& o = flight().o;
+  const sim::SimSummary& s = flight().s;
+  const std::string dir = o.out_dir;
+  REQUIRE(s.frames == 181);
+  CHECK(s.dropped == 0);
+  CHECK(s.encoder == "libx264");
+  CHECK(s.median_vector_error_px < 0.5);
+  const auto truth = recorded::read_truth(dir + "/truth.csv");
+  double h_mean = 0;
+  for (const auto& t : truth) h_mean += t.height_m / double(truth.size());
+
+  SECTION("the files of the recording format") {
+    const auto times = recorded::read_frames_pts(dir + "/frames.pts");
+    CHECK(times.size() == s.frames);
+    CHECK(truth.size() == s.frames);
+    const CameraModel<double> cam = recorded::read_camera_yaml(dir + "/camera.yaml");
+    CHECK(cam.k1 == Approx(-0.05));
+    const InlineVectorLayout layout{cam.width_px, cam.height_px, 16};
+    const std::string vec = slurp(dir + "/vectors.bin");
+    REQUIRE(vec.size() == (s.frames - 1) * layout.bytes_per_frame());
+    std::size_t odd = 0, big = 0;
+    for (std::size_t k = 0; k < vec.size(); k += 4) {
+      const int x = std::int8_t(vec[k]), y = std::int8_t(vec[k + 1]);
+      odd += (x & 1) || (y & 1);
+      big += std::abs(x) > 64 || std::abs(y) > 64;
+    }
+    CHECK(odd == 0);  // the Pi's 2-px resolution
+    CHECK(big == 0);
+    CHECK(slurp(dir + "/video.h264").substr(0, 4) == std::string("\0\0\0\1", 4));
+    // Gyro: the exact body rate plus the drawn bias plus white noise of the given σ.
+    const sim::Trajectory traj = sim::make_preset("flight", 6);
+    recorded::CsvReader g(dir + "/gyro.csv", recorded::gyro_header());
+    std::vector<double> v;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero(), sum2 = Eigen::Vector3d::Zero();
+    double n = 0;
+    while (g.next(v)) {
+      const Eigen::Vector3d e = Eigen::Vector3d(v[1], v[2], v[3]) - traj.body_rate_rps(v[0]);
+      sum += e;
+      sum2 += e.cwiseProduct(e);
+      ++n;
+    }
+    CHECK(n == Approx(7 * 200).margin(2));
+    const Eigen::Vector3d mean = sum / n;
+    const double se = o.sensors.gyro_noise_rps / std::sqrt(n);
+    CHECK((mean - s.gyro_bias_rps).cwiseAbs().maxCoeff() < 5 * se + 1e-7);
+    for (int i = 0; i < 3; ++i)
+      CHECK(std::sqrt(sum2[i] / n - mean[i] * mean[i]) == Approx(o.sensors.gyro_noise_rps).epsilon(0.1));
+    // Range: inside the sonar's limits, 1 mm steps, noise of the given size, some no-echo readings.
+    recorded::CsvReader r(dir + "/range.csv", recorded::range_header());
+    double nr = 0, err2 = 0;
+    int no_echo = 0;
+    while (r.next(v)) {
+      ++nr;
+      CHECK(v[1] >= 0.3);
+      CHECK(v[1] <= 5.0);
+      CHECK(std::abs(v[1] * 1000 - std::round(v[1] * 1000)) < 1e-6);
+      if (v[1] == 5.0) {
+        ++no_echo;
+        continue;
+      }
+      const sim::Pose p = traj.pose(v[0]);
+      const double e = (v[1] - p.height_m() / p.world_R_cam()(2, 2)) / (0.003 + 0.005 * p.height_m());
+      err2 += e * e;
+    }
+    CHECK(nr == Approx(70).margin(2));
+    CHECK(std::sqrt(err2 / (nr - no_echo)) == Approx(1.0).margin(0.35));  // normalised noise; 70 samples
+    CHECK(no_echo <= 5);
+  }
+
+  SECTION("vectors.bin (the Pi encoder's 2-px vectors)") {
+    recorded::ReplayOptions ro;
+    check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, true));
+  }
+  SECTION("video.h264 through FFmpeg") {
+    recorded::ReplayOptions ro;
+    ro.source = "h264";
+    ro.source_factory = ffmpeg::h264_replay_source();
+    ro.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
+    check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, false));
+  }
+  SECTION("decoded frames through egoflow's block matching") {
+    recorded::ReplayOptions ro;
+    ro.source = "frames";
+    ro.source_factory = opencv::frames_replay_source();
+    ro.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
+    check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, false));
+  }
+}
+
+TEST_CASE("the simulator is deterministic for a seed", "[sim]") {
+  sim::SimOptions a = flight_options("sim_det_a", 1);
+  sim::SimOptions b = a;
+  b.out_dir = testing::make_temp_dir("sim_det_b");
+  sim::SimOptions c = a;
+  c.out_dir = testing::make_temp_dir("sim_det_c");
+  c.seed = 12;
+  sim::simulate(a);
+  sim::simulate(b);
+  sim::simulate(c);
+  for (const char* f : {"camera.yaml", "frames.pts", "video.h264", "vectors.bin", "gyro.csv", "range.csv", "attitude.csv", "truth.csv"}) {
+    INFO(f);
+    CHECK(slurp(a.out_dir + "/" + f) == slurp(b.out_dir + "/" + f));
+  }
+  CHECK(slurp(a.out_dir + "/gyro.csv") != slurp(c.out_dir + "/gyro.csv"));
+  CHECK(slurp(a.out_dir + "/video.h264") != slurp(c.out_dir + "/video.h264"));  // image noise
+}
+
+TEST_CASE("dropped frames, jitter, brightness change and moving objects", "[sim][e2e]") {
+  sim::SimOptions o = flight_options("sim_effects", 5);
+  o.preset = "circles";
+  o.drop_probability = 0.08;
+  o.jitter_s = 0.002;
+  o.brightness_amplitude = 0.15;
+  o.brightness_period_s = 2;
+  o.moving_objects = 2;
+  o.object_radius_m = 0.08;
+  o.write_attitude = false;
+  const sim::SimSummary s = sim::simulate(o);
+  CHECK(s.dropped > 0);
+  CHECK(s.frames + s.dropped == 151);
+  const auto times = recorded::read_frames_pts(o.out_dir + "/frames.pts");
+  REQUIRE(times.size() == s.frames);
+  double max_gap = 0, min_gap = 1;
+  for (std::size_t k = 1; k < times.size(); ++k) {
+    max_gap = std::max(max_gap, times[k] - times[k - 1]);
+    min_gap = std::min(min_gap, times[k] - times[k - 1]);
+  }
+  CHECK(max_gap > 1.5 / 30);  // a lost frame shows in the times
+  CHECK(min_gap > 0.3 / 30);  // jitter never reorders
+  CHECK(min_gap < 0.99 / 30);
+  struct stat st;
+  CHECK(stat((o.out_dir + "/attitude.csv").c_str(), &st) != 0);
+  // The objects' blocks disagree with the ground's motion.
+  CHECK(s.outlier_share > 0.005);
+  recorded::ReplayOptions ro;
+  ro.source = "h264";
+  ro.source_factory = ffmpeg::h264_replay_source();
+  const auto r = testing::replay_and_score(o.out_dir, ro);
+  CHECK(r.summary.pairs == s.frames - 1);
+  check_score(r, tolerance(o, s, 0.8, false));
+}
