@@ -1,16 +1,25 @@
 find_package(CLI11 CONFIG REQUIRED)
 if(TARGET egoflow_recorded)
-  add_executable(egoflow egoflow/main.cpp egoflow/modules.cpp egoflow/cmd_replay.cpp egoflow/cmd_limits.cpp egoflow/cmd_sim.cpp)
+  add_executable(egoflow egoflow/main.cpp egoflow/modules.cpp egoflow/cmd_replay.cpp egoflow/cmd_limits.cpp egoflow/cmd_sim.cpp
+                         egoflow/cmd_show.cpp egoflow/plotting.cpp)
   target_link_libraries(egoflow PRIVATE egoflow::recorded CLI11::CLI11 egoflow_warnings)
   target_link_libraries(egoflow PRIVATE ${CMAKE_DL_LIBS})
-  # Sources with large dependencies live in modules loaded on demand (see h264_plugin.cpp).
+  # Sources with large dependencies live in modules loaded on demand (see egoflow/modules.hpp).
   set(_plugin_dir ${CMAKE_CURRENT_BINARY_DIR})
   set(_lib_h264 egoflow_ffmpeg)
   set(_lib_frames egoflow_opencv)
   set(_lib_sim egoflow_sim)
-  foreach(_src h264 frames sim)
+  if(TARGET egoflow_ffmpeg AND TARGET egoflow_opencv)
+    find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+    set(_lib_show egoflow_ffmpeg egoflow_opencv opencv_imgproc opencv_imgcodecs opencv_videoio)
+  endif()
+  foreach(_src h264 frames sim show)
     set(_lib ${_lib_${_src}})
-    if(TARGET ${_lib})
+    set(_first "")
+    if(_lib)
+      list(GET _lib 0 _first)
+    endif()
+    if(_first AND TARGET ${_first})
       add_library(egoflow_${_src}_plugin MODULE egoflow/${_src}_plugin.cpp)
       target_link_libraries(egoflow_${_src}_plugin PRIVATE ${_lib} egoflow_warnings)
       set_target_properties(egoflow_${_src}_plugin PROPERTIES PREFIX "" OUTPUT_NAME egoflow_${_src}_plugin
@@ -24,6 +33,6 @@ if(TARGET egoflow_recorded)
   if(NOT EGOFLOW_PYTHON3)
     set(EGOFLOW_PYTHON3 python3)
   endif()
-  target_compile_definitions(egoflow PRIVATE EGOFLOW_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/egoflow/plot.py"
+  target_compile_definitions(egoflow PRIVATE EGOFLOW_PLOT_DIR="${CMAKE_CURRENT_SOURCE_DIR}/egoflow"
                                              EGOFLOW_PYTHON3="${EGOFLOW_PYTHON3}")
 endif()

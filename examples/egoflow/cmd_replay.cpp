@@ -10,6 +10,7 @@
 #include "commands.hpp"
 #include "egoflow/recorded/replay.hpp"
 #include "modules.hpp"
+#include "plotting.hpp"
 
 namespace egoflow::tool {
 
@@ -108,9 +109,9 @@ void add_replay(CLI::App& app) {
     const std::string truth = a->dir + "/truth.csv";
     if (recorded::file_exists(truth)) print_score(base_name(a->dir), recorded::score(recorded::read_truth(truth), rows));
     if (!a->plot.empty()) {
-      std::string cmdline = EGOFLOW_PYTHON3 " '" EGOFLOW_PLOT_SCRIPT "' '" + csv + "' '" + a->plot + "'";
-      if (recorded::file_exists(truth)) cmdline += " --truth '" + truth + "'";
-      if (std::system(cmdline.c_str()) != 0) throw std::runtime_error("plotting failed: " + cmdline);
+      std::vector<std::string> args{csv, a->plot};
+      if (recorded::file_exists(truth)) args.insert(args.end(), {"--truth", truth});
+      run_plot_script("plot.py", args);
       std::printf("plot written to %s\n", a->plot.c_str());
     }
   });

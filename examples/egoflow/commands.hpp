@@ -7,4 +7,5 @@ void add_replay(CLI::App& app);
 void add_score(CLI::App& app);
 void add_limits(CLI::App& app);
 void add_sim(CLI::App& app);
+void add_show(CLI::App& app);
 }  // namespace egoflow::tool

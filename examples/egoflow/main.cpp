@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   egoflow::tool::add_score(app);
   egoflow::tool::add_limits(app);
   egoflow::tool::add_sim(app);
+  egoflow::tool::add_show(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

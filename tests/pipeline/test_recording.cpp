@@ -85,6 +85,40 @@ TEST_CASE("A synthetic recording replays end to end", "[recording]") {
   CHECK(s.final_position_error_m < 0.05);
 }
 
+TEST_CASE("The inspection hook shows each pair's field and the fit's inliers", "[recording]") {
+  const std::string dir = fresh("inspect", 1.0);
+  // Corrupt a block region of frame 10's vectors: they must come back as outliers.
+  std::string v = read_file(dir + "/vectors.bin");
+  const InlineVectorLayout layout{480, 480, 16};
+  const std::size_t frame10 = 9 * layout.bytes_per_frame();  // block k belongs to frame k + 1
+  for (int r = 0; r < 5; ++r)
+    for (int c = 0; c < 5; ++c) {
+      const std::size_t at = frame10 + (std::size_t(r) * std::size_t(layout.stride_records()) + std::size_t(c)) * 4;
+      v[at] = char(40);
+      v[at + 1] = char(-40);
+    }
+  write_file(dir + "/vectors.bin", v);
+  recorded::ReplayOptions opt;
+  std::size_t calls = 0;
+  opt.inspect = [&](const recorded::FieldInspection& fi) {
+    ++calls;
+    REQUIRE(fi.vectors->size() == 900);
+    REQUIRE(fi.inliers->size() == 900);
+    std::size_t n = 0;
+    for (auto b : *fi.inliers) n += b;
+    CHECK(n == fi.estimate->inliers);
+    CHECK(fi.frame == calls);
+    if (fi.frame == 10) {
+      CHECK((*fi.vectors)[0].displacement_px.x() == 40.0f);
+      for (int r = 0; r < 5; ++r)
+        for (int c = 0; c < 5; ++c) CHECK((*fi.inliers)[std::size_t(r * 30 + c)] == 0);
+      CHECK(n > 800);
+    }
+  };
+  run(dir, opt);
+  CHECK(calls == 30);
+}
+
 TEST_CASE("vectors.bin that is not a whole number of frames", "[recording][errors]") {
   const std::string dir = fresh("trunc");
   std::string v = read_file(dir + "/vectors.bin");

@@ -33,6 +33,14 @@ class MotionSource {
 using MotionSourceFactory = std::function<std::unique_ptr<MotionSource>(
     const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& frame_times_s)>;
 
+/// What the estimator saw for one frame pair, for pictures (`egoflow show`) and diagnostics.
+struct FieldInspection {
+  std::size_t frame = 0;  ///< index of the later frame in frames.pts
+  const EgoMotionEstimate* estimate = nullptr;
+  const std::vector<MotionVector<float>>* vectors = nullptr;  ///< the field (empty without one)
+  const std::vector<std::uint8_t>* inliers = nullptr;         ///< per vector: in the fit's consensus
+};
+
 struct ReplayOptions {
   std::string source = "vectors";  ///< motion source: "vectors" (vectors.bin) or a factory's name
   MotionSourceFactory source_factory;  ///< used when source != "vectors"
@@ -42,6 +50,8 @@ struct ReplayOptions {
   double fixed_height_m = 0.0;    ///< > 0: no range.csv needed
   /// Estimator options; the camera is taken from camera.yaml.
   EgoMotionOptions estimator;
+  /// Called after every frame pair with its field and inlier flags (costs a copy; empty: none).
+  std::function<void(const FieldInspection&)> inspect;
 };
 
 struct ReplaySummary {

@@ -105,6 +105,21 @@ ReplaySummary run(const std::string& dir, const ReplayOptions& opt, const Estima
   MotionFrame frame;
   std::size_t k = 0;
   bool first = true;
+  std::vector<MotionVector<float>> seen;  // the field, for opt.inspect
+  std::vector<std::uint8_t> seen_inliers;
+  auto inspect = [&](const EgoMotionEstimate& e, bool has_field) {
+    seen.clear();
+    if (has_field && frame.inline_records) {
+      const InlineVectorFieldView<float> view(frame.inline_records, layout, frame.t_s);
+      for (std::size_t i = 0; i < view.size(); ++i) seen.push_back(view[i]);
+    } else if (has_field) {
+      seen.assign(frame.vectors, frame.vectors + frame.count);
+    }
+    const auto& in = est.last_inliers();
+    seen_inliers.assign(in.begin(), in.begin() + std::ptrdiff_t(std::min(seen.size(), in.size())));
+    seen_inliers.resize(seen.size(), 0);
+    opt.inspect(FieldInspection{k, &e, &seen, &seen_inliers});
+  };
   while (source->next(frame)) {
     feed.feed_until(est, frame.t_s + gyro_lead_s - eo.gyro_time_offset_s, frame.t_s);
     EgoMotionEstimate e;
@@ -135,6 +150,7 @@ ReplaySummary run(const std::string& dir, const ReplayOptions& opt, const Estima
       ++summary.pairs;
       summary.valid += e.valid;
       sink(e);
+      if (opt.inspect) inspect(e, frame.no_field_reason == Status::ok);
     }
     ++k;
     if (progress && (k % 16 == 0 || k == times.size())) progress(k, times.size());

@@ -1,0 +1,12 @@
+# cmake -DFILE=picture.png -P check_png.cmake: the file is a PNG of a plausible size.
+if(NOT EXISTS "${FILE}")
+  message(FATAL_ERROR "${FILE}: missing")
+endif()
+file(READ "${FILE}" _sig LIMIT 8 HEX)
+if(NOT _sig STREQUAL "89504e470d0a1a0a")
+  message(FATAL_ERROR "${FILE}: not a PNG (starts with ${_sig})")
+endif()
+file(SIZE "${FILE}" _size)
+if(_size LESS 10000)
+  message(FATAL_ERROR "${FILE}: only ${_size} bytes, expected a drawn picture")
+endif()
