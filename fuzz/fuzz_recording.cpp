@@ -13,6 +13,7 @@
 
 #include "egoflow/egoflow.hpp"
 #include "egoflow/recorded/recording.hpp"
+#include "egoflow/sim/trajectory.hpp"
 
 namespace {
 struct MemFile {
@@ -36,7 +37,7 @@ struct MemFile {
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size < 1) return 0;
-  const std::uint8_t which = data[0] % 5;
+  const std::uint8_t which = data[0] % 6;
   MemFile f(data + 1, size - 1);
   if (f.fd < 0) return 0;
   try {
@@ -51,6 +52,12 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         break;
       }
       case 3: (void)egoflow::recorded::read_truth(f.path); break;
+      case 5: {
+        // The simulator's trajectory files (by-name CSV columns, Hermite waypoints).
+        const egoflow::sim::Trajectory t = egoflow::sim::load_trajectory(f.path);
+        for (double tt : {-1.0, 0.0, 0.5 * t.duration_s(), t.duration_s() + 1.0}) (void)t.body_rate_rps(tt);
+        break;
+      }
       case 4: {
         // Arbitrary vector records through the reader, the inline view and the robust fit.
         const egoflow::InlineVectorLayout layout{96, 64, 16};
