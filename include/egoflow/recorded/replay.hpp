@@ -1,5 +1,6 @@
 #pragma once
 // Replay of a recording directory through the ego-motion pipeline, and scoring against truth.csv.
+#include <atomic>
 #include <cstdio>
 #include <functional>
 #include <memory>
@@ -63,6 +64,35 @@ struct ReplaySummary {
 
 using EstimateSink = std::function<void(const EgoMotionEstimate&)>;
 using ProgressSink = std::function<void(std::size_t done, std::size_t total)>;
+
+/// A sensor's samples in time order, as rows of its CSV (time first): gyro t,wx,wy,wz; range
+/// t,range_m[,status]; attitude t,roll,pitch. Files give `sample` until `end`; a live queue also
+/// says `later` when nothing has come yet and waiting longer is not worth it.
+enum class Pull { sample, later, end };
+class SampleStream {
+ public:
+  virtual ~SampleStream() = default;
+  virtual Pull next(std::vector<double>& row) = 0;
+};
+/// A recording's CSV as a stream.
+std::unique_ptr<SampleStream> csv_stream(const std::string& path, const std::vector<std::string>& header);
+/// The recording's vectors.bin as a motion source.
+std::unique_ptr<MotionSource> vectors_source(const std::string& dir, const CameraModel<double>& cam,
+                                             const std::vector<double>& frame_times_s);
+
+/// What the pipeline runs on: any motion source and sensor streams (null: not available).
+struct PipelineSources {
+  std::unique_ptr<MotionSource> motion;
+  std::unique_ptr<SampleStream> gyro, range, attitude;
+  std::size_t expected_frames = 0;  ///< for progress (0: unknown)
+};
+
+/// The pipeline over any sources: for each frame the sensor samples up to it are fed first (gyro
+/// to 20 ms past the frame, as a live program waits a few ms for them; range and attitude up to
+/// the frame), then the field. `replay` and `egoflow live` both run this, so a live run and the
+/// replay of what it recorded agree exactly. Stops at the motion source's end or when *stop.
+ReplaySummary run_pipeline(const CameraModel<double>& cam, PipelineSources sources, const ReplayOptions& opt,
+                           const EstimateSink& sink, const ProgressSink& progress = {}, const std::atomic<bool>* stop = nullptr);
 
 /// Runs the pipeline over DIR; one call of `sink` per frame pair. Throws FormatError for bad input.
 ReplaySummary replay(const std::string& dir, const ReplayOptions& opt, const EstimateSink& sink,

@@ -9,22 +9,19 @@ namespace egoflow::recorded {
 
 namespace {
 
-// Merges the sensor CSVs into the estimator in time order, up to a given time.
+class CsvStream final : public SampleStream {
+ public:
+  CsvStream(const std::string& path, const std::vector<std::string>& header) : r_(path, header) {}
+  Pull next(std::vector<double>& row) override { return r_.next(row) ? Pull::sample : Pull::end; }
+
+ private:
+  CsvReader r_;
+};
+
+// Merges the sensor streams into the estimator in time order, up to a given time.
 class SensorFeed {
  public:
-  SensorFeed(const std::string& dir, const ReplayOptions& opt, ReplaySummary& summary) {
-    const std::string g = dir + "/gyro.csv", r = dir + "/range.csv", a = dir + "/attitude.csv";
-    if (opt.use_gyro && file_exists(g)) gyro_ = std::make_unique<CsvReader>(g, gyro_header());
-    else summary.warnings.push_back(opt.use_gyro ? "no gyro.csv: rotation is not compensated (flag gyro_uncompensated)"
-                                                 : "gyro disabled: rotation is not compensated");
-    if (opt.fixed_height_m <= 0) {
-      if (!file_exists(r))
-        throw FormatError(r + ": missing (give --height to run with a fixed height)");
-      range_ = std::make_unique<CsvReader>(r, range_header());
-    }
-    if (opt.use_attitude && file_exists(a)) attitude_ = std::make_unique<CsvReader>(a, attitude_header());
-    else summary.warnings.push_back("no attitude source: tilt from the gyro relative to a level start (flag attitude_from_gyro)");
-  }
+  explicit SensorFeed(PipelineSources& src) : gyro_(src.gyro.get()), range_(src.range.get()), attitude_(src.attitude.get()) {}
 
   template <class Est>
   void feed_until(Est& est, double t_gyro, double t_other) {
@@ -35,21 +32,26 @@ class SensorFeed {
         est.add_attitude(AttitudeSample{v[0], v[1], v[2]});
       });
     if (range_) pump(*range_, range_row_, range_has_, t_other, [&](const std::vector<double>& v) {
-        est.add_range(RangeSample{v[0], v[1], RangeStatus::good});
+        est.add_range(RangeSample{v[0], v[1], v.size() > 2 ? RangeStatus(int(v[2])) : RangeStatus::good});
       });
   }
 
  private:
+  // has: 1 a row is waiting, 0 none read yet, −1 the stream ended.
   template <class F>
-  static void pump(CsvReader& r, std::vector<double>& row, int& has, double t, F&& push) {
+  static void pump(SampleStream& r, std::vector<double>& row, int& has, double t, F&& push) {
     while (true) {
-      if (has == 0) has = r.next(row) ? 1 : -1;
+      if (has == 0) {
+        const Pull p = r.next(row);
+        if (p == Pull::later) return;
+        has = p == Pull::sample ? 1 : -1;
+      }
       if (has < 0 || row[0] > t) return;
       push(row);
       has = 0;
     }
   }
-  std::unique_ptr<CsvReader> gyro_, range_, attitude_;
+  SampleStream *gyro_, *range_, *attitude_;
   std::vector<double> gyro_row_, range_row_, att_row_;
   int gyro_has_ = 0, range_has_ = 0, att_has_ = 0;
 };
@@ -81,22 +83,15 @@ class InlineVectorSource final : public MotionSource {
 };
 
 template <class S>
-ReplaySummary run(const std::string& dir, const ReplayOptions& opt, const EstimateSink& sink,
-                  const ProgressSink& progress) {
+ReplaySummary run(const CameraModel<double>& cam, PipelineSources& src, const ReplayOptions& opt, const EstimateSink& sink,
+                  const ProgressSink& progress, const std::atomic<bool>* stop) {
   ReplaySummary summary;
-  const CameraModel<double> cam = read_camera_yaml(dir + "/camera.yaml");
-  const std::vector<double> times = read_frames_pts(dir + "/frames.pts");
-  summary.frames = times.size();
-  std::unique_ptr<MotionSource> source;
-  if (opt.source == "vectors") source = std::make_unique<InlineVectorSource>(dir, cam, times);
-  else if (opt.source_factory) source = opt.source_factory(dir, cam, times);
-  else throw FormatError("unknown motion source '" + opt.source + "' (this build has: vectors)");
   const InlineVectorLayout layout{cam.width_px, cam.height_px, 16};
   EgoMotionOptions eo = opt.estimator;
   eo.camera = cam;
   if (opt.fixed_height_m > 0) eo.fixed_height_m = opt.fixed_height_m;
   eo.max_vectors = std::max(eo.max_vectors, 4 * layout.blocks());  // partitions: up to four 8×8 per block
-  SensorFeed feed(dir, opt, summary);
+  SensorFeed feed(src);
   EgoMotionEstimator<S> est(eo);
   std::vector<MotionVector<S>> converted(opt.single_precision ? 0 : eo.max_vectors);
   // The gyro is read slightly past the frame (its samples must cover the interval, as a live
@@ -120,7 +115,8 @@ ReplaySummary run(const std::string& dir, const ReplayOptions& opt, const Estima
     seen_inliers.resize(seen.size(), 0);
     opt.inspect(FieldInspection{k, &e, &seen, &seen_inliers});
   };
-  while (source->next(frame)) {
+  while (!(stop && *stop) && src.motion->next(frame)) {
+    ++summary.frames;
     feed.feed_until(est, frame.t_s + gyro_lead_s - eo.gyro_time_offset_s, frame.t_s);
     EgoMotionEstimate e;
     if (first) {
@@ -153,17 +149,53 @@ ReplaySummary run(const std::string& dir, const ReplayOptions& opt, const Estima
       if (opt.inspect) inspect(e, frame.no_field_reason == Status::ok);
     }
     ++k;
-    if (progress && (k % 16 == 0 || k == times.size())) progress(k, times.size());
+    if (progress && src.expected_frames && (k % 16 == 0 || k == src.expected_frames)) progress(k, src.expected_frames);
   }
-  for (const auto& w : source->warnings()) summary.warnings.push_back(w);
+  for (const auto& w : src.motion->warnings()) summary.warnings.push_back(w);
   return summary;
 }
 
 }  // namespace
 
+std::unique_ptr<SampleStream> csv_stream(const std::string& path, const std::vector<std::string>& header) {
+  return std::make_unique<CsvStream>(path, header);
+}
+
+std::unique_ptr<MotionSource> vectors_source(const std::string& dir, const CameraModel<double>& cam,
+                                             const std::vector<double>& frame_times_s) {
+  return std::make_unique<InlineVectorSource>(dir, cam, frame_times_s);
+}
+
+ReplaySummary run_pipeline(const CameraModel<double>& cam, PipelineSources sources, const ReplayOptions& opt,
+                           const EstimateSink& sink, const ProgressSink& progress, const std::atomic<bool>* stop) {
+  if (!sources.motion) throw FormatError("no motion source");
+  if (opt.fixed_height_m <= 0 && !sources.range) throw FormatError("no range source (give a fixed height to run without one)");
+  return opt.single_precision ? run<float>(cam, sources, opt, sink, progress, stop) : run<double>(cam, sources, opt, sink, progress, stop);
+}
+
 ReplaySummary replay(const std::string& dir, const ReplayOptions& opt, const EstimateSink& sink,
                      const ProgressSink& progress) {
-  return opt.single_precision ? run<float>(dir, opt, sink, progress) : run<double>(dir, opt, sink, progress);
+  const CameraModel<double> cam = read_camera_yaml(dir + "/camera.yaml");
+  const std::vector<double> times = read_frames_pts(dir + "/frames.pts");
+  PipelineSources src;
+  src.expected_frames = times.size();
+  if (opt.source == "vectors") src.motion = vectors_source(dir, cam, times);
+  else if (opt.source_factory) src.motion = opt.source_factory(dir, cam, times);
+  else throw FormatError("unknown motion source '" + opt.source + "' (this build has: vectors)");
+  std::vector<std::string> warnings;
+  const std::string g = dir + "/gyro.csv", r = dir + "/range.csv", a = dir + "/attitude.csv";
+  if (opt.use_gyro && file_exists(g)) src.gyro = csv_stream(g, gyro_header());
+  else warnings.push_back(opt.use_gyro ? "no gyro.csv: rotation is not compensated (flag gyro_uncompensated)"
+                                       : "gyro disabled: rotation is not compensated");
+  if (opt.fixed_height_m <= 0) {
+    if (!file_exists(r)) throw FormatError(r + ": missing (give --height to run with a fixed height)");
+    src.range = csv_stream(r, range_header());
+  }
+  if (opt.use_attitude && file_exists(a)) src.attitude = csv_stream(a, attitude_header());
+  else warnings.push_back("no attitude source: tilt from the gyro relative to a level start (flag attitude_from_gyro)");
+  ReplaySummary s = run_pipeline(cam, std::move(src), opt, sink, progress);
+  s.warnings.insert(s.warnings.begin(), warnings.begin(), warnings.end());
+  return s;
 }
 
 void write_estimate_header(std::FILE* f) {
