@@ -8,4 +8,5 @@ void add_score(CLI::App& app);
 void add_limits(CLI::App& app);
 void add_sim(CLI::App& app);
 void add_show(CLI::App& app);
+void add_live(CLI::App& app);  // live, record, sensors
 }  // namespace egoflow::tool

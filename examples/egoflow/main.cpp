@@ -14,6 +14,9 @@ int main(int argc, char** argv) {
   egoflow::tool::add_limits(app);
   egoflow::tool::add_sim(app);
   egoflow::tool::add_show(app);
+#ifdef EGOFLOW_TOOL_LIVE
+  egoflow::tool::add_live(app);
+#endif
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

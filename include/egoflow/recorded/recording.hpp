@@ -104,6 +104,32 @@ NamedCsv read_csv_by_name(const std::string& path, const std::vector<std::string
 
 bool file_exists(const std::string& path);
 
+/// Writes a recording while it happens (egoflow live/record): camera.yaml at once, then frames,
+/// vectors and sensor rows as they come, in the formats the readers take, flushed twice a second
+/// and completely on close(). Each stream may be written from its own thread.
+class RecordingWriter {
+ public:
+  /// Creates `dir` (and parents) and camera.yaml; throws FormatError naming what cannot be written.
+  RecordingWriter(const std::string& dir, const CameraModel<double>& cam);
+  ~RecordingWriter();
+  RecordingWriter(const RecordingWriter&) = delete;
+  RecordingWriter& operator=(const RecordingWriter&) = delete;
+  /// One camera frame: its time and, for every frame but the first, its raspivid-layout records.
+  void frame(double t_s, const std::uint8_t* records);
+  void gyro(double t_s, double wx, double wy, double wz);
+  void range(double t_s, double range_m);
+  void attitude(double t_s, double roll_rad, double pitch_rad);
+  /// Flushes and closes every file (also done by the destructor). Throws FormatError if a write failed.
+  void close();
+  const std::string& dir() const noexcept { return dir_; }
+  std::size_t frames() const noexcept;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::string dir_;
+};
+
 /// Reads one line of f (without the newline; a trailing '\r' removed); false at the end.
 bool read_line(std::FILE* f, std::string& out);
 

@@ -101,6 +101,8 @@ ReplaySummary replay(const std::string& dir, const ReplayOptions& opt, const Est
 /// The estimate CSV (`egoflow replay --output`): header and one row per frame pair.
 void write_estimate_header(std::FILE* f);
 void write_estimate_row(std::FILE* f, const EgoMotionEstimate& e);
+/// The same row into `buf` (with its newline); returns its length (truncated to size − 1).
+std::size_t format_estimate_row(char* buf, std::size_t size, const EgoMotionEstimate& e);
 
 struct EstimateRow {
   double t_s, vx_mps, vy_mps, yaw_rate_rps, x_m, y_m, yaw_rad;

@@ -13,6 +13,7 @@
 #include <cstring>
 #include <limits>
 #include <map>
+#include <mutex>
 #include <memory>
 #include <sstream>
 
@@ -361,6 +362,113 @@ NamedCsv read_csv_by_name(const std::string& path, const std::vector<std::string
     out.lines.push_back(n);
   }
   return out;
+}
+
+// ------------------------------------------------------------------------------ RecordingWriter
+
+struct RecordingWriter::Impl {
+  struct Stream {
+    std::mutex m;
+    std::FILE* f = nullptr;
+    std::string path;
+    double last_flush = -1e300;
+    bool failed = false;
+    void open(const std::string& p, const char* header) {
+      path = p;
+      f = std::fopen(p.c_str(), "wb");
+      if (!f) throw FormatError(p + ": cannot create: " + std::strerror(errno));
+      if (header) std::fputs(header, f);
+    }
+    // Flushes at most twice a second of the stream's own time.
+    void maybe_flush(double t) {
+      if (t - last_flush >= 0.5 || t < last_flush) {
+        if (std::fflush(f) != 0) failed = true;
+        last_flush = t;
+      }
+    }
+    void close() {
+      if (!f) return;
+      if (std::fflush(f) != 0 || std::ferror(f)) failed = true;
+      if (std::fclose(f) != 0) failed = true;
+      f = nullptr;
+    }
+  };
+  Stream pts, vectors, gyro, range, attitude;
+  std::size_t bytes_per_frame = 0, frames = 0;
+  bool attitude_open = false;
+  std::string dir;
+};
+
+RecordingWriter::RecordingWriter(const std::string& dir, const CameraModel<double>& cam) : impl_(std::make_unique<Impl>()), dir_(dir) {
+  std::string partial;
+  for (std::size_t i = 0; i <= dir.size(); ++i)
+    if (i == dir.size() || (dir[i] == '/' && i > 0)) {
+      partial = dir.substr(0, i);
+      if (::mkdir(partial.c_str(), 0755) != 0 && errno != EEXIST) throw FormatError(partial + ": cannot create the directory: " + std::strerror(errno));
+    }
+  impl_->dir = dir;
+  write_camera_yaml(dir + "/camera.yaml", cam);
+  impl_->bytes_per_frame = InlineVectorLayout{cam.width_px, cam.height_px, 16}.bytes_per_frame();
+  impl_->pts.open(dir + "/frames.pts", "# timecode format v2\n");
+  impl_->vectors.open(dir + "/vectors.bin", nullptr);
+  impl_->gyro.open(dir + "/gyro.csv", "t_s,wx_rps,wy_rps,wz_rps\n");
+  impl_->range.open(dir + "/range.csv", "t_s,range_m\n");
+}
+
+RecordingWriter::~RecordingWriter() {
+  try {
+    close();
+  } catch (const FormatError&) {
+    // close() reports; a destructor cannot.
+  }
+}
+
+void RecordingWriter::frame(double t, const std::uint8_t* records) {
+  {
+    std::lock_guard<std::mutex> l(impl_->pts.m);
+    std::fprintf(impl_->pts.f, "%.3f\n", t * 1e3);
+    impl_->pts.maybe_flush(t);
+    ++impl_->frames;
+  }
+  if (!records) return;
+  std::lock_guard<std::mutex> l(impl_->vectors.m);
+  if (std::fwrite(records, 1, impl_->bytes_per_frame, impl_->vectors.f) != impl_->bytes_per_frame) impl_->vectors.failed = true;
+  impl_->vectors.maybe_flush(t);
+}
+
+void RecordingWriter::gyro(double t, double wx, double wy, double wz) {
+  std::lock_guard<std::mutex> l(impl_->gyro.m);
+  std::fprintf(impl_->gyro.f, "%.6f,%.7f,%.7f,%.7f\n", t, wx, wy, wz);
+  impl_->gyro.maybe_flush(t);
+}
+
+void RecordingWriter::range(double t, double r) {
+  std::lock_guard<std::mutex> l(impl_->range.m);
+  std::fprintf(impl_->range.f, "%.6f,%.4f\n", t, r);
+  impl_->range.maybe_flush(t);
+}
+
+void RecordingWriter::attitude(double t, double roll, double pitch) {
+  std::lock_guard<std::mutex> l(impl_->attitude.m);
+  if (!impl_->attitude_open) {
+    impl_->attitude.open(impl_->dir + "/attitude.csv", "t_s,roll_rad,pitch_rad\n");
+    impl_->attitude_open = true;
+  }
+  std::fprintf(impl_->attitude.f, "%.6f,%.7f,%.7f\n", t, roll, pitch);
+  impl_->attitude.maybe_flush(t);
+}
+
+std::size_t RecordingWriter::frames() const noexcept { return impl_->frames; }
+
+void RecordingWriter::close() {
+  std::string failed;
+  for (Impl::Stream* s : {&impl_->pts, &impl_->vectors, &impl_->gyro, &impl_->range, &impl_->attitude}) {
+    std::lock_guard<std::mutex> l(s->m);
+    s->close();
+    if (s->failed) failed += (failed.empty() ? "" : ", ") + s->path;
+    s->failed = false;
+  }
+  if (!failed.empty()) throw FormatError(failed + ": write failed (disk full?)");
 }
 
 // ------------------------------------------------------------------------------ vectors.bin

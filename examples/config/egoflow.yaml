@@ -1,0 +1,40 @@
+# egoflow live — the paper's setup: Raspberry Pi 3, camera v2 in its 2x2-binned 1640x1232 mode,
+# centre square scaled to 480x480 at 30 fps (raspivid, legacy OS; see egoflow-pi.sh), an L3GD20H
+# gyro at 0x6B on I2C bus 1, a MaxBotix HRLV-EZ4 on the UART (through an inverter, or its TTL
+# variant). Run:  egoflow live --config egoflow.yaml   (Ctrl-C or SIGTERM stops it cleanly)
+
+camera:
+  calibration: /etc/egoflow/camera.yaml   # from OpenCV's calibration sample at 480x480 (f ~ 530 px)
+
+motion:
+  source: raspivid:/run/egoflow/vectors:/run/egoflow/pts
+  pts_clock: arrival                      # raspivid counts -pts from its own start
+
+gyro:
+  source: i2c:/dev/i2c-1:0x6b
+  rate_hz: 200                            # 100, 200, 400, 800
+  bandwidth_hz: 70                        # the nearest cut-off the rate offers
+  full_scale_dps: 245                     # 245, 500, 2000
+  calibrate_s: 2                          # bias at start: keep the vehicle still
+  # gyro axes -> camera axes (x right, y down, z along the optical axis): board mounted with
+  # its x along the image's x and its z towards the ground
+  camera_R_gyro: [1, 0, 0, 0, 1, 0, 0, 0, 1]
+  time_offset_s: 0                        # camera clock = gyro clock + offset
+
+range:
+  source: serial:/dev/ttyAMA0             # or pwm:gpiochip0:17:27 (pulse width on 17, trigger on 27)
+
+attitude:
+  source: none                            # an autopilot's roll/pitch would go here
+
+output:
+  csv: stdout                             # stdout, none or a file
+  udp: none                               # e.g. 192.168.1.10:14600: one CSV line per frame
+  status: auto                            # a status line on a terminal
+
+record:
+  dir: none                               # or a directory: the whole run as a recording
+
+estimator:
+  model: se2
+  float: true                             # single precision, as on the Pi

@@ -1,0 +1,98 @@
+// egoflow live --config egoflow.yaml [--record DIR]
+// egoflow record DIR --config egoflow.yaml
+// egoflow sensors --gyro i2c:/dev/i2c-1:0x6b --count N | --range serial:/dev/ttyAMA0 --count N
+#include <signal.h>
+
+#include <atomic>
+#include <cstdio>
+#include <memory>
+
+#include "commands.hpp"
+#include "egoflow/live/live.hpp"
+
+namespace egoflow::tool {
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+extern "C" void on_signal(int) { g_stop = true; }
+
+// Ctrl-C / SIGTERM end the run cleanly: no SA_RESTART, so a blocking read returns EINTR.
+void install_signal_handlers() {
+  struct sigaction sa {};
+  sa.sa_handler = on_signal;
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = 0;
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+  signal(SIGPIPE, SIG_IGN);  // a closed stdout reader must not kill the recording
+}
+
+void report(const live::LiveSummary& s, const std::string& record_dir) {
+  std::fprintf(stderr, "egoflow live: %zu frames, %zu pairs, %zu valid; gyro %zu samples (%s); range %zu readings, %zu rejected (%s)%s\n",
+               s.pipeline.frames, s.pipeline.pairs, s.pipeline.valid, s.gyro_samples, s.gyro_status.c_str(), s.range_readings,
+               s.range_rejected, s.range_status.c_str(), g_stop ? "; stopped by signal" : "");
+  for (const auto& w : s.pipeline.warnings) std::fprintf(stderr, "egoflow: warning: %s\n", w.c_str());
+  if (s.udp_errors) std::fprintf(stderr, "egoflow: warning: %zu UDP datagrams could not be sent\n", s.udp_errors);
+  if (!record_dir.empty()) std::fprintf(stderr, "recording written to %s\n", record_dir.c_str());
+}
+
+}  // namespace
+
+void add_live(CLI::App& app) {
+  struct Args {
+    std::string config, record, csv, udp, status;
+  };
+  auto a = std::make_shared<Args>();
+  auto* cmd = app.add_subcommand("live", "Run the sensor: motion source + gyro + range through the pipeline at frame rate");
+  cmd->add_option("--config,-c", a->config, "egoflow.yaml (see examples/config/egoflow.yaml)")->required();
+  cmd->add_option("--record", a->record, "Also write a recording of the run into this directory");
+  cmd->add_option("--csv", a->csv, "Estimate CSV: stdout, none or a file (overrides output.csv)");
+  cmd->add_option("--udp", a->udp, "Send each row to host:port (overrides output.udp)");
+  cmd->add_option("--status", a->status, "Status line on stderr: auto, on, off")->check(CLI::IsMember({"auto", "on", "off"}));
+  cmd->callback([a]() {
+    live::LiveConfig cfg = live::read_config(a->config);
+    if (!a->record.empty()) cfg.record_dir = a->record;
+    if (!a->csv.empty()) cfg.csv = a->csv;
+    if (!a->udp.empty()) cfg.udp = a->udp;
+    if (!a->status.empty()) cfg.status = a->status;
+    install_signal_handlers();
+    report(live::run(cfg, g_stop), cfg.record_dir);
+  });
+
+  auto r = std::make_shared<Args>();
+  auto* rec = app.add_subcommand("record", "Write a recording (egoflow live without estimate output)");
+  rec->add_option("dir", r->record, "Recording directory to write")->required();
+  rec->add_option("--config,-c", r->config, "egoflow.yaml")->required();
+  rec->callback([r]() {
+    live::LiveConfig cfg = live::read_config(r->config);
+    cfg.record_dir = r->record;
+    cfg.csv = "none";
+    cfg.udp = "none";
+    install_signal_handlers();
+    report(live::run(cfg, g_stop), cfg.record_dir);
+  });
+
+  struct SensorArgs {
+    std::string gyro, range;
+    std::size_t count = 10;
+    live::GyroConfig g;
+  };
+  auto s = std::make_shared<SensorArgs>();
+  auto* sen = app.add_subcommand("sensors", "Bring-up: print readings of one sensor as CSV");
+  auto* go = sen->add_option("--gyro", s->gyro, "i2c:/dev/i2c-1[:0x6b] or file:gyro.csv");
+  auto* ro = sen->add_option("--range", s->range, "serial:/dev/ttyAMA0, pwm:gpiochip0:LINE or file:range.csv");
+  go->excludes(ro);
+  sen->add_option("--count,-n", s->count, "Readings to print")->capture_default_str();
+  sen->add_option("--rate", s->g.rate_hz, "Gyro output rate: 100, 200, 400, 800 Hz")->capture_default_str();
+  sen->add_option("--full-scale", s->g.full_scale_dps, "Gyro full scale: 245, 500, 2000 dps")->capture_default_str();
+  sen->callback([s]() {
+    if (s->gyro.empty() && s->range.empty()) throw CLI::ValidationError("sensors", "give --gyro URI or --range URI");
+    install_signal_handlers();
+    const bool gyro = !s->gyro.empty();
+    const std::size_t n = live::print_sensor(gyro ? "gyro" : "range", gyro ? s->gyro : s->range, s->count, stdout, g_stop, s->g);
+    if (n < s->count) std::fprintf(stderr, "egoflow sensors: %zu of %zu readings%s\n", n, s->count, g_stop ? " (stopped)" : "");
+  });
+}
+
+}  // namespace egoflow::tool

@@ -1,0 +1,73 @@
+#pragma once
+// egoflow::live — the sensor on the vehicle: a motion source, the gyro and the range finder run
+// together through the same pipeline as `replay` (recorded::run_pipeline), at frame rate, with the
+// estimate as CSV on stdout and/or UDP, a status line, and an optional recording of everything.
+//
+// Sources are named by URIs (docs/live.md):
+//   motion    raspivid:VECTORS[:PTS]   the Pi encoder's -x / -pts pipes or FIFOs (legacy OS)
+//             recording:DIR            a recording's frames.pts + vectors.bin (a stand-in camera)
+//   gyro      i2c:/dev/i2c-1[:0x6b]    L3GD20H over i2c-dev
+//             file:PATH                a gyro.csv
+//   range     serial:/dev/ttyAMA0      HRLV-EZ4 serial output
+//             pwm:CHIP:LINE[:TRIGGER]  HRLV-EZ4 pulse width through libgpiod (and its trigger pin)
+//             file:PATH                a range.csv
+//   attitude  file:PATH                an attitude.csv (an autopilot's roll/pitch)
+//   any       none
+// Device sensors run in their own threads; file stand-ins either deliver as fast as the pipeline
+// takes them (then a live run and the replay of its recording agree exactly) or, with
+// `realtime`, at their own timestamps like devices.
+#include <atomic>
+#include <cstdio>
+#include <functional>
+#include <map>
+#include <string>
+
+#include "egoflow/recorded/replay.hpp"
+
+namespace egoflow::live {
+
+struct GyroConfig {
+  std::string source = "none";
+  double rate_hz = 200, bandwidth_hz = 70;
+  int full_scale_dps = 245;
+  double calibrate_s = 0;  ///< > 0: calibrate the bias for this long at start (keep still)
+};
+
+struct LiveConfig {
+  std::string camera_path;  ///< camera.yaml; a recording: source uses its own when empty
+  std::string motion = "none";
+  bool pts_on_arrival = true;  ///< raspivid -pts: first frame at its arrival (false: the pts are the sensors' clock)
+  GyroConfig gyro;
+  std::string range = "none", attitude = "none";
+  bool realtime = false;      ///< pace file stand-ins to their timestamps
+  std::string csv = "stdout"; ///< stdout, none or a file
+  std::string udp = "none";   ///< host:port
+  std::string status = "auto";  ///< auto (on a terminal), on, off
+  std::string record_dir;     ///< write a recording of the run here (empty: none)
+  recorded::ReplayOptions pipeline;  ///< estimator options (camera_R_gyro, time offset, model, fixed height)
+};
+
+/// Reads egoflow.yaml: sections `camera`, `motion`, `gyro`, `range`, `attitude`, `output`,
+/// `record`, `estimator` of `key: value` lines. Throws recorded::FormatError naming file:line
+/// for a malformed line, an unknown section or key (listing the known ones), or a bad value.
+LiveConfig read_config(const std::string& path);
+
+struct LiveSummary {
+  recorded::ReplaySummary pipeline;
+  std::size_t gyro_samples = 0, range_readings = 0, range_rejected = 0;
+  std::string gyro_status = "none", range_status = "none";
+  std::size_t udp_errors = 0;
+};
+
+/// Runs until the motion source ends or *stop becomes true (Ctrl-C, SIGTERM); every file it
+/// writes is complete when it returns. `on_estimate` (optional) sees each estimate too.
+/// Throws recorded::FormatError / std::runtime_error for sources that cannot be opened.
+LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
+                const std::function<void(const EgoMotionEstimate&)>& on_estimate = {});
+
+/// `egoflow sensors`: prints `count` readings of one sensor as CSV (gyro t_s,wx_rps,wy_rps,wz_rps;
+/// range t_s,range_m,status), with problems on stderr; returns the number printed.
+std::size_t print_sensor(const std::string& kind, const std::string& uri, std::size_t count, std::FILE* out,
+                         const std::atomic<bool>& stop, const GyroConfig& gyro = {});
+
+}  // namespace egoflow::live

@@ -1,0 +1,281 @@
+// egoflow live end to end with file-backed stand-ins for the devices, raspivid FIFOs, a serial
+// sonar on a pseudo-terminal, UDP output, Ctrl-C, and faults; the recording it writes replays to
+// the same result.
+#include <catch2/catch.hpp>
+
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <stdlib.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cmath>
+#include <fstream>
+#include <iterator>
+#include <thread>
+
+#include "egoflow/live/live.hpp"
+#include "support/recording_writer.hpp"
+
+using namespace egoflow;
+
+namespace {
+
+const testing::Trajectory kFlight = [](double t) {
+  testing::Pose p;
+  p.centre_w = Eigen::Vector3d(0.4 * t, 0.1 * std::sin(t), -1.0 - 0.1 * t);
+  p.yaw = 0.2 * t;
+  p.roll = 0.03 * std::sin(2 * M_PI * t);
+  return p;
+};
+
+std::string slurp(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(f), {});
+}
+
+std::string recording(const std::string& name, double seconds) {
+  const std::string dir = testing::make_temp_dir(name);
+  testing::write_recording(dir, kFlight, seconds);
+  return dir;
+}
+
+live::LiveConfig stand_ins(const std::string& rec, const std::string& out_csv) {
+  live::LiveConfig c;
+  c.motion = "recording:" + rec;
+  c.gyro.source = "file:" + rec + "/gyro.csv";
+  c.range = "file:" + rec + "/range.csv";
+  c.attitude = "file:" + rec + "/attitude.csv";
+  c.csv = out_csv;
+  c.status = "off";
+  return c;
+}
+
+std::string replay_csv(const std::string& dir) {
+  const std::string out = dir + "/replay_est.csv";
+  std::FILE* f = std::fopen(out.c_str(), "wb");
+  recorded::write_estimate_header(f);
+  recorded::replay(dir, {}, [&](const EgoMotionEstimate& e) { recorded::write_estimate_row(f, e); });
+  std::fclose(f);
+  return slurp(out);
+}
+
+std::size_t lines(const std::string& s) { return std::size_t(std::count(s.begin(), s.end(), '\n')); }
+
+}  // namespace
+
+TEST_CASE("live with file stand-ins equals replay, and its recording replays to the same", "[live][e2e]") {
+  const std::string rec = recording("live_src", 3.0);
+  const std::string out = testing::make_temp_dir("live_out");
+  live::LiveConfig c = stand_ins(rec, out + "/est.csv");
+  c.record_dir = out + "/rec";
+  std::atomic<bool> stop{false};
+  std::size_t seen = 0;
+  const live::LiveSummary s = live::run(c, stop, [&](const EgoMotionEstimate&) { ++seen; });
+  CHECK(s.pipeline.frames == 91);
+  CHECK(s.pipeline.pairs == 90);
+  CHECK(s.pipeline.valid == 90);
+  CHECK(seen == 90);
+  CHECK(s.gyro_samples == 801);  // 200 Hz from 0.5 s before to 0.5 s after
+  CHECK(s.range_readings == 41);
+  const std::string live_rows = slurp(out + "/est.csv");
+  CHECK(lines(live_rows) == 91);
+  CHECK(live_rows == replay_csv(rec));
+  // The recording: complete files, the same estimates.
+  CHECK(recorded::read_frames_pts(out + "/rec/frames.pts").size() == 91);
+  CHECK(slurp(out + "/rec/vectors.bin") == slurp(rec + "/vectors.bin"));
+  CHECK(replay_csv(out + "/rec") == live_rows);
+}
+
+TEST_CASE("live from raspivid -x / -pts FIFOs", "[live][pi]") {
+  const std::string rec = recording("live_fifo", 2.0);
+  const std::string dir = testing::make_temp_dir("fifo");
+  const std::string vec = dir + "/vectors", pts = dir + "/pts";
+  REQUIRE(mkfifo(vec.c_str(), 0600) == 0);
+  REQUIRE(mkfifo(pts.c_str(), 0600) == 0);
+  // raspivid's part: the stream bytes, written in pieces as an encoder would.
+  std::thread writer([&]() {
+    const std::string v = slurp(rec + "/vectors.bin"), p = slurp(rec + "/frames.pts");
+    const int pf = ::open(pts.c_str(), O_WRONLY), vf = ::open(vec.c_str(), O_WRONLY);
+    std::size_t vo = 0, po = 0;
+    while (vo < v.size() || po < p.size()) {
+      if (po < p.size()) po += std::size_t(::write(pf, p.data() + po, std::min<std::size_t>(100, p.size() - po)));
+      if (vo < v.size()) vo += std::size_t(::write(vf, v.data() + vo, std::min<std::size_t>(1500, v.size() - vo)));
+    }
+    ::close(pf);
+    ::close(vf);
+  });
+  live::LiveConfig c = stand_ins(rec, dir + "/est.csv");
+  c.motion = "raspivid:" + vec + ":" + pts;
+  c.camera_path = rec + "/camera.yaml";
+  c.pts_on_arrival = false;  // these pts are the recording's clock, like its sensor files
+  std::atomic<bool> stop{false};
+  const live::LiveSummary s = live::run(c, stop);
+  writer.join();
+  CHECK(s.pipeline.pairs == 60);
+  CHECK(s.pipeline.warnings.empty());
+  CHECK(slurp(dir + "/est.csv") == replay_csv(rec));
+}
+
+TEST_CASE("Ctrl-C during a paced run closes a complete recording", "[live]") {
+  const std::string rec = recording("live_stop", 5.0);
+  const std::string out = testing::make_temp_dir("live_stop_out");
+  live::LiveConfig c = stand_ins(rec, out + "/est.csv");
+  c.realtime = true;
+  c.record_dir = out + "/rec";
+  std::atomic<bool> stop{false};
+  std::thread ctrl_c([&]() {
+    std::this_thread::sleep_for(std::chrono::milliseconds(800));
+    stop = true;
+  });
+  const auto t0 = std::chrono::steady_clock::now();
+  const live::LiveSummary s = live::run(c, stop);
+  ctrl_c.join();
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  CHECK(took < 2.0);  // 5 s of flight, stopped after 0.8 s
+  CHECK(s.pipeline.frames > 10);
+  CHECK(s.pipeline.frames < 60);
+  // Every file is whole and agrees with the others: the partial recording replays.
+  const auto times = recorded::read_frames_pts(out + "/rec/frames.pts");
+  CHECK(times.size() == s.pipeline.frames);
+  const std::string live_rows = slurp(out + "/est.csv");
+  CHECK(lines(live_rows) == s.pipeline.pairs + 1);
+  CHECK(replay_csv(out + "/rec") == live_rows);
+}
+
+TEST_CASE("UDP output: one datagram per frame pair, the CSV row", "[live]") {
+  const std::string rec = recording("live_udp", 1.0);
+  const int sock = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  REQUIRE(::bind(sock, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
+  socklen_t len = sizeof a;
+  REQUIRE(getsockname(sock, reinterpret_cast<sockaddr*>(&a), &len) == 0);
+  int big = 1 << 20;
+  setsockopt(sock, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
+  live::LiveConfig c = stand_ins(rec, "none");
+  c.udp = "127.0.0.1:" + std::to_string(ntohs(a.sin_port));
+  std::atomic<bool> stop{false};
+  const live::LiveSummary s = live::run(c, stop);
+  CHECK(s.udp_errors == 0);
+  std::vector<std::string> got;
+  char buf[1024];
+  while (true) {
+    const ssize_t n = ::recv(sock, buf, sizeof buf, MSG_DONTWAIT);
+    if (n <= 0) break;
+    got.emplace_back(buf, std::size_t(n));
+  }
+  ::close(sock);
+  REQUIRE(got.size() == s.pipeline.pairs);
+  const std::string rows = replay_csv(rec);
+  const auto second_line = rows.find('\n') + 1;
+  CHECK(got.front() == rows.substr(second_line, rows.find('\n', second_line) - second_line + 1));
+}
+
+TEST_CASE("a sensor that breaks mid-run: the program keeps running and reports it", "[live]") {
+  const std::string rec = recording("live_fault", 3.0);
+  // range.csv turns to garbage at its line 20 (t ≈ 1.4 s): the range finder "returns garbage".
+  std::string r = slurp(rec + "/range.csv");
+  std::size_t pos = 0;
+  for (int i = 0; i < 19; ++i) pos = r.find('\n', pos) + 1;
+  r = r.substr(0, pos) + "1.4,#garbage\n" + r.substr(pos);
+  std::ofstream(rec + "/range.csv", std::ios::binary) << r;
+  const std::string out = testing::make_temp_dir("live_fault_out");
+  live::LiveConfig c = stand_ins(rec, out + "/est.csv");
+  std::atomic<bool> stop{false};
+  const live::LiveSummary s = live::run(c, stop);
+  CHECK(s.pipeline.frames == 91);  // every frame still processed and reported
+  CHECK_THAT(s.range_status, Catch::Contains("range.csv:20"));
+  // Estimates continue while the last good range is young enough, then say the range is stale.
+  const std::string rows = slurp(out + "/est.csv");
+  CHECK(lines(rows) == 91);
+  CHECK(rows.find("range_stale") != std::string::npos);
+}
+
+TEST_CASE("live with the sonar on a serial port (pty), which goes away mid-run", "[live][serial]") {
+  const std::string rec = recording("live_pty", 2.0);
+  const int master = posix_openpt(O_RDWR | O_NOCTTY);
+  REQUIRE(master >= 0);
+  REQUIRE(grantpt(master) == 0);
+  REQUIRE(unlockpt(master) == 0);
+  const std::string slave = ptsname(master);
+  live::LiveConfig c = stand_ins(rec, testing::make_temp_dir("live_pty_out") + "/est.csv");
+  c.range = "serial:" + slave;
+  c.realtime = true;  // the recording plays at its own pace, on the clock the serial readings use
+  std::atomic<bool> stop{false};
+  std::thread sonar([&]() {
+    // 10 Hz readings of 1.000–1.200 m for a second, then the adapter is unplugged.
+    for (int i = 0; i < 10; ++i) {
+      const std::string line = "R" + std::to_string(1000 + 20 * i) + "\r";
+      (void)!::write(master, line.data(), line.size());
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    ::close(master);
+  });
+  const live::LiveSummary s = live::run(c, stop);
+  sonar.join();
+  CHECK(s.pipeline.frames == 61);
+  CHECK(s.range_readings >= 8);
+  CHECK(s.range_status == "timeout");  // the port went away; the run went on
+  CHECK(s.pipeline.valid > 20);
+}
+
+TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][config]") {
+  const live::LiveConfig ex = live::read_config(std::string(EGOFLOW_SOURCE_DIR) + "/examples/config/egoflow.yaml");
+  CHECK(ex.gyro.source == "i2c:/dev/i2c-1:0x6b");
+  CHECK(ex.range == "serial:/dev/ttyAMA0");
+  CHECK(ex.motion.rfind("raspivid:", 0) == 0);
+  CHECK(ex.gyro.rate_hz == 200);
+  const std::string dir = testing::make_temp_dir("cfg");
+  auto check = [&](const std::string& text, const std::string& expect) {
+    const std::string path = dir + "/c.yaml";
+    std::ofstream(path) << text;
+    CHECK_THROWS_WITH(live::read_config(path), Catch::Contains(expect));
+  };
+  check("gyro:\n  sourse: none\n", "c.yaml:2: unknown key 'sourse' in section gyro (keys: source");
+  check("cams:\n  x: 1\n", "c.yaml:1: unknown section 'cams'");
+  check("gyro:\n  rate_hz: fast\n", "c.yaml:2: gyro.rate_hz: expected a number");
+  check("  source: none\n", "c.yaml:1: 'source' outside a section");
+  check("gyro:\n  camera_R_gyro: [1, 0, 0, 0, 1, 0, 0, 0]\n", "expected 9 numbers");
+  check("gyro:\n  camera_R_gyro: [2, 0, 0, 0, 1, 0, 0, 0, 1]\n", "rotation matrix");
+  check("output:\n  status: maybe\n", "c.yaml:2: status: expected auto, on or off");
+  check("motion source\n", "c.yaml:1: expected 'key: value'");
+  CHECK_THROWS_WITH(live::read_config(dir + "/missing.yaml"), Catch::Contains("missing.yaml"));
+  // A source that cannot be opened names itself.
+  live::LiveConfig c;
+  c.motion = "recording:" + dir + "/nothing";
+  std::atomic<bool> stop{false};
+  CHECK_THROWS_WITH(live::run(c, stop), Catch::Contains("nothing/camera.yaml"));
+  c.motion = "webcam:0";
+  c.camera_path = recording("live_cfg", 0.5) + "/camera.yaml";
+  CHECK_THROWS_WITH(live::run(c, stop), Catch::Contains("raspivid:VECTORS"));
+}
+
+TEST_CASE("egoflow sensors prints readings as CSV (serial sonar on a pty)", "[live][serial]") {
+  const int master = posix_openpt(O_RDWR | O_NOCTTY);
+  REQUIRE(master >= 0);
+  REQUIRE(grantpt(master) == 0);
+  REQUIRE(unlockpt(master) == 0);
+  const std::string slave = ptsname(master);
+  std::thread sonar([&]() {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    const std::string s = "R1234\rR5000\rRxx\rR0300\r";
+    (void)!::write(master, s.data(), s.size());
+  });
+  const std::string dir = testing::make_temp_dir("sensors");
+  std::FILE* out = std::fopen((dir + "/out.csv").c_str(), "wb");
+  std::atomic<bool> stop{false};
+  const std::size_t n = live::print_sensor("range", "serial:" + slave, 4, out, stop);
+  std::fclose(out);
+  sonar.join();
+  ::close(master);
+  CHECK(n == 4);
+  const std::string text = slurp(dir + "/out.csv");
+  CHECK_THAT(text, Catch::StartsWith("t_s,range_m,status\n"));
+  CHECK_THAT(text, Catch::Contains(",1.234,good\n") && Catch::Contains(",5.000,no_echo\n") && Catch::Contains(",0.000,garbled\n") &&
+                       Catch::Contains(",0.300,below_minimum\n"));
+}
