@@ -7,8 +7,10 @@
 #include <cstdio>
 #include <memory>
 
+#include "camera_module.hpp"
 #include "commands.hpp"
 #include "egoflow/live/live.hpp"
+#include "modules.hpp"
 
 namespace egoflow::tool {
 
@@ -26,6 +28,17 @@ void install_signal_handlers() {
   sigaction(SIGINT, &sa, nullptr);
   sigaction(SIGTERM, &sa, nullptr);
   signal(SIGPIPE, SIG_IGN);  // a closed stdout reader must not kill the recording
+}
+
+// `camera:` sources come from the camera module, loaded only when one is configured.
+void add_camera_factory(live::LiveConfig& cfg) {
+  if (cfg.motion.rfind("camera:", 0) != 0) return;
+  using Get = void* (*)();
+  const auto get = reinterpret_cast<Get>(module_symbol("camera", "egoflow_camera_module", "motion source camera:"));
+  const auto* m = static_cast<const CameraModule*>(get());
+  cfg.camera_factory = [m](const std::string& dev, const CameraModel<double>& cam, double origin, const std::string& video) {
+    return m->open(dev, cam, origin, video, &g_stop);
+  };
 }
 
 void report(const live::LiveSummary& s, const std::string& record_dir) {
@@ -56,6 +69,7 @@ void add_live(CLI::App& app) {
     if (!a->csv.empty()) cfg.csv = a->csv;
     if (!a->udp.empty()) cfg.udp = a->udp;
     if (!a->status.empty()) cfg.status = a->status;
+    add_camera_factory(cfg);
     install_signal_handlers();
     report(live::run(cfg, g_stop), cfg.record_dir);
   });
@@ -69,6 +83,7 @@ void add_live(CLI::App& app) {
     cfg.record_dir = r->record;
     cfg.csv = "none";
     cfg.udp = "none";
+    add_camera_factory(cfg);
     install_signal_handlers();
     report(live::run(cfg, g_stop), cfg.record_dir);
   });

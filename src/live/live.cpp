@@ -257,6 +257,8 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
   if (cam_path.empty() && mscheme == "recording") cam_path = mrest + "/camera.yaml";
   if (cam_path.empty()) throw FormatError("camera.calibration: needed for motion source '" + cfg.motion + "'");
   const CameraModel<double> cam = recorded::read_camera_yaml(cam_path);
+  std::unique_ptr<recorded::RecordingWriter> rec;
+  if (!cfg.record_dir.empty()) rec = std::make_unique<recorded::RecordingWriter>(cfg.record_dir, cam);
   std::unique_ptr<recorded::MotionSource> motion;
   std::vector<double> times;
   if (mscheme == "recording") {
@@ -270,15 +272,15 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
     ro.clock_origin_s = origin;
     ro.align_pts_to_arrival = cfg.pts_on_arrival;
     motion = pi::open_raspivid(ro, cam);
+  } else if (mscheme == "camera") {
+    if (!cfg.camera_factory) throw FormatError("motion source '" + cfg.motion + "': this build has no camera module (v4l2 + ffmpeg)");
+    motion = cfg.camera_factory(mrest, cam, origin, cfg.record_dir.empty() ? std::string() : cfg.record_dir + "/video.h264");
   } else {
-    throw FormatError("motion source '" + cfg.motion + "': expected raspivid:VECTORS[:PTS] or recording:DIR");
+    throw FormatError("motion source '" + cfg.motion + "': expected raspivid:VECTORS[:PTS], camera:DEVICE or recording:DIR");
   }
   // File stand-ins keep their own times; paced, time t of the recording plays at origin + (t − t0).
   const double t0 = times.empty() ? 0.0 : times.front();
   const auto wall_of = [origin, t0](double t) { return origin + (t - t0); };
-
-  std::unique_ptr<recorded::RecordingWriter> rec;
-  if (!cfg.record_dir.empty()) rec = std::make_unique<recorded::RecordingWriter>(cfg.record_dir, cam);
 
   std::atomic<bool> halt{false};  // the sensor threads' stop: set on the way out
   // Ctrl-C and SIGTERM must reach this thread (its blocking reads end with EINTR), never a
@@ -490,7 +492,10 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
     threads.clear();
   };
   try {
-    summary.pipeline = recorded::run_pipeline(cam, std::move(src), cfg.pipeline, sink, {}, &stop);
+    recorded::ReplayOptions popt = cfg.pipeline;
+    // Decoder vectors (quarter-pel) err together less than the Pi's 2-px ones (see YawFusionOptions).
+    if (mscheme == "camera") popt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
+    summary.pipeline = recorded::run_pipeline(cam, std::move(src), popt, sink, {}, &stop);
   } catch (...) {
     shutdown();
     throw;

@@ -1,2 +1,6 @@
 egoflow_test(test_live SOURCES test_live.cpp LIBS egoflow_live egoflow_recorded)
 target_compile_definitions(test_live PRIVATE EGOFLOW_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+if(TARGET egoflow_ffmpeg)
+  target_link_libraries(test_live PRIVATE egoflow_ffmpeg)
+  target_compile_definitions(test_live PRIVATE EGOFLOW_TEST_HAVE_FFMPEG)
+endif()

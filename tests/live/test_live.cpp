@@ -279,3 +279,66 @@ TEST_CASE("egoflow sensors prints readings as CSV (serial sonar on a pty)", "[li
   CHECK_THAT(text, Catch::Contains(",1.234,good\n") && Catch::Contains(",5.000,no_echo\n") && Catch::Contains(",0.000,garbled\n") &&
                        Catch::Contains(",0.300,below_minimum\n"));
 }
+
+#ifdef EGOFLOW_TEST_HAVE_FFMPEG
+#include "egoflow/ffmpeg/encoding_source.hpp"
+#include "egoflow/ffmpeg/replay_source.hpp"
+#include "support/render.hpp"
+
+TEST_CASE("live from camera frames through the H.264 encoder; the recording's video replays the same", "[live][camera]") {
+  const std::string dir = testing::make_temp_dir("live_camera");
+  const CameraModel<double> cam = testing::test_camera();
+  recorded::write_camera_yaml(dir + "/camera.yaml", cam);
+  // The camera: 40 frames of ground sliding 3 px and turning 0.5° per frame.
+  live::LiveConfig c;
+  c.camera_path = dir + "/camera.yaml";
+  c.motion = "camera:/dev/video-test";
+  c.csv = dir + "/est.csv";
+  c.status = "off";
+  c.record_dir = dir + "/rec";
+  c.pipeline.fixed_height_m = 1.0;
+  std::string opened;
+  c.camera_factory = [&](const std::string& dev, const CameraModel<double>& m, double, const std::string& video) {
+    opened = dev;
+    auto k = std::make_shared<int>(0);
+    auto img = std::make_shared<std::vector<std::uint8_t>>();
+    ffmpeg::LiveEncoderOptions eo;
+    eo.width_px = m.width_px;
+    eo.height_px = m.height_px;
+    eo.encoder = "libx264";
+    eo.record_path = video;
+    return ffmpeg::encoding_source(
+        [k, img, m](const std::uint8_t*& luma, int& stride, double& t) {
+          if (*k >= 40) return false;
+          *img = testing::render_luma(m.width_px, m.height_px, Sim2d(1.0, 0.0087 * *k, Eigen::Vector2d(3.0 * *k, 0)));
+          luma = img->data();
+          stride = m.width_px;
+          t = std::round(*k / 30.0 * 1e6) * 1e-6;  // a camera clock in µs, as V4L2 gives it
+          ++*k;
+          return true;
+        },
+        eo);
+  };
+  std::atomic<bool> stop{false};
+  const live::LiveSummary s = live::run(c, stop);
+  CHECK(opened == "/dev/video-test");
+  CHECK(s.pipeline.pairs == 39);
+  CHECK(s.pipeline.valid == 39);
+  // The recording has the stream itself: replaying it through FFmpeg gives the live estimates.
+  REQUIRE(recorded::file_exists(dir + "/rec/video.h264"));
+  CHECK(recorded::read_frames_pts(dir + "/rec/frames.pts").size() == 40);
+  recorded::ReplayOptions ro;
+  ro.source = "h264";
+  ro.source_factory = ffmpeg::h264_replay_source();
+  ro.fixed_height_m = 1.0;
+  ro.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
+  std::FILE* f = std::fopen((dir + "/replayed.csv").c_str(), "wb");
+  recorded::write_estimate_header(f);
+  recorded::replay(dir + "/rec", ro, [&](const EgoMotionEstimate& e) { recorded::write_estimate_row(f, e); });
+  std::fclose(f);
+  CHECK(slurp(dir + "/replayed.csv") == slurp(dir + "/est.csv"));
+  // The motion is what was rendered: 0.0087 rad per frame at 30 fps.
+  const auto est = recorded::read_estimates(dir + "/est.csv");
+  CHECK(est.back().yaw_rate_rps == Approx(0.0087 * 30).epsilon(0.01));
+}
+#endif

@@ -5,6 +5,7 @@
 //
 // Sources are named by URIs (docs/live.md):
 //   motion    raspivid:VECTORS[:PTS]   the Pi encoder's -x / -pts pipes or FIFOs (legacy OS)
+//             camera:/dev/videoN       V4L2 frames through the H.264 encoder (bookworm; a module)
 //             recording:DIR            a recording's frames.pts + vectors.bin (a stand-in camera)
 //   gyro      i2c:/dev/i2c-1[:0x6b]    L3GD20H over i2c-dev
 //             file:PATH                a gyro.csv
@@ -45,6 +46,10 @@ struct LiveConfig {
   std::string status = "auto";  ///< auto (on a terminal), on, off
   std::string record_dir;     ///< write a recording of the run here (empty: none)
   recorded::ReplayOptions pipeline;  ///< estimator options (camera_R_gyro, time offset, model, fixed height)
+  /// Opens `camera:` sources: (device, camera model, clock origin, video file to record or "").
+  /// The tool fills it from its camera module (V4L2 + FFmpeg); empty: `camera:` is not available.
+  std::function<std::unique_ptr<recorded::MotionSource>(const std::string&, const CameraModel<double>&, double, const std::string&)>
+      camera_factory;
 };
 
 /// Reads egoflow.yaml: sections `camera`, `motion`, `gyro`, `range`, `attitude`, `output`,
