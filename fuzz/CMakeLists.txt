@@ -3,7 +3,8 @@ if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
   message(FATAL_ERROR "EGOFLOW_BUILD_FUZZERS needs clang (cmake -DCMAKE_CXX_COMPILER=clang++)")
 endif()
 add_executable(fuzz_recording fuzz_recording.cpp ${PROJECT_SOURCE_DIR}/src/backends/recorded/recording.cpp
-               ${PROJECT_SOURCE_DIR}/src/sim/trajectory.cpp)
+               ${PROJECT_SOURCE_DIR}/src/sim/trajectory.cpp ${PROJECT_SOURCE_DIR}/src/live/config.cpp
+               ${PROJECT_SOURCE_DIR}/src/backends/i2c/l3gd20h.cpp)
 target_link_libraries(fuzz_recording PRIVATE egoflow::core)
 target_include_directories(fuzz_recording PRIVATE ${PROJECT_SOURCE_DIR}/include)
 target_compile_options(fuzz_recording PRIVATE -fsanitize=fuzzer,address,undefined -g -O1)

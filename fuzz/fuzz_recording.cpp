@@ -1,6 +1,8 @@
-// libFuzzer target over every parser of the recording format and the core's handling of raw
-// encoder vectors. The first byte picks the parser; the rest is the file's content, handed over
-// through an in-memory file (memfd) so the real path-based readers run unchanged.
+// libFuzzer target over every parser of files and device data: the recording format, the core's
+// handling of raw encoder vectors, trajectory files, egoflow.yaml, HRLV serial lines and the
+// L3GD20H driver on arbitrary bus answers. The first byte picks the parser; the rest is the
+// file's content, handed over through an in-memory file (memfd) so the real path-based readers
+// run unchanged.
 // Only FormatError may escape a reader; anything else (a crash, a sanitizer report, another
 // exception) is a finding.
 #include <sys/mman.h>
@@ -14,8 +16,45 @@
 #include "egoflow/egoflow.hpp"
 #include "egoflow/recorded/recording.hpp"
 #include "egoflow/sim/trajectory.hpp"
+#include "egoflow/live/live.hpp"
+#include "egoflow/sonar/hrlv.hpp"
+#include "egoflow/i2c/l3gd20h.hpp"
+
+#include <linux/i2c-dev.h>
+#include <linux/i2c.h>
+#include <cerrno>
 
 namespace {
+// An I²C device whose every read returns the fuzzer's bytes (WHO_AM_I first, then whatever it
+// says: FIFO levels, bursts, read-backs), and whose transfers fail when a byte says so.
+class FuzzBus final : public egoflow::i2c::Device {
+ public:
+  FuzzBus(const std::uint8_t* d, std::size_t n) : d_(d), n_(n) {}
+  int open(const char*, int) override { return 3; }
+  int close(int) override { return 0; }
+  double monotonic_s() override { return t_ += 0.003; }
+  void sleep_s(double s) override { t_ += s; }
+  int ioctl(int, unsigned long req, void* arg) override {
+    if (req == I2C_FUNCS) {
+      *static_cast<unsigned long*>(arg) = I2C_FUNC_I2C;
+      return 0;
+    }
+    if (pos_ >= n_) return errno = ETIMEDOUT, -1;
+    const std::uint8_t ctl = d_[pos_++];
+    if (ctl == 0xEE) return errno = EREMOTEIO, -1;
+    auto* x = static_cast<i2c_rdwr_ioctl_data*>(arg);
+    for (unsigned m = 0; m < x->nmsgs; ++m)
+      if (x->msgs[m].flags & I2C_M_RD)
+        for (unsigned i = 0; i < x->msgs[m].len; ++i) x->msgs[m].buf[i] = pos_ < n_ ? d_[pos_++] : 0;
+    return int(x->nmsgs);
+  }
+
+ private:
+  const std::uint8_t* d_;
+  std::size_t n_, pos_ = 0;
+  double t_ = 0;
+};
+
 struct MemFile {
   int fd = -1;
   std::string path;
@@ -37,7 +76,7 @@ struct MemFile {
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   if (size < 1) return 0;
-  const std::uint8_t which = data[0] % 6;
+  const std::uint8_t which = data[0] % 9;
   MemFile f(data + 1, size - 1);
   if (f.fd < 0) return 0;
   try {
@@ -52,6 +91,33 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         break;
       }
       case 3: (void)egoflow::recorded::read_truth(f.path); break;
+      case 6: (void)egoflow::live::read_config(f.path); break;
+      case 7: {
+        // HRLV serial lines: every CR-terminated piece.
+        const char* p = reinterpret_cast<const char*>(data + 1);
+        std::size_t start = 0;
+        double m = 0;
+        for (std::size_t i = 0; i + 1 < size; ++i)
+          if (p[i] == '\r') {
+            (void)egoflow::sonar::parse_hrlv_line(p + start, i - start, m);
+            start = i + 1;
+          }
+        break;
+      }
+      case 8: {
+        // The gyro driver on arbitrary device answers.
+        auto bus = std::make_shared<FuzzBus>(data + 1, size - 1);
+        egoflow::i2c::L3gd20h g({}, bus);
+        std::vector<egoflow::i2c::GyroReading> out;
+        out.reserve(64);
+        if (g.open() == egoflow::i2c::GyroStatus::ok)
+          for (int k = 0; k < 50; ++k) {
+            out.clear();
+            (void)g.poll(out);
+          }
+        (void)g.temperature_c();
+        break;
+      }
       case 5: {
         // The simulator's trajectory files (by-name CSV columns, Hermite waypoints).
         const egoflow::sim::Trajectory t = egoflow::sim::load_trajectory(f.path);
