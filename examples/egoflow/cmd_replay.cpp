@@ -45,7 +45,8 @@ void add_replay(CLI::App& app) {
   struct Args {
     std::string dir, output, plot, source = "vectors", model = "se2";
     double height = 0;
-    bool no_gyro = false, no_attitude = false, single = false, quiet = false;
+    bool no_gyro = false, no_attitude = false, single = false, quiet = false, no_dequantise = false;
+    double vector_sigma = -1;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("dir", a->dir, "Recording directory")->required();
@@ -60,6 +61,9 @@ void add_replay(CLI::App& app) {
   cmd->add_flag("--no-gyro", a->no_gyro, "Ignore gyro.csv (uncompensated)");
   cmd->add_flag("--no-attitude", a->no_attitude, "Ignore attitude.csv (gyro-integrated tilt)");
   cmd->add_flag("--float", a->single, "Run the core in single precision (as on the Pi)");
+  cmd->add_flag("--no-dequantise", a->no_dequantise, "Fit vectors.bin's rounded vectors as plain values (not as their 2-px intervals)");
+  cmd->add_option("--vector-sigma", a->vector_sigma, "The encoder's vector error before rounding, px (dequantisation; default 0.25)")
+      ->check(CLI::PositiveNumber);
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
   cmd->callback([a]() {
     recorded::ReplayOptions opt;
@@ -69,6 +73,8 @@ void add_replay(CLI::App& app) {
       // Quarter-pel decoder vectors and sub-pixel block matching err together about alike.
       opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
     }
+    opt.estimator.dequantise.enabled = !a->no_dequantise;
+    if (a->vector_sigma > 0) opt.estimator.dequantise.noise_sigma_px = a->vector_sigma;
     opt.use_gyro = !a->no_gyro;
     opt.use_attitude = !a->no_attitude;
     opt.single_precision = a->single;

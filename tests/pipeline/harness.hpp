@@ -16,6 +16,7 @@ struct FlightOptions {
   double gyro_noise_rps = 0;
   FieldOptions field;
   std::vector<int> drop_frames;  ///< frame indices that never arrive
+  bool inline_records = false;   ///< deliver the field in the raspivid layout (whole-pixel records)
 };
 
 struct Flight {
@@ -60,7 +61,19 @@ Flight fly(const Trajectory& traj, EgoMotionOptions opt, const FlightOptions& fl
       fs[i].centre_px = f[i].centre_px.cast<S>();
       fs[i].displacement_px = f[i].displacement_px.cast<S>();
     }
-    out.est.push_back(est.update(MotionFieldView<S>(fs.data(), fs.size(), t)));
+    if (fl.inline_records) {
+      const InlineVectorLayout layout{480, 480, 16};
+      std::vector<std::uint8_t> rec(layout.bytes_per_frame(), 0);
+      for (std::size_t i = 0; i < f.size(); ++i) {
+        const std::size_t r = i / 30, c = i % 30;
+        std::uint8_t* b = &rec[(r * std::size_t(layout.stride_records()) + c) * 4];
+        b[0] = std::uint8_t(std::int8_t(std::lround(std::clamp(f[i].displacement_px.x(), -128.0, 127.0))));
+        b[1] = std::uint8_t(std::int8_t(std::lround(std::clamp(f[i].displacement_px.y(), -128.0, 127.0))));
+      }
+      out.est.push_back(est.update(InlineVectorFieldView<S>(rec.data(), layout, t)));
+    } else {
+      out.est.push_back(est.update(MotionFieldView<S>(fs.data(), fs.size(), t)));
+    }
     out.v_true.push_back(true_velocity(traj, t_prev, t));
     out.yaw_rate_true.push_back(wrap_angle(traj(t).yaw - traj(t_prev).yaw) / (t - t_prev));
     t_prev = t;

@@ -158,6 +158,64 @@ TEMPLATE_TEST_CASE("Encoder-like vectors: 2-px rounding, outliers, gyro bias and
   CHECK(std::sqrt(yaw2 / double(f.est.size() - 30)) < 0.003);  // rad/s, ≈ 0.17 deg/s
 }
 
+TEMPLATE_TEST_CASE("Rounded vectors are fitted as their intervals: no rounding bias in a uniform field", "[pipeline]", float,
+                   double) {
+  // 0.5 m/s at 1 m and 30 fps: 8.83 px per frame in every block. Rounded to 2 px most blocks read
+  // 8, those whose encoder error (σ = 0.2 px) passed 9 read 10; their plain mean is ~0.5 px short
+  // every frame. The interval fit recovers the sub-step position; with the assumed σ (0.25 px)
+  // 0.05 px above the true one it is off by ~|Δσ|·|Φ⁻¹(p)| ≈ 0.05 px, plus ~0.01 px from the
+  // finite count of blocks: 0.15 px is the tolerance, 0.35 px the plain fit's least error.
+  using S = TestType;
+  const Trajectory traj = [](double t) {
+    Pose p;
+    p.centre_w = Eigen::Vector3d(0.5 * t, 0, -1.0);
+    return p;
+  };
+  FlightOptions fl;
+  fl.seconds = 3.0;
+  fl.field.quantum_px = 2.0;
+  fl.field.noise_px = 0.2;
+  fl.inline_records = true;
+  const double px = 1.0 * 30 / 530;  // m/s per pixel of displacement
+  const Flight f = fly<S>(traj, EgoMotionOptions{}, fl);
+  EgoMotionOptions plain;
+  plain.dequantise.enabled = false;
+  const Flight g = fly<S>(traj, plain, fl);
+  REQUIRE(valid_count(f) == f.est.size());
+  CHECK(mean_velocity_error(f, 10) < 0.15 * px);
+  CHECK(mean_velocity_error(g, 10) > 0.35 * px);
+  CHECK((f.est.back().flags & flag_dequantised));
+  CHECK_FALSE((g.est.back().flags & flag_dequantised));
+  // A sub-pixel field (a partition list) is fitted as it is.
+  FlightOptions sub = fl;
+  sub.inline_records = false;
+  sub.field.quantum_px = 0;
+  const Flight h = fly<S>(traj, EgoMotionOptions{}, sub);
+  CHECK_FALSE((h.est.back().flags & flag_dequantised));
+  CHECK(mean_velocity_error(h, 10) < 0.02 * px + tol_v<S>());
+}
+
+TEST_CASE("The tabulated interval mean matches the truncated-normal formula", "[pipeline]") {
+  const double q = 2.0, sigma = 0.25;
+  const TruncatedNormalMean tn(q, sigma);
+  REQUIRE(tn.ready());
+  for (double delta : {-2.9, -2.5, -1.3, -1.0, -0.8, -0.3, 0.0, 0.2, 0.7, 0.95, 1.1, 1.6, 2.5, 2.9}) {
+    // x ~ N(m, σ²) with m = r + δ, known to lie in [r − 1, r + 1]: E[x] − m.
+    const double a = (-q / 2 - delta) / sigma, b = a + q / sigma;
+    const auto Phi = [](double x) { return 0.5 * std::erfc(-x / std::sqrt(2.0)); };
+    const auto phi = [](double x) { return std::exp(-0.5 * x * x) / std::sqrt(2 * M_PI); };
+    // Φ(b) − Φ(a) from the tail that keeps its digits.
+    const double mass = a > 0 ? 0.5 * (std::erfc(a / std::sqrt(2.0)) - std::erfc(b / std::sqrt(2.0))) : Phi(b) - Phi(a);
+    REQUIRE(mass > 1e-300);
+    const double expected = sigma * (phi(a) - phi(b)) / mass;
+    INFO("delta " << delta);
+    CHECK(tn.correction(float(delta)) == Approx(expected).margin(2e-3));
+    // The interval mean lies inside the interval, wherever the prediction is.
+    CHECK(delta + tn.correction(float(delta)) >= -q / 2 - 1e-3);
+    CHECK(delta + tn.correction(float(delta)) <= q / 2 + 1e-3);
+  }
+}
+
 TEST_CASE("Dropped frames are flagged and still measured; missing fields are bridged", "[pipeline]") {
   const Trajectory traj = [](double t) {
     Pose p;

@@ -13,6 +13,7 @@
 #include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
+#include <type_traits>
 #include <limits>
 
 namespace egoflow {
@@ -111,5 +112,12 @@ class InlineVectorFieldView {
   InlineVectorLayout layout_{};
   double t_s_ = 0.0;
 };
+
+/// Fields whose vectors are rounded by the encoder (the raspivid layout holds whole pixels, and
+/// the Pi's encoder fills it at 2-px resolution): the estimator fits them as intervals.
+template <class Field>
+struct is_rounded_field : std::false_type {};
+template <class S>
+struct is_rounded_field<InlineVectorFieldView<S>> : std::true_type {};
 
 }  // namespace egoflow

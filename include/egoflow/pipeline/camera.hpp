@@ -30,6 +30,16 @@ struct CameraModel {
     return {x * radial + S(2) * p1 * x * y + p2 * (r2 + S(2) * x * x),
             y * radial + p1 * (r2 + S(2) * y * y) + S(2) * p2 * x * y};
   }
+  /// Jacobian of distort() at n.
+  Eigen::Matrix<S, 2, 2> distort_jacobian(const Vec2& n) const noexcept {
+    const S x = n.x(), y = n.y(), r2 = x * x + y * y;
+    const S radial = S(1) + r2 * (k1 + r2 * (k2 + r2 * k3));
+    const S dradial = k1 + r2 * (S(2) * k2 + S(3) * r2 * k3);  // d radial / d r²
+    Eigen::Matrix<S, 2, 2> J;
+    J << radial + S(2) * x * x * dradial + S(2) * p1 * y + S(6) * p2 * x, S(2) * x * y * dradial + S(2) * p1 * x + S(2) * p2 * y,
+        S(2) * x * y * dradial + S(2) * p1 * x + S(2) * p2 * y, radial + S(2) * y * y * dradial + S(6) * p1 * y + S(2) * p2 * x;
+    return J;
+  }
   Vec2 project(const Vec2& n) const noexcept {
     const Vec2 d = distort(n);
     return {fx * d.x() + cx, fy * d.y() + cy};

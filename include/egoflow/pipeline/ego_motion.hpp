@@ -36,6 +36,7 @@
 #include "egoflow/pipeline/camera.hpp"
 #include "egoflow/pipeline/rotation.hpp"
 #include "egoflow/pipeline/sensors.hpp"
+#include "egoflow/robust/dequantise.hpp"
 #include "egoflow/robust/estimators.hpp"
 #include "egoflow/robust/ransac.hpp"
 
@@ -54,6 +55,7 @@ enum EstimateFlags : std::uint16_t {
   flag_fixed_height = 1u << 3,        ///< height from the options, not the range sensor
   flag_bridged = 1u << 4,             ///< no vision this frame: yaw from gyro, velocity held
   flag_range_held = 1u << 5,          ///< last range reading older than 2 range periods (held)
+  flag_dequantised = 1u << 6,         ///< rounded vectors fitted as their intervals (DequantiseOptions)
 };
 
 struct AttitudeOptions {
@@ -98,6 +100,9 @@ struct EgoMotionOptions {
   double stationary_max_rate_rps = 0.02;
   double stationary_window_s = 1.0;
   double quality_sigma_mps = 0.05;  ///< velocity σ at which quality falls to 1/e of its inlier part
+  /// Rounded encoder vectors (the raspivid layout, InlineVectorFieldView: the Pi's 2 px) are fitted
+  /// as the intervals they stand for (robust/dequantise.hpp); sub-pixel fields are not touched.
+  DequantiseOptions dequantise;
   std::size_t max_vectors = 16384;
   std::size_t gyro_capacity = 4096;
   std::size_t attitude_capacity = 512;
@@ -171,7 +176,14 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         dst_x_(opt.max_vectors),
         dst_y_(opt.max_vectors),
         weight_(opt.max_vectors),
-        ransac_ws_(opt.max_vectors) {}
+        ransac_ws_(opt.max_vectors) {
+    if (opt.dequantise.enabled && opt.dequantise.quantum_px > 0) {
+      tn_ = TruncatedNormalMean(opt.dequantise.quantum_px, opt.dequantise.noise_sigma_px);
+      jac_.resize(4 * opt.max_vectors);
+      pack_.resize(kPack * opt.max_vectors);
+      inlier_idx_.resize(opt.max_vectors);
+    }
+  }
 
   const EgoMotionOptions& options() const noexcept { return opt_; }
 
@@ -385,7 +397,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     if (field && height_ok) {
       const double scale_pre = opt_.model == MotionModel::se2 ? h_cur / h_prev : 1.0;
       std::size_t n = 0;
-      status = build_correspondences(*field, level_R_cam, prev_q_cur.toRotationMatrix(), S(scale_pre), n);
+      const bool quantised = is_rounded_field<Field>::value && tn_.ready();
+      status = build_correspondences(*field, level_R_cam, prev_q_cur.toRotationMatrix(), S(scale_pre), n, quantised);
       if (status == Status::ok) {
         const Correspondences<S> corr{src_x_.data(), src_y_.data(), dst_x_.data(), dst_y_.data(),
                                       weight_.data(), n};
@@ -407,9 +420,19 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           copy_mask(r.inlier_mask);
           return true;
         };
+        // Rounded vectors: the fit to their intervals, from RANSAC's model and inliers.
+        auto dequantise = [&](const auto& r, auto fit) {
+          if (!quantised) return;
+          auto m = r.model;
+          if (!dequantise_inliers(corr, r.inlier_mask, m, fit)) return;
+          tx = double(m.translation().x()), ty = double(m.translation().y());
+          theta = double(m.angle());
+          e.flags |= flag_dequantised;
+        };
         if (opt_.model == MotionModel::se2) {
           const auto r = ransac(SE2Estimator<S>(corr), ro, ransac_ws_);
           if (take(r)) {
+            dequantise(r, [](const detail::Moments& mo, SE2<S>& out) { return se2_from_moments(mo, out); });
             // The scale left after the range pre-scale (least-squares Sim(2) on the same inliers,
             // one pass) is the height rate the range filter missed: feed it back as ḣ.
             if (opt_.fixed_height_m <= 0 && opt_.vision_height_rate) {
@@ -430,8 +453,16 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         } else {
           const auto r = ransac(Sim2Estimator<S>(corr), ro, ransac_ws_);
           if (take(r)) {
+            Sim2<S> model = r.model;
+            if (quantised && dequantise_inliers(corr, r.inlier_mask, model, [](const detail::Moments& mo, Sim2<S>& out) {
+                  return sim2_from_moments(mo, out);
+                })) {
+              tx = double(model.translation().x()), ty = double(model.translation().y());
+              theta = double(model.angle());
+              e.flags |= flag_dequantised;
+            }
             // m_prev = (h₁/h₀)·m_cur + …: the scale gives h₀ = h₁/s and the vertical velocity.
-            const double s = double(r.model.scale());
+            const double s = double(model.scale());
             if (s > 0.5 && s < 2.0) {
               h0 = h_cur / s;
               e.vz_mps = (h0 - h_cur) / dt;
@@ -571,12 +602,13 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   // Rectified correspondences in focal-scaled level coordinates: src = s·m_cur, dst = m_prev.
   template <class Field>
   Status build_correspondences(const Field& field, const Eigen::Matrix3d& level_R_cam,
-                               const Eigen::Matrix3d& prev_R_cur, S scale_pre, std::size_t& n) noexcept {
+                               const Eigen::Matrix3d& prev_R_cur, S scale_pre, std::size_t& n, bool with_jacobian) noexcept {
     const std::size_t total = field.size();
     if (total > src_x_.size()) return Status::workspace_too_small;
     const Eigen::Matrix<S, 3, 3> Lc = level_R_cam.cast<S>();
     const Eigen::Matrix<S, 3, 3> Lp = (level_R_cam * prev_R_cur.transpose()).cast<S>();
     const S f = cam_.focal();
+    const S inv_fx = S(1) / cam_.fx, inv_fy = S(1) / cam_.fy;
     n = 0;
     for (std::size_t i = 0; i < total; ++i) {
       const auto mv = field[i];
@@ -596,11 +628,123 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       src_y_[n] = lc.y() * kc;
       dst_x_[n] = lp.x() * kp;
       dst_y_[n] = lp.y() * kp;
+      if (with_jacobian) {
+        // d dst / d (raw pixel) at the rounded position: the projection of the rectifying rotation,
+        // kp·[I | −l_xy/l_z]·Lp[:, 0:2], after the undistortion (the inverse of the distortion's
+        // Jacobian, pixels → normalised). Written out: it runs for every vector.
+        const S ux = lp.x() * kp / f, uy = lp.y() * kp / f;
+        S a00 = kp * (Lp(0, 0) - ux * Lp(2, 0)), a01 = kp * (Lp(0, 1) - ux * Lp(2, 1));
+        S a10 = kp * (Lp(1, 0) - uy * Lp(2, 0)), a11 = kp * (Lp(1, 1) - uy * Lp(2, 1));
+        if (cam_.has_distortion()) {
+          const Eigen::Matrix<S, 2, 2> Jd = cam_.distort_jacobian(np).inverse();
+          const S b00 = a00 * Jd(0, 0) + a01 * Jd(1, 0), b01 = a00 * Jd(0, 1) + a01 * Jd(1, 1);
+          const S b10 = a10 * Jd(0, 0) + a11 * Jd(1, 0), b11 = a10 * Jd(0, 1) + a11 * Jd(1, 1);
+          a00 = b00, a01 = b01, a10 = b10, a11 = b11;
+        }
+        S* j = &jac_[4 * n];
+        j[0] = a00 * inv_fx, j[1] = a01 * inv_fy, j[2] = a10 * inv_fx, j[3] = a11 * inv_fy;
+      }
       weight_[n] = w;
       index_of_[n] = static_cast<std::uint32_t>(i);
       ++n;
     }
     return Status::ok;
+  }
+
+  // EM on the inliers' rounding intervals (robust/dequantise.hpp), in raw pixels through each
+  // block's Jacobian; `fit` solves the model's least squares from accumulated moments. The
+  // inliers are first packed contiguously (the loop then runs without gathers), and each step
+  // accumulates the next fit's moments as it goes. The dst arrays are left dequantised (the
+  // height-rate refit reads them).
+  template <class Model, class Fit>
+  bool dequantise_inliers(const Correspondences<S>& corr, Span<const std::uint8_t> mask, Model& model, Fit&& fit) noexcept {
+    std::size_t k = 0;
+    for (std::size_t i = 0; i < mask.size(); ++i) {
+      if (!mask[i]) continue;
+      const S* j = &jac_[4 * i];
+      const S det = j[0] * j[3] - j[1] * j[2];
+      if (!(std::abs(det) > S(1e-12))) continue;  // keeps its rounded value
+      inlier_idx_[k] = static_cast<std::uint32_t>(i);
+      float* q = &pack_[kPack * k];
+      q[0] = float(src_x_[i]), q[1] = float(src_y_[i]), q[2] = float(dst_x_[i]), q[3] = float(dst_y_[i]), q[4] = float(corr.w(i));
+      q[5] = float(j[0]), q[6] = float(j[1]), q[7] = float(j[2]), q[8] = float(j[3]);
+      q[9] = float(j[3] / det), q[10] = float(-j[1] / det), q[11] = float(-j[2] / det), q[12] = float(j[0] / det);
+      ++k;
+    }
+    if (k < 3) return false;
+    // In float whatever S is: the corrections are a fraction of a pixel on values of hundreds.
+    Model m = model;
+    const int iterations = std::max(1, opt_.dequantise.iterations);
+    for (int it = 0; it < iterations; ++it) {
+      // The model as a 2×2 linear part and a translation (std::complex products are slow).
+      const float c = float(scale_of(m) * std::cos(m.angle())), sn = float(scale_of(m) * std::sin(m.angle()));
+      const float tx = float(m.translation().x()), ty = float(m.translation().y());
+      // Moments in float, two sets for alternate points (the sums are chains of dependent
+      // additions otherwise): the coordinates are centred on the optical axis (|p| < ~10³ px), so
+      // float sums over thousands of points keep ~1e-6 relative, far below what EM needs.
+      struct FloatMoments {
+        float w = 0, px = 0, py = 0, qx = 0, qy = 0, pp = 0, qq = 0, cr = 0, ci = 0;
+        void add(float wi, float sx, float sy, float tx_, float ty_) noexcept {
+          w += wi, px += wi * sx, py += wi * sy, qx += wi * tx_, qy += wi * ty_;
+          pp += wi * (sx * sx + sy * sy), qq += wi * (tx_ * tx_ + ty_ * ty_);
+          cr += wi * (tx_ * sx + ty_ * sy), ci += wi * (ty_ * sx - tx_ * sy);
+        }
+      } m1, m2;
+      auto step = [&](std::size_t t, FloatMoments& acc) {
+        const float* q = &pack_[kPack * t];
+        const float ex = c * q[0] - sn * q[1] + tx - q[2], ey = sn * q[0] + c * q[1] + ty - q[3];
+        // δ = J⁻¹·e: the prediction's offset from the rounded value, in raw pixels; then the
+        // interval mean as an offset from the rounded value, back through J.
+        const float dx = q[9] * ex + q[10] * ey, dy = q[11] * ex + q[12] * ey;
+        const float zx = dx + tn_.correction(dx), zy = dy + tn_.correction(dy);
+        acc.add(q[4], q[0], q[1], q[2] + q[5] * zx + q[6] * zy, q[3] + q[7] * zx + q[8] * zy);
+      };
+      // The steps before the last use every other inlier: the fraction of blocks on each side
+      // of a rounding step is as clear in half of them, at half the cost.
+      const std::size_t stride = it + 1 < iterations && k >= 64 ? 2 : 1;
+      std::size_t t = 0;
+      for (; t + stride < k; t += 2 * stride) {
+        step(t, m1);
+        step(t + stride, m2);
+      }
+      if (t < k) step(t, m1);
+      detail::Moments mo;
+      mo.w = double(m1.w) + double(m2.w), mo.px = double(m1.px) + double(m2.px), mo.py = double(m1.py) + double(m2.py);
+      mo.qx = double(m1.qx) + double(m2.qx), mo.qy = double(m1.qy) + double(m2.qy), mo.pp = double(m1.pp) + double(m2.pp);
+      mo.qq = double(m1.qq) + double(m2.qq), mo.cr = double(m1.cr) + double(m2.cr), mo.ci = double(m1.ci) + double(m2.ci);
+      Model next;
+      if (!fit(mo, next) || !next.translation().allFinite()) return false;
+      // EM creeps where the intervals are narrow against σ (linear convergence): over-relax the
+      // step in the model's parameters (ω = 1.8, inside the stable range 0–2), all but the last;
+      // stop once a step moves the model by less than 1e-3 px anywhere in the image.
+      const bool last = it + 1 == iterations;
+      const S moved = (next.translation() - m.translation()).norm() + S(500) * std::abs(next.angle() - m.angle());
+      m = last ? next : relax(m, next, S(1.8));
+      if (moved < S(1e-3)) break;
+    }
+    // The dequantised dst at the final model (the height-rate refit reads them).
+    const float c = float(scale_of(m) * std::cos(m.angle())), sn = float(scale_of(m) * std::sin(m.angle()));
+    const float tx = float(m.translation().x()), ty = float(m.translation().y());
+    for (std::size_t t = 0; t < k; ++t) {
+      const float* q = &pack_[kPack * t];
+      const float ex = c * q[0] - sn * q[1] + tx - q[2], ey = sn * q[0] + c * q[1] + ty - q[3];
+      const float dx = q[9] * ex + q[10] * ey, dy = q[11] * ex + q[12] * ey;
+      const float zx = dx + tn_.correction(dx), zy = dy + tn_.correction(dy);
+      dst_x_[inlier_idx_[t]] = S(q[2] + q[5] * zx + q[6] * zy);
+      dst_y_[inlier_idx_[t]] = S(q[3] + q[7] * zx + q[8] * zy);
+    }
+    model = m;
+    return true;
+  }
+
+  static S scale_of(const SE2<S>&) noexcept { return S(1); }
+  static S scale_of(const Sim2<S>& m) noexcept { return m.scale(); }
+  static SE2<S> relax(const SE2<S>& a, const SE2<S>& b, S w) noexcept {
+    return SE2<S>(a.angle() + w * S(wrap_angle(double(b.angle() - a.angle()))), a.translation() + w * (b.translation() - a.translation()));
+  }
+  static Sim2<S> relax(const Sim2<S>& a, const Sim2<S>& b, S w) noexcept {
+    return Sim2<S>(a.scale() * std::pow(b.scale() / a.scale(), w), a.angle() + w * S(wrap_angle(double(b.angle() - a.angle()))),
+                   a.translation() + w * (b.translation() - a.translation()));
   }
 
   void copy_mask(Span<const std::uint8_t> mask) noexcept {
@@ -617,6 +761,11 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   std::vector<std::uint32_t> index_of_ = std::vector<std::uint32_t>(opt_.max_vectors);
   std::vector<std::uint8_t> field_inlier_ = std::vector<std::uint8_t>(opt_.max_vectors, 0);
   RansacWorkspace ransac_ws_;
+  TruncatedNormalMean tn_;
+  std::vector<S> jac_;   // per correspondence: d dst / d raw px (row-major 2×2)
+  static constexpr std::size_t kPack = 13;  // per packed inlier: src, rounded dst, weight, J, J⁻¹
+  std::vector<float> pack_;
+  std::vector<std::uint32_t> inlier_idx_;
 
 };
 
