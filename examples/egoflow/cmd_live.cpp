@@ -33,9 +33,7 @@ void install_signal_handlers() {
 // `camera:` sources come from the camera module, loaded only when one is configured.
 void add_camera_factory(live::LiveConfig& cfg) {
   if (cfg.motion.rfind("camera:", 0) != 0) return;
-  using Get = void* (*)();
-  const auto get = reinterpret_cast<Get>(module_symbol("camera", "egoflow_camera_module", "motion source camera:"));
-  const auto* m = static_cast<const CameraModule*>(get());
+  const auto* m = module_object<const CameraModule>("camera", "egoflow_camera_module", "motion source camera:");
   cfg.camera_factory = [m](const std::string& dev, const CameraModel<double>& cam, double origin, const std::string& video) {
     return m->open(dev, cam, origin, video, &g_stop);
   };

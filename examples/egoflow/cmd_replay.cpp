@@ -17,9 +17,8 @@ namespace egoflow::tool {
 namespace {
 
 recorded::MotionSourceFactory load_source_module(const std::string& name) {
-  using Make = void* (*)();
-  const auto make = reinterpret_cast<Make>(module_symbol(name, "egoflow_" + name + "_source_factory", "--source " + name));
-  std::unique_ptr<recorded::MotionSourceFactory> f(static_cast<recorded::MotionSourceFactory*>(make()));
+  std::unique_ptr<recorded::MotionSourceFactory> f(
+      module_object<recorded::MotionSourceFactory>(name, "egoflow_" + name + "_source_factory", "--source " + name));
   return *f;
 }
 

@@ -5,7 +5,6 @@
 #include <pthread.h>
 #include <signal.h>
 #include <sys/socket.h>
-#include <time.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -26,6 +25,7 @@
 #ifdef EGOFLOW_LIVE_HAVE_GPIO
 #include "egoflow/gpio/pulse_width.hpp"
 #endif
+#include "egoflow/clock.hpp"
 #include "egoflow/pi/raspivid.hpp"
 
 namespace egoflow::live {
@@ -34,12 +34,6 @@ namespace {
 
 using recorded::FormatError;
 using recorded::Pull;
-
-double monotonic_s() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
-}
 
 void sleep_until(double t_mono, const std::atomic<bool>& stop) {
   while (!stop) {
@@ -154,6 +148,38 @@ void file_thread(const std::string& path, const std::vector<std::string>& header
   }
   q.finish();
 }
+
+#ifdef EGOFLOW_LIVE_HAVE_I2C
+// i2c:BUS[:ADDRESS] with the configured rate, bandwidth and scale.
+i2c::L3gd20hOptions gyro_options(const std::string& rest, const GyroConfig& g, double origin) {
+  i2c::L3gd20hOptions go;
+  const auto c = rest.find(':');
+  go.bus = rest.substr(0, c);
+  if (c != std::string::npos) go.address = int(std::strtol(rest.substr(c + 1).c_str(), nullptr, 0));
+  go.odr_hz = g.rate_hz;
+  go.bandwidth_hz = g.bandwidth_hz;
+  go.full_scale_dps = g.full_scale_dps;
+  go.clock_origin_s = origin;
+  return go;
+}
+#endif
+
+#ifdef EGOFLOW_LIVE_HAVE_GPIO
+// pwm:CHIP:LINE[:TRIGGER_LINE]: the pulse-width reader and, if given, the trigger.
+std::pair<std::shared_ptr<gpio::HrlvPulseWidth>, std::shared_ptr<gpio::HrlvTrigger>> pwm_range(const std::string& uri,
+                                                                                                const std::string& rest, double origin) {
+  std::vector<std::string> parts;
+  std::stringstream ss(rest);
+  for (std::string p; std::getline(ss, p, ':');) parts.push_back(p);
+  if (parts.size() < 2) throw FormatError("range source '" + uri + "': expected pwm:CHIP:LINE[:TRIGGER_LINE]");
+  gpio::PulseWidthOptions po;
+  po.clock_origin_s = origin;
+  auto pw = std::make_shared<gpio::HrlvPulseWidth>(gpio::open_edges(parts[0], unsigned(std::stoul(parts[1]))), po);
+  std::shared_ptr<gpio::HrlvTrigger> trig;
+  if (parts.size() > 2) trig = std::make_shared<gpio::HrlvTrigger>(gpio::open_output(parts[0], unsigned(std::stoul(parts[2]))));
+  return {pw, trig};
+}
+#endif
 
 struct UdpOut {
   int fd = -1;
@@ -301,24 +327,24 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
   recorded::PipelineSources src;
   src.expected_frames = times.size();
 
+  // A file stand-in for a sensor: its queue (the pipeline waits for it unless paced) and thread,
+  // recording each row through `record` when there is a recording.
+  using RowSink = std::function<void(const std::vector<double>&)>;
+  auto file_source = [&](const std::string& path, const std::vector<std::string>& header, double wait_s, SensorState& st,
+                         const RowSink& record) {
+    auto q = std::make_unique<Queue>(!file_mode, wait_s);
+    threads.emplace_back(file_thread, path, header, std::ref(*q), std::ref(st), std::cref(halt), wall_of, cfg.realtime,
+                         rec ? record : RowSink());
+    return q;
+  };
+
   // Gyro.
   const auto [gscheme, grest] = split_uri(cfg.gyro.source);
   if (gscheme == "file") {
-    gyro_q = std::make_unique<Queue>(!file_mode, 0.05);
-    threads.emplace_back(file_thread, grest, recorded::gyro_header(), std::ref(*gyro_q), std::ref(gyro_st), std::cref(halt), wall_of,
-                         cfg.realtime, rec ? std::function<void(const std::vector<double>&)>([&](const std::vector<double>& v) { rec->gyro(v[0], v[1], v[2], v[3]); })
-                                           : std::function<void(const std::vector<double>&)>());
+    gyro_q = file_source(grest, recorded::gyro_header(), 0.05, gyro_st, [&](const std::vector<double>& v) { rec->gyro(v[0], v[1], v[2], v[3]); });
   } else if (gscheme == "i2c") {
 #ifdef EGOFLOW_LIVE_HAVE_I2C
-    i2c::L3gd20hOptions go;
-    const auto c = grest.find(':');
-    go.bus = grest.substr(0, c);
-    if (c != std::string::npos) go.address = int(std::strtol(grest.substr(c + 1).c_str(), nullptr, 0));
-    go.odr_hz = cfg.gyro.rate_hz;
-    go.bandwidth_hz = cfg.gyro.bandwidth_hz;
-    go.full_scale_dps = cfg.gyro.full_scale_dps;
-    go.clock_origin_s = origin;
-    auto dev = std::make_shared<i2c::L3gd20h>(go);
+    auto dev = std::make_shared<i2c::L3gd20h>(gyro_options(grest, cfg.gyro, origin));
     const i2c::GyroStatus s = dev->open();
     if (s != i2c::GyroStatus::ok) throw std::runtime_error("gyro: " + dev->message());
     if (cfg.gyro.calibrate_s > 0 && !dev->calibrate_bias(cfg.gyro.calibrate_s)) throw std::runtime_error("gyro: " + dev->message());
@@ -376,10 +402,7 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
     });
   };
   if (rscheme == "file") {
-    range_q = std::make_unique<Queue>(!file_mode, 0.0);
-    threads.emplace_back(file_thread, rrest, recorded::range_header(), std::ref(*range_q), std::ref(range_st), std::cref(halt), wall_of,
-                         cfg.realtime, rec ? std::function<void(const std::vector<double>&)>([&](const std::vector<double>& v) { rec->range(v[0], v[1]); })
-                                           : std::function<void(const std::vector<double>&)>());
+    range_q = file_source(rrest, recorded::range_header(), 0.0, range_st, [&](const std::vector<double>& v) { rec->range(v[0], v[1]); });
   } else if (rscheme == "serial") {
 #ifdef EGOFLOW_LIVE_HAVE_SERIAL
     serial::HrlvSerialOptions so;
@@ -392,17 +415,8 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
 #endif
   } else if (rscheme == "pwm") {
 #ifdef EGOFLOW_LIVE_HAVE_GPIO
-    // pwm:CHIP:LINE[:TRIGGER_LINE]
-    std::vector<std::string> parts;
-    std::stringstream ss(rrest);
-    for (std::string p; std::getline(ss, p, ':');) parts.push_back(p);
-    if (parts.size() < 2) throw FormatError("range source '" + cfg.range + "': expected pwm:CHIP:LINE[:TRIGGER_LINE]");
-    gpio::PulseWidthOptions po;
-    po.clock_origin_s = origin;
-    auto pw = std::make_shared<gpio::HrlvPulseWidth>(gpio::open_edges(parts[0], unsigned(std::stoul(parts[1]))), po);
-    std::shared_ptr<gpio::HrlvTrigger> trig;
-    if (parts.size() > 2) trig = std::make_shared<gpio::HrlvTrigger>(gpio::open_output(parts[0], unsigned(std::stoul(parts[2]))));
-    range_reader([pw, trig]() {
+    const auto [pw, trig] = pwm_range(cfg.range, rrest, origin);
+    range_reader([pw = pw, trig = trig]() {
       if (trig) trig->trigger();  // one reading per trigger, at the thread's pace (~10 Hz)
       return pw->read();
     });
@@ -417,10 +431,7 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
   // Attitude (an autopilot's estimate; a file stand-in here).
   const auto [ascheme, arest] = split_uri(cfg.attitude);
   if (ascheme == "file") {
-    att_q = std::make_unique<Queue>(!file_mode, 0.0);
-    threads.emplace_back(file_thread, arest, recorded::attitude_header(), std::ref(*att_q), std::ref(att_st), std::cref(halt), wall_of,
-                         cfg.realtime, rec ? std::function<void(const std::vector<double>&)>([&](const std::vector<double>& v) { rec->attitude(v[0], v[1], v[2]); })
-                                           : std::function<void(const std::vector<double>&)>());
+    att_q = file_source(arest, recorded::attitude_header(), 0.0, att_st, [&](const std::vector<double>& v) { rec->attitude(v[0], v[1], v[2]); });
     src.attitude = std::make_unique<QueueStream>(*att_q);
   } else if (ascheme != "none") {
     throw FormatError("attitude source '" + cfg.attitude + "': expected file:PATH or none");
@@ -445,14 +456,7 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
     std::fflush(csv);
   }
 
-  PassThrough pass(*motion, rec.get(), cam, wall_of, cfg.realtime && mscheme == "recording", stop);
-  struct Forward final : recorded::MotionSource {
-    recorded::MotionSource& m;
-    explicit Forward(recorded::MotionSource& s) : m(s) {}
-    bool next(recorded::MotionFrame& f) override { return m.next(f); }
-    std::vector<std::string> warnings() const override { return m.warnings(); }
-  };
-  src.motion = std::make_unique<Forward>(pass);
+  src.motion = std::make_unique<PassThrough>(*motion, rec.get(), cam, wall_of, cfg.realtime && mscheme == "recording", stop);
 
   std::size_t frames = 0, valid = 0;
   double last_status = 0;
@@ -526,14 +530,7 @@ std::size_t print_sensor(const std::string& kind, const std::string& uri, std::s
     }
 #ifdef EGOFLOW_LIVE_HAVE_I2C
     if (scheme == "i2c") {
-      i2c::L3gd20hOptions go;
-      const auto c = rest.find(':');
-      go.bus = rest.substr(0, c);
-      if (c != std::string::npos) go.address = int(std::strtol(rest.substr(c + 1).c_str(), nullptr, 0));
-      go.odr_hz = gcfg.rate_hz;
-      go.bandwidth_hz = gcfg.bandwidth_hz;
-      go.full_scale_dps = gcfg.full_scale_dps;
-      go.clock_origin_s = origin;
+      const i2c::L3gd20hOptions go = gyro_options(rest, gcfg, origin);
       i2c::L3gd20h g(go);
       if (g.open() != i2c::GyroStatus::ok) throw std::runtime_error("gyro: " + g.message());
       std::fprintf(stderr, "L3GD20%s at 0x%02X on %s: %.0f Hz, %.1f Hz low-pass, %d dps, die %.0f C\n",
@@ -594,11 +591,7 @@ std::size_t print_sensor(const std::string& kind, const std::string& uri, std::s
 #endif
 #ifdef EGOFLOW_LIVE_HAVE_GPIO
   if (scheme == "pwm") {
-    const auto c = rest.find(':');
-    if (c == std::string::npos) throw FormatError("range source '" + uri + "': expected pwm:CHIP:LINE");
-    gpio::PulseWidthOptions po;
-    po.clock_origin_s = origin;
-    auto pw = std::make_shared<gpio::HrlvPulseWidth>(gpio::open_edges(rest.substr(0, c), unsigned(std::stoul(rest.substr(c + 1)))), po);
+    auto pw = pwm_range(uri, rest, origin).first;
     read = [pw]() {
       const RangeSample s = pw->read();
       if (s.status == RangeStatus::garbled || s.status == RangeStatus::timeout) std::fprintf(stderr, "range: %s\n", pw->message().c_str());

@@ -4,7 +4,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <memory>
 #include <random>
 #include <stdexcept>
@@ -55,12 +54,13 @@ Eigen::Vector2d reproject(const CameraModel<double>& cam, const Pose& a, const P
 // its partitions), rounded to 2 px, clamped to ±64, and the SAD at that vector.
 class PiVectorWriter {
  public:
-  PiVectorWriter(const CameraModel<double>& cam, std::FILE* out, std::uint64_t seed)
-      : cam_(cam), layout_{cam.width_px, cam.height_px, 16}, out_(out), rng_(seed ^ 0x1b7a),
+  PiVectorWriter(const CameraModel<double>& cam, std::uint64_t seed)
+      : cam_(cam), layout_{cam.width_px, cam.height_px, 16}, rng_(seed ^ 0x1b7a),
         sum_(std::size_t(layout_.mb_cols()) * std::size_t(layout_.mb_rows())),
         weight_(sum_.size()), records_(layout_.bytes_per_frame()) {}
 
-  void write(const ffmpeg::VectorFrame& vf, const std::uint8_t* prev, const std::uint8_t* cur, const Pose& pose_prev,
+  /// The frame's records (valid until the next call).
+  const std::uint8_t* records(const ffmpeg::VectorFrame& vf, const std::uint8_t* prev, const std::uint8_t* cur, const Pose& pose_prev,
              const Pose& pose_cur, std::vector<double>& errors, std::size_t& outliers) {
     const int cols = layout_.mb_cols(), rows = layout_.mb_rows();
     std::fill(sum_.begin(), sum_.end(), Eigen::Vector2d::Zero());
@@ -98,7 +98,7 @@ class PiVectorWriter {
         rec[2] = std::uint8_t(sad & 0xff);
         rec[3] = std::uint8_t(sad >> 8);
       }
-    if (std::fwrite(records_.data(), 1, records_.size(), out_) != records_.size()) throw std::runtime_error("vectors.bin: write failed");
+    return records_.data();
   }
 
  private:
@@ -114,37 +114,29 @@ class PiVectorWriter {
   }
   CameraModel<double> cam_;
   InlineVectorLayout layout_;
-  std::FILE* out_;
   std::mt19937_64 rng_;
   std::vector<Eigen::Vector2d> sum_;
   std::vector<double> weight_;
   std::vector<std::uint8_t> records_;
 };
 
-Eigen::Vector3d write_sensors(const SimOptions& opt, const Trajectory& traj, double t_end, std::mt19937_64& rng) {
+Eigen::Vector3d write_sensors(recorded::RecordingWriter& rec, const SimOptions& opt, const Trajectory& traj, double t_end,
+                              std::mt19937_64& rng) {
   const SensorErrors& se = opt.sensors;
   std::normal_distribution<double> N(0, 1);
   std::uniform_real_distribution<double> U(0, 1);
-  const std::string dir = opt.out_dir;
   Eigen::Vector3d gyro_bias;
   {
-    const std::string path = dir + "/gyro.csv";
-    File f = create(path);
-    std::fprintf(f.get(), "t_s,wx_rps,wy_rps,wz_rps\n");
     const Eigen::Vector3d bias = se.gyro_bias_sigma_rps * Eigen::Vector3d(N(rng), N(rng), N(rng));
     gyro_bias = bias;
     for (long i = 0;; ++i) {
       const double t = -0.5 + double(i) / se.gyro_rate_hz;
       if (t > t_end + 0.5) break;
       const Eigen::Vector3d w = traj.body_rate_rps(t) + bias + se.gyro_noise_rps * Eigen::Vector3d(N(rng), N(rng), N(rng));
-      std::fprintf(f.get(), "%.6f,%.7f,%.7f,%.7f\n", t, w.x(), w.y(), w.z());
+      rec.gyro(t, w.x(), w.y(), w.z());
     }
-    close_checked(f, path);
   }
   {
-    const std::string path = dir + "/range.csv";
-    File f = create(path);
-    std::fprintf(f.get(), "t_s,range_m\n");
     const double phase = U(rng) / se.range_rate_hz;
     for (long i = 0;; ++i) {
       const double t = -0.5 + phase + double(i) / se.range_rate_hz;
@@ -157,23 +149,17 @@ Eigen::Vector3d write_sensors(const SimOptions& opt, const Trajectory& traj, dou
       r = std::round(r / se.range_resolution_m) * se.range_resolution_m;
       r = std::clamp(r, se.range_min_m, se.range_max_m);
       if (U(rng) < se.range_no_echo_probability) r = se.range_max_m;
-      std::fprintf(f.get(), "%.6f,%.3f\n", t, r);
+      rec.range(t, r);
     }
-    close_checked(f, path);
   }
   if (opt.write_attitude) {
-    const std::string path = dir + "/attitude.csv";
-    File f = create(path);
-    std::fprintf(f.get(), "t_s,roll_rad,pitch_rad\n");
     const double off_r = se.attitude_offset_sigma_rad * N(rng), off_p = se.attitude_offset_sigma_rad * N(rng);
     for (long i = 0;; ++i) {
       const double t = -0.5 + double(i) / se.attitude_rate_hz;
       if (t > t_end + 0.5) break;
       const Pose p = traj.pose(t);
-      std::fprintf(f.get(), "%.6f,%.7f,%.7f\n", t, p.roll_rad + off_r + se.attitude_noise_rad * N(rng),
-                   p.pitch_rad + off_p + se.attitude_noise_rad * N(rng));
+      rec.attitude(t, p.roll_rad + off_r + se.attitude_noise_rad * N(rng), p.pitch_rad + off_p + se.attitude_noise_rad * N(rng));
     }
-    close_checked(f, path);
   }
   return gyro_bias;
 }
@@ -192,9 +178,6 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
   if (!(opt.drop_probability >= 0 && opt.drop_probability < 1)) throw std::runtime_error("drop probability must be in [0, 1)");
   const Trajectory traj = opt.trajectory_path.empty() ? make_preset(opt.preset, opt.seconds)
                                                       : load_trajectory(opt.trajectory_path, opt.file_attitude);
-  std::error_code ec;
-  std::filesystem::create_directories(opt.out_dir, ec);
-  if (ec) throw std::runtime_error(opt.out_dir + ": cannot create the directory: " + ec.message());
 
   std::mt19937_64 rng(opt.seed);
   std::normal_distribution<double> N(0, 1);
@@ -212,8 +195,8 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
     }
     times.push_back(double(k) / fps + (k > 0 ? jitter : 0.0));
   }
-  recorded::write_camera_yaml(opt.out_dir + "/camera.yaml", cam);
-  recorded::write_frames_pts(opt.out_dir + "/frames.pts", times);
+  // camera.yaml now; frames.pts, vectors.bin and the sensor files as they are made.
+  recorded::RecordingWriter rec(opt.out_dir, cam);
 
   GroundOptions go = opt.ground;
   if (go.texture_path.empty()) go.seed = opt.seed;
@@ -243,9 +226,7 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
   ffmpeg::LiveEncoder encoder(eo);
   sum.encoder = encoder.encoder();
 
-  const std::string vpath = opt.out_dir + "/vectors.bin";
-  File vf = create(vpath);
-  PiVectorWriter pi(cam, vf.get(), opt.seed);
+  PiVectorWriter pi(cam, opt.seed);
   const std::size_t npx = std::size_t(cam.width_px) * std::size_t(cam.height_px);
   std::vector<std::uint8_t> prev(npx), cur(npx);
   ffmpeg::VectorFrame decoded;
@@ -260,14 +241,15 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
       throw std::runtime_error("libx264 held a frame back (it must not with zerolatency)");
     const Pose pose = traj.pose(t);
     if (k > 0) {
-      pi.write(decoded, prev.data(), cur.data(), pose_prev, pose, errors, outliers);
+      rec.frame(t, pi.records(decoded, prev.data(), cur.data(), pose_prev, pose, errors, outliers));
       blocks += std::size_t(InlineVectorLayout{cam.width_px, cam.height_px, 16}.blocks());
+    } else {
+      rec.frame(t, nullptr);  // the first frame has no vectors
     }
     pose_prev = pose;
     std::swap(prev, cur);
     if (progress) progress(k + 1, times.size());
   }
-  close_checked(vf, vpath);
 
   {
     const std::string path = opt.out_dir + "/truth.csv";
@@ -283,7 +265,8 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
     }
     close_checked(f, path);
   }
-  sum.gyro_bias_rps = write_sensors(opt, traj, times.back(), rng);
+  sum.gyro_bias_rps = write_sensors(rec, opt, traj, times.back(), rng);
+  rec.close();
 
   sum.frames = times.size();
   if (!errors.empty()) {

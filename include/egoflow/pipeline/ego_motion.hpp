@@ -420,19 +420,19 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           copy_mask(r.inlier_mask);
           return true;
         };
-        // Rounded vectors: the fit to their intervals, from RANSAC's model and inliers.
-        auto dequantise = [&](const auto& r, auto fit) {
-          if (!quantised) return;
-          auto m = r.model;
-          if (!dequantise_inliers(corr, r.inlier_mask, m, fit)) return;
-          tx = double(m.translation().x()), ty = double(m.translation().y());
-          theta = double(m.angle());
+        // Rounded vectors: the fit to their intervals, from RANSAC's model and inliers (`model`
+        // is replaced by the refined one).
+        auto dequantise = [&](const auto& r, auto& model, auto fit) {
+          if (!quantised || !dequantise_inliers(corr, r.inlier_mask, model, fit)) return;
+          tx = double(model.translation().x()), ty = double(model.translation().y());
+          theta = double(model.angle());
           e.flags |= flag_dequantised;
         };
         if (opt_.model == MotionModel::se2) {
           const auto r = ransac(SE2Estimator<S>(corr), ro, ransac_ws_);
           if (take(r)) {
-            dequantise(r, [](const detail::Moments& mo, SE2<S>& out) { return se2_from_moments(mo, out); });
+            SE2<S> model = r.model;
+            dequantise(r, model, [](const detail::Moments& mo, SE2<S>& out) { return se2_from_moments(mo, out); });
             // The scale left after the range pre-scale (least-squares Sim(2) on the same inliers,
             // one pass) is the height rate the range filter missed: feed it back as ḣ.
             if (opt_.fixed_height_m <= 0 && opt_.vision_height_rate) {
@@ -454,13 +454,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           const auto r = ransac(Sim2Estimator<S>(corr), ro, ransac_ws_);
           if (take(r)) {
             Sim2<S> model = r.model;
-            if (quantised && dequantise_inliers(corr, r.inlier_mask, model, [](const detail::Moments& mo, Sim2<S>& out) {
-                  return sim2_from_moments(mo, out);
-                })) {
-              tx = double(model.translation().x()), ty = double(model.translation().y());
-              theta = double(model.angle());
-              e.flags |= flag_dequantised;
-            }
+            dequantise(r, model, [](const detail::Moments& mo, Sim2<S>& out) { return sim2_from_moments(mo, out); });
             // m_prev = (h₁/h₀)·m_cur + …: the scale gives h₀ = h₁/s and the vertical velocity.
             const double s = double(model.scale());
             if (s > 0.5 && s < 2.0) {
@@ -692,12 +686,9 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       } m1, m2;
       auto step = [&](std::size_t t, FloatMoments& acc) {
         const float* q = &pack_[kPack * t];
-        const float ex = c * q[0] - sn * q[1] + tx - q[2], ey = sn * q[0] + c * q[1] + ty - q[3];
-        // δ = J⁻¹·e: the prediction's offset from the rounded value, in raw pixels; then the
-        // interval mean as an offset from the rounded value, back through J.
-        const float dx = q[9] * ex + q[10] * ey, dy = q[11] * ex + q[12] * ey;
-        const float zx = dx + tn_.correction(dx), zy = dy + tn_.correction(dy);
-        acc.add(q[4], q[0], q[1], q[2] + q[5] * zx + q[6] * zy, q[3] + q[7] * zx + q[8] * zy);
+        float nx, ny;
+        interval_mean(q, c, sn, tx, ty, nx, ny);
+        acc.add(q[4], q[0], q[1], nx, ny);
       };
       // The steps before the last use every other inlier: the fraction of blocks on each side
       // of a rounding step is as clear in half of them, at half the cost.
@@ -726,15 +717,24 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     const float c = float(scale_of(m) * std::cos(m.angle())), sn = float(scale_of(m) * std::sin(m.angle()));
     const float tx = float(m.translation().x()), ty = float(m.translation().y());
     for (std::size_t t = 0; t < k; ++t) {
-      const float* q = &pack_[kPack * t];
-      const float ex = c * q[0] - sn * q[1] + tx - q[2], ey = sn * q[0] + c * q[1] + ty - q[3];
-      const float dx = q[9] * ex + q[10] * ey, dy = q[11] * ex + q[12] * ey;
-      const float zx = dx + tn_.correction(dx), zy = dy + tn_.correction(dy);
-      dst_x_[inlier_idx_[t]] = S(q[2] + q[5] * zx + q[6] * zy);
-      dst_y_[inlier_idx_[t]] = S(q[3] + q[7] * zx + q[8] * zy);
+      float nx, ny;
+      interval_mean(&pack_[kPack * t], c, sn, tx, ty, nx, ny);
+      dst_x_[inlier_idx_[t]] = S(nx);
+      dst_y_[inlier_idx_[t]] = S(ny);
     }
     model = m;
     return true;
+  }
+
+  // One packed inlier's dst at its interval mean under the model (c, sn: its linear part; tx, ty).
+  void interval_mean(const float* q, float c, float sn, float tx, float ty, float& nx, float& ny) const noexcept {
+    const float ex = c * q[0] - sn * q[1] + tx - q[2], ey = sn * q[0] + c * q[1] + ty - q[3];
+    // δ = J⁻¹·e: the prediction's offset from the rounded value, in raw pixels; then the interval
+    // mean as an offset from the rounded value, back through J.
+    const float dx = q[9] * ex + q[10] * ey, dy = q[11] * ex + q[12] * ey;
+    const float zx = dx + tn_.correction(dx), zy = dy + tn_.correction(dy);
+    nx = q[2] + q[5] * zx + q[6] * zy;
+    ny = q[3] + q[7] * zx + q[8] * zy;
   }
 
   static S scale_of(const SE2<S>&) noexcept { return S(1); }

@@ -66,7 +66,7 @@ using EstimateSink = std::function<void(const EgoMotionEstimate&)>;
 using ProgressSink = std::function<void(std::size_t done, std::size_t total)>;
 
 /// A sensor's samples in time order, as rows of its CSV (time first): gyro t,wx,wy,wz; range
-/// t,range_m[,status]; attitude t,roll,pitch. Files give `sample` until `end`; a live queue also
+/// t,range_m; attitude t,roll,pitch. Files give `sample` until `end`; a live queue also
 /// says `later` when nothing has come yet and waiting longer is not worth it.
 enum class Pull { sample, later, end };
 class SampleStream {

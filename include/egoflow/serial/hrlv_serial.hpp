@@ -7,6 +7,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "egoflow/clock.hpp"
 #include "egoflow/pipeline/sensors.hpp"
 
 namespace egoflow::serial {
@@ -49,8 +50,5 @@ class HrlvSerial {
   std::string buf_, last_line_, message_;
   double last_open_s_ = 0, last_arrival_s_ = 0;
 };
-
-/// CLOCK_MONOTONIC in seconds (the clock every live source stamps with).
-double monotonic_s() noexcept;
 
 }  // namespace egoflow::serial

@@ -1,24 +1,18 @@
 // libgpiod v1 (Debian 12 / Raspberry Pi OS bookworm ship 1.6) behind the EdgeSource and
 // OutputLine interfaces.
 #include <gpiod.h>
-#include <time.h>
 
 #include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <thread>
 
+#include "egoflow/clock.hpp"
 #include "egoflow/gpio/pulse_width.hpp"
 
 namespace egoflow::gpio {
 
 namespace {
-
-double now_s() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
-}
 
 // The chip and one requested line, released together.
 struct Line {
@@ -81,7 +75,7 @@ class GpiodOutput final : public OutputLine {
       throw Error("gpio " + l_.name + ": cannot request it as an output: " + std::strerror(errno) + " (is the line in use?)");
   }
   bool set(bool high) override { return gpiod_line_set_value(l_.line, high ? 1 : 0) == 0; }
-  double monotonic_s() override { return now_s(); }
+  double monotonic_s() override { return egoflow::monotonic_s(); }
   void sleep_s(double s) override { std::this_thread::sleep_for(std::chrono::duration<double>(s)); }
 
  private:

@@ -1,10 +1,11 @@
 #include "egoflow/i2c/l3gd20h.hpp"
 
+#include "egoflow/clock.hpp"
+
 #include <fcntl.h>
 #include <linux/i2c-dev.h>
 #include <linux/i2c.h>
 #include <sys/ioctl.h>
-#include <time.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -32,11 +33,7 @@ class SystemDevice final : public Device {
   int open(const char* path, int flags) override { return ::open(path, flags); }
   int close(int fd) override { return ::close(fd); }
   int ioctl(int fd, unsigned long request, void* arg) override { return ::ioctl(fd, request, arg); }
-  double monotonic_s() override {
-    timespec ts{};
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
-  }
+  double monotonic_s() override { return egoflow::monotonic_s(); }
   void sleep_s(double s) override { std::this_thread::sleep_for(std::chrono::duration<double>(s)); }
 };
 

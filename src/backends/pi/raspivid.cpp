@@ -1,8 +1,9 @@
 #include "egoflow/pi/raspivid.hpp"
 
+#include "egoflow/clock.hpp"
+
 #include <fcntl.h>
 #include <poll.h>
-#include <time.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -15,12 +16,6 @@
 namespace egoflow::pi {
 
 namespace {
-
-double monotonic_s() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
-}
 
 class RaspividSource final : public recorded::MotionSource {
  public:

@@ -32,7 +32,7 @@ class SensorFeed {
         est.add_attitude(AttitudeSample{v[0], v[1], v[2]});
       });
     if (range_) pump(*range_, range_row_, range_has_, t_other, [&](const std::vector<double>& v) {
-        est.add_range(RangeSample{v[0], v[1], v.size() > 2 ? RangeStatus(int(v[2])) : RangeStatus::good});
+        est.add_range(RangeSample{v[0], v[1], RangeStatus::good});
       });
   }
 

@@ -3,7 +3,6 @@
 #include <fcntl.h>
 #include <poll.h>
 #include <termios.h>
-#include <time.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -13,12 +12,6 @@
 #include "egoflow/sonar/hrlv.hpp"
 
 namespace egoflow::serial {
-
-double monotonic_s() noexcept {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
-}
 
 HrlvSerial::HrlvSerial(const HrlvSerialOptions& opt) : opt_(opt) {
   open_port();

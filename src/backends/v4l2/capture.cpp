@@ -3,6 +3,8 @@
 // REQBUFS/QUERYBUF/mmap → QBUF all → STREAMON; each frame: poll → DQBUF → copy luma → QBUF.
 #include "egoflow/v4l2/capture.hpp"
 
+#include "egoflow/clock.hpp"
+
 #include <fcntl.h>
 #include <linux/videodev2.h>
 #include <sys/ioctl.h>
@@ -42,11 +44,7 @@ class SystemDevice final : public Device {
   }
   int munmap(void* addr, std::size_t length) override { return ::munmap(addr, length); }
   int poll(struct pollfd* fds, nfds_t n, int timeout_ms) override { return ::poll(fds, n, timeout_ms); }
-  double monotonic_s() override {
-    timespec ts{};
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
-  }
+  double monotonic_s() override { return egoflow::monotonic_s(); }
 };
 
 std::string fourcc(std::uint32_t f) {
