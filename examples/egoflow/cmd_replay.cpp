@@ -1,5 +1,6 @@
 // egoflow replay DIR [--output est.csv] [--plot out.png] [--source vectors]
 // egoflow score DIR est.csv
+#include <cstdlib>
 #include <unistd.h>
 
 #include <cmath>
@@ -74,6 +75,7 @@ void add_replay(CLI::App& app) {
     }
     opt.estimator.dequantise.enabled = !a->no_dequantise;
     if (a->vector_sigma > 0) opt.estimator.dequantise.noise_sigma_px = a->vector_sigma;
+    if (const char* it = std::getenv("EGOFLOW_EM_ITER")) opt.estimator.dequantise.iterations = std::atoi(it);
     opt.use_gyro = !a->no_gyro;
     opt.use_attitude = !a->no_attitude;
     opt.single_precision = a->single;

@@ -12,7 +12,7 @@ add_test(NAME cli_replay_vectors_memory
 # Exit code decides (run_limited fails over the limit); the output is checked by cli_score.
 set_tests_properties(cli_replay_vectors_memory PROPERTIES FIXTURES_SETUP cli_estimates)
 add_test(NAME cli_score COMMAND egoflow score ${_sample} ${CMAKE_CURRENT_BINARY_DIR}/est.csv)
-set_tests_properties(cli_score PROPERTIES FIXTURES_REQUIRED cli_estimates PASS_REGULAR_EXPRESSION "\\| sample \\| 599 \\| 599 \\| 0\\.01")
+set_tests_properties(cli_score PROPERTIES FIXTURES_REQUIRED cli_estimates PASS_REGULAR_EXPRESSION "\\| sample \\| 599 \\| 599 \\| 0\\.00[0-9][0-9] ")
 add_test(NAME cli_limits COMMAND egoflow limits --fps 30 --height 1)
 set_tests_properties(cli_limits PROPERTIES PASS_REGULAR_EXPRESSION "\\| 1\\.00 \\| 0\\.0566 / 3\\.62")
 add_test(NAME cli_missing_dir_exits_2 COMMAND egoflow replay /nonexistent/recording)

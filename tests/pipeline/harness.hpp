@@ -12,6 +12,7 @@ namespace egoflow::testing {
 struct FlightOptions {
   double seconds = 2.0;
   bool gyro = true, range = true, attitude = false;
+  Eigen::Vector2d attitude_offset_rad = Eigen::Vector2d::Zero();  ///< constant roll/pitch error of the source
   Eigen::Vector3d gyro_bias = Eigen::Vector3d::Zero();
   double gyro_noise_rps = 0;
   FieldOptions field;
@@ -41,7 +42,7 @@ Flight fly(const Trajectory& traj, EgoMotionOptions opt, const FlightOptions& fl
     if (std::find(fl.drop_frames.begin(), fl.drop_frames.end(), k) != fl.drop_frames.end()) continue;
     for (; fl.gyro && tg <= t + 0.02; tg += 0.005)
       est.add_gyro({tg, body_rate(traj, tg) + fl.gyro_bias + fl.gyro_noise_rps * Eigen::Vector3d(noise(rng), noise(rng), noise(rng))});
-    for (; fl.attitude && ta <= t; ta += 0.02) est.add_attitude({ta, traj(ta).roll, traj(ta).pitch});
+    for (; fl.attitude && ta <= t; ta += 0.02) est.add_attitude({ta, traj(ta).roll + fl.attitude_offset_rad.x(), traj(ta).pitch + fl.attitude_offset_rad.y()});
     for (; fl.range && tr <= t; tr += 0.1) {
       const Pose p = traj(tr);
       const double cos_tilt = std::cos(p.roll) * std::cos(p.pitch);

@@ -119,12 +119,75 @@ TEMPLATE_TEST_CASE("A tilted camera with attitude gives the right velocity and n
     CHECK(std::abs(e.vision_yaw_rate_rps) < 5e-3);
     CHECK(e.roll_rad == Approx(0.15).margin(2e-3));
   }
-  // Without the attitude source the tilt is unknown (gyro from a level start): it says so, and the
-  // unrectified translation reads as a rotation of several deg/s (measured 3.6 deg/s here).
+  // Without the attitude source the tilt is unknown (gyro from a level start): it says so. The
+  // field then shows the ground tilted by (0.15, −0.10) rad in the "level" frame; a similarity fit
+  // reads the translation over it as a rotation of several deg/s (measured 3.6 deg/s here), the
+  // fit with the ground's tilt (the default) finds the tilt instead and keeps the yaw.
   fl.attitude = false;
   const Flight g = fly<S>(traj, EgoMotionOptions{}, fl);
   CHECK((g.est[3].flags & flag_attitude_from_gyro) != 0);
-  CHECK(std::abs(g.est[10].vision_yaw_rate_rps) > 0.03);
+  CHECK((g.est[10].flags & flag_ground_tilt) != 0);
+  CHECK(std::abs(g.est[10].vision_yaw_rate_rps) < 5e-3);
+  // g = (−δ_y, δ_x) for the level frame's tilt error δ = (roll, pitch) = (0.15, −0.10).
+  CHECK(g.est[10].ground_tilt_rad.x() == Approx(0.10).margin(0.01));
+  CHECK(g.est[10].ground_tilt_rad.y() == Approx(0.15).margin(0.01));
+  EgoMotionOptions similarity_only;
+  similarity_only.ground_tilt.enabled = false;
+  const Flight h = fly<S>(traj, similarity_only, fl);
+  CHECK(std::abs(h.est[10].vision_yaw_rate_rps) > 0.03);
+}
+
+TEMPLATE_TEST_CASE("An attitude source's offset does not turn into yaw: the ground's tilt is fitted", "[pipeline]", float,
+                   double) {
+  // The autopilot's roll/pitch are 0.5° off and the vehicle does not yaw, so the attitude filter
+  // cannot tell the offset from a tilt: the level frame stays 0.5° off. Over 1 m at 1 m/s and
+  // 30 fps (τ = 1/30 per frame) a similarity fit then reads ≈ |τ|·δ/2 = 1.5e-4 rad per frame
+  // (4.4e-3 rad/s, 0.25 deg/s) of rotation, the same sign every frame: 2.6° of heading over 10 s.
+  // Fitting the tilt takes it out: on exact vectors entirely (measured 1e-6 rad/s); on 2-px
+  // records (a uniform 17.7-px field, few blocks near a rounding step) the fitted tilt comes out
+  // ~13 % short, which leaves ~13 % of the bias (measured 5.6e-4 of 4.2e-3 rad/s).
+  using S = TestType;
+  const double v = 1.0, delta = 0.5 * M_PI / 180;
+  const Trajectory traj = [v](double t) {
+    Pose p;
+    p.centre_w = Eigen::Vector3d(v * t, 0, -1.0);
+    return p;
+  };
+  FlightOptions fl;
+  fl.seconds = 3.0;
+  fl.attitude = true;
+  fl.attitude_offset_rad = Eigen::Vector2d(delta, delta);
+  auto mean_vision_yaw = [](const Flight& f) {
+    double s = 0;
+    for (std::size_t i = 5; i < f.est.size(); ++i) s += f.est[i].vision_yaw_rate_rps - f.yaw_rate_true[i];
+    return s / double(f.est.size() - 5);
+  };
+  const double expected_bias = (v / 30) * delta / 2 * 30;  // rad/s
+  EgoMotionOptions similarity_only;
+  similarity_only.ground_tilt.enabled = false;
+  for (const bool rounded : {false, true}) {
+    INFO((rounded ? "2-px records" : "exact vectors"));
+    FlightOptions f2 = fl;
+    if (rounded) {
+      f2.inline_records = true;
+      f2.field.quantum_px = 2.0;
+      f2.field.noise_px = 0.2;
+    }
+    const Flight with = fly<S>(traj, EgoMotionOptions{}, f2);
+    const Flight without = fly<S>(traj, similarity_only, f2);
+    REQUIRE(valid_count(with) == with.est.size());
+    CHECK(std::abs(mean_vision_yaw(without)) > 0.6 * expected_bias);
+    CHECK(std::abs(mean_vision_yaw(without)) < 1.6 * expected_bias);
+    CHECK(std::abs(mean_vision_yaw(with)) < (rounded ? 0.25 : 0.01) * expected_bias);
+    // The fitted tilt is the level frame's error: g = (Δpitch, −Δroll) for the attitude's error
+    // Δ = (δ, δ). g_y, across τ, is the part the yaw needs (from the shear): to a tenth of a
+    // degree. g_x, along τ, shows in the divergence, which it shares with the scale: on exact
+    // vectors, where the scale is fitted with it, to 0.02°; on rounded ones the scale is the range
+    // ratio and the height filter, fed the field's scale change, takes part of it (not checked).
+    const Eigen::Vector2d g = with.est.back().ground_tilt_rad;
+    CHECK(g.y() == Approx(-delta).margin(rounded ? 2e-3 : 3e-4));
+    if (!rounded) CHECK(g.x() == Approx(delta).margin(3e-4));
+  }
 }
 
 TEMPLATE_TEST_CASE("Encoder-like vectors: 2-px rounding, outliers, gyro bias and noise", "[pipeline]", float,
@@ -195,7 +258,7 @@ TEMPLATE_TEST_CASE("Rounded vectors are fitted as their intervals: no rounding b
   CHECK(mean_velocity_error(h, 10) < 0.02 * px + tol_v<S>());
 }
 
-TEST_CASE("The tabulated interval mean matches the truncated-normal formula", "[pipeline]") {
+TEST_CASE("The tabulated interval mean and curvature match the truncated-normal formulas", "[pipeline]") {
   const double q = 2.0, sigma = 0.25;
   const TruncatedNormalMean tn(q, sigma);
   REQUIRE(tn.ready());
@@ -210,6 +273,15 @@ TEST_CASE("The tabulated interval mean matches the truncated-normal formula", "[
     const double expected = sigma * (phi(a) - phi(b)) / mass;
     INFO("delta " << delta);
     CHECK(tn.correction(float(delta)) == Approx(expected).margin(2e-3));
+    // κ = 1 − Var/σ², Var of the truncated normal = σ²·(1 + (a·φ(a) − b·φ(b))/Z − ((φ(a) − φ(b))/Z)²).
+    const double g = (phi(a) - phi(b)) / mass;
+    const double kappa = 1.0 - (1.0 + (a * phi(a) - b * phi(b)) / mass - g * g);
+    float c, k;
+    tn.moments(float(delta), c, k);
+    CHECK(c == Approx(expected).margin(2e-3));
+    CHECK(k == Approx(kappa).margin(3e-3));
+    CHECK(k >= 0.0f);
+    CHECK(k <= 1.0f);
     // The interval mean lies inside the interval, wherever the prediction is.
     CHECK(delta + tn.correction(float(delta)) >= -q / 2 - 1e-3);
     CHECK(delta + tn.correction(float(delta)) <= q / 2 + 1e-3);

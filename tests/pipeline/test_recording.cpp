@@ -213,8 +213,7 @@ TEST_CASE("The bundled sample recording meets the accuracy targets", "[recording
     CHECK(s.mean_velocity_error_mps <= 0.0117 + 0.0035);
     CHECK(s.yaw_rate_rms_dps <= 0.3);
     CHECK(s.invalid_share() <= 0.02);
-    // Measured 1.8 %: the 1 % target is not met on this flight (yaw drift from the encoder's
-    // rotation bias, see README); this guards against regressions.
-    CHECK(s.final_position_error_pct() <= 2.5);
+    // The issue's target: ≤ max(1 % of the path, 0.03 m) (measured 0.13 %, 0.032 m of 25 m).
+    CHECK((s.final_position_error_pct() <= 1.0 || s.final_position_error_m <= 0.03));
   }
 }

@@ -39,6 +39,7 @@
 #include "egoflow/robust/dequantise.hpp"
 #include "egoflow/robust/estimators.hpp"
 #include "egoflow/robust/ransac.hpp"
+#include "egoflow/solvers/tilted_ground.hpp"
 
 namespace egoflow {
 
@@ -56,6 +57,7 @@ enum EstimateFlags : std::uint16_t {
   flag_bridged = 1u << 4,             ///< no vision this frame: yaw from gyro, velocity held
   flag_range_held = 1u << 5,          ///< last range reading older than 2 range periods (held)
   flag_dequantised = 1u << 6,         ///< rounded vectors fitted as their intervals (DequantiseOptions)
+  flag_ground_tilt = 1u << 7,         ///< yaw and translation from the fit with the ground's tilt (TiltedGroundOptions)
 };
 
 struct AttitudeOptions {
@@ -103,6 +105,9 @@ struct EgoMotionOptions {
   /// Rounded encoder vectors (the raspivid layout, InlineVectorFieldView: the Pi's 2 px) are fitted
   /// as the intervals they stand for (robust/dequantise.hpp); sub-pixel fields are not touched.
   DequantiseOptions dequantise;
+  /// The fit's last stage also estimates the ground's residual tilt in the level frame (attitude
+  /// error, slope), which a plain similarity would partly take for yaw (solvers/tilted_ground.hpp).
+  TiltedGroundOptions ground_tilt;
   std::size_t max_vectors = 16384;
   std::size_t gyro_capacity = 4096;
   std::size_t attitude_capacity = 512;
@@ -137,6 +142,9 @@ struct EgoMotionEstimate {
   double x_m = 0, y_m = 0, yaw_rad = 0;  ///< integrated planar pose (start at 0)
   double roll_rad = 0, pitch_rad = 0;    ///< attitude used for rectification
   Eigen::Vector3d gyro_bias_rps = Eigen::Vector3d::Zero();
+  /// The ground's normal in the level frame as the field sees it, (−δ_y, δ_x) for a tilt error δ
+  /// (zero unless flag_ground_tilt).
+  Eigen::Vector2d ground_tilt_rad = Eigen::Vector2d::Zero();
 };
 
 namespace detail {
@@ -181,6 +189,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       tn_ = TruncatedNormalMean(opt.dequantise.quantum_px, opt.dequantise.noise_sigma_px);
       jac_.resize(4 * opt.max_vectors);
       pack_.resize(kPack * opt.max_vectors);
+      newton_.resize(kNewton * opt.max_vectors);
       inlier_idx_.resize(opt.max_vectors);
     }
   }
@@ -420,43 +429,74 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           copy_mask(r.inlier_mask);
           return true;
         };
-        // Rounded vectors: the fit to their intervals, from RANSAC's model and inliers (`model`
-        // is replaced by the refined one).
-        auto dequantise = [&](const auto& r, auto& model, auto fit) {
-          if (!quantised || !dequantise_inliers(corr, r.inlier_mask, model, fit)) return;
-          tx = double(model.translation().x()), ty = double(model.translation().y());
-          theta = double(model.angle());
-          e.flags |= flag_dequantised;
+        // The final fit on RANSAC's inliers, from its model: rounded vectors as the intervals
+        // they stand for, and the ground's residual tilt in the level frame fitted with the motion
+        // (a similarity would take part of it for yaw). Gives the fitted ln s (log_s if the fit
+        // did not run) and its σ (0 then).
+        struct Refined {
+          double log_scale, sigma;
+        };
+        auto refine = [&](const auto& r, double log_s, bool fit_scale) {
+          const bool tilt = opt_.ground_tilt.enabled;
+          GroundMotion init;
+          init.tx = tx, init.ty = ty, init.theta = theta, init.log_scale = log_s;
+          TiltedGroundFit fit;
+          if (quantised) {
+            if (dequantise_inliers(corr, r.inlier_mask, init, fit_scale, tilt, fit)) e.flags |= flag_dequantised;
+          } else if (tilt) {
+            fit = fit_ground_motion(affine_moments(corr, r.inlier_mask.data()), double(f), init, fit_scale, true,
+                                    opt_.ground_tilt);
+          }
+          if (!fit.ok) return Refined{log_s, 0.0};
+          tx = fit.motion.tx, ty = fit.motion.ty, theta = fit.motion.theta;
+          if (tilt) {
+            // θ's variance grows by what separating the tilt costs it; otherwise the covariance
+            // stays RANSAC's (the one of the vectors as they came).
+            th_var *= fit.theta_variance_inflation;
+            e.ground_tilt_rad = fit.motion.tilt;
+            e.flags |= flag_ground_tilt;
+          }
+          return Refined{fit.motion.log_scale, fit_scale ? std::sqrt(std::max(0.0, fit.covariance(5, 5))) : 0.0};
         };
         if (opt_.model == MotionModel::se2) {
           const auto r = ransac(SE2Estimator<S>(corr), ro, ransac_ws_);
           if (take(r)) {
-            SE2<S> model = r.model;
-            dequantise(r, model, [](const detail::Moments& mo, SE2<S>& out) { return se2_from_moments(mo, out); });
-            // The scale left after the range pre-scale (least-squares Sim(2) on the same inliers,
-            // one pass) is the height rate the range filter missed: feed it back as ḣ.
-            if (opt_.fixed_height_m <= 0 && opt_.vision_height_rate) {
-              const Sim2Estimator<S> sim(corr);
-              Sim2<S> refined;
-              std::size_t cnt;
-              double cost;
-              if (sim.refit_inliers(Sim2<S>(r.model), S(ro.max_error_px * ro.max_error_px), refined, cnt, cost)) {
-                const double s_total = scale_pre * double(refined.scale());  // = h₁/h₀
+            // The scale left after the range pre-scale is the height rate the range filter
+            // missed: feed it back as ḣ. On sub-pixel fields the final fit estimates it with the
+            // tilt (keeping the tilt's own scale term gᵀτ apart). On rounded ones, where the
+            // interval likelihood is flat for most blocks, a sixth free parameter wanders (it
+            // cost 0.4–0.6° of heading over a 20-s flight): the scale stays the range ratio there
+            // and ḣ comes from a least-squares Sim(2) on the same (dequantised) inliers.
+            const bool want_rate = opt_.fixed_height_m <= 0 && opt_.vision_height_rate;
+            const Refined rf = refine(r, 0.0, want_rate && !quantised);
+            if (want_rate) {
+              double log_s = rf.log_scale, sig_s = rf.sigma;
+              if (!(sig_s > 0)) {
+                const Sim2Estimator<S> sim(corr);
+                Sim2<S> refined;
+                std::size_t cnt;
+                double cost;
+                if (sim.refit_inliers(Sim2<S>(r.model), S(ro.max_error_px * ro.max_error_px), refined, cnt, cost)) {
+                  log_s = std::log(double(refined.scale()));
+                  // Without the tilt's own scale term gᵀτ (a level frame off by δ sees the level
+                  // displacement climb or sink by δ·d).
+                  if (e.flags & flag_ground_tilt) log_s -= (e.ground_tilt_rad.x() * tx + e.ground_tilt_rad.y() * ty) / double(f);
+                  // σ of ln s from the residuals (σ/√Σ|p̃|²).
+                  sig_s = double(r.residual_rms) / (double(f) * 0.35 * std::sqrt(double(cnt)));
+                }
+              }
+              if (sig_s > 0) {
                 const double h_mid = 0.5 * (h_cur + h_prev);
-                const double hdot = std::log(s_total) * h_mid / dt;
-                // σ of ln s from the residuals (σ/√Σ|p̃|²), floored for the vectors' rounding.
-                const double sig_s = std::max(1e-3, double(r.residual_rms) / (double(f) * 0.35 * std::sqrt(double(cnt))));
-                height_.update_rate(t, hdot, sig_s * h_mid / dt);
+                const double hdot = (std::log(scale_pre) + log_s) * h_mid / dt;  // ln(h₁/h₀)·h/Δt
+                height_.update_rate(t, hdot, std::max(1e-3, sig_s) * h_mid / dt);  // floored for the rounding
               }
             }
           }
         } else {
           const auto r = ransac(Sim2Estimator<S>(corr), ro, ransac_ws_);
           if (take(r)) {
-            Sim2<S> model = r.model;
-            dequantise(r, model, [](const detail::Moments& mo, Sim2<S>& out) { return sim2_from_moments(mo, out); });
             // m_prev = (h₁/h₀)·m_cur + …: the scale gives h₀ = h₁/s and the vertical velocity.
-            const double s = double(model.scale());
+            const double s = std::exp(refine(r, std::log(double(r.model.scale())), true).log_scale);
             if (s > 0.5 && s < 2.0) {
               h0 = h_cur / s;
               e.vz_mps = (h0 - h_cur) / dt;
@@ -650,8 +690,12 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   // inliers are first packed contiguously (the loop then runs without gathers), and each step
   // accumulates the next fit's moments as it goes. The dst arrays are left dequantised (the
   // height-rate refit reads them).
-  template <class Model, class Fit>
-  bool dequantise_inliers(const Correspondences<S>& corr, Span<const std::uint8_t> mask, Model& model, Fit&& fit) noexcept {
+  // The maximum-likelihood fit of GroundMotion to the rounded inliers' intervals by Newton's
+  // method (robust/dequantise.hpp), from RANSAC's model. The tilt has to be inside this fit: with
+  // σ small against the step the interval means sit on the model's own predictions wherever these
+  // are inside the interval, so a fit of them afterwards would return the model it was given.
+  bool dequantise_inliers(const Correspondences<S>& corr, Span<const std::uint8_t> mask, const GroundMotion& init,
+                          bool fit_scale, bool fit_tilt, TiltedGroundFit& result) noexcept {
     std::size_t k = 0;
     for (std::size_t i = 0; i < mask.size(); ++i) {
       if (!mask[i]) continue;
@@ -660,92 +704,111 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       if (!(std::abs(det) > S(1e-12))) continue;  // keeps its rounded value
       inlier_idx_[k] = static_cast<std::uint32_t>(i);
       float* q = &pack_[kPack * k];
-      q[0] = float(src_x_[i]), q[1] = float(src_y_[i]), q[2] = float(dst_x_[i]), q[3] = float(dst_y_[i]), q[4] = float(corr.w(i));
-      q[5] = float(j[0]), q[6] = float(j[1]), q[7] = float(j[2]), q[8] = float(j[3]);
-      q[9] = float(j[3] / det), q[10] = float(-j[1] / det), q[11] = float(-j[2] / det), q[12] = float(j[0] / det);
+      const float w = float(corr.w(i));
+      const float i00 = float(j[3] / det), i01 = float(-j[1] / det), i10 = float(-j[2] / det), i11 = float(j[0] / det);
+      q[0] = float(src_x_[i]), q[1] = float(src_y_[i]), q[2] = float(dst_x_[i]), q[3] = float(dst_y_[i]);
+      q[4] = float(j[0]), q[5] = float(j[1]), q[6] = float(j[2]), q[7] = float(j[3]);
+      q[8] = i00, q[9] = i01, q[10] = i10, q[11] = i11;
+      // Weighted products of J⁻¹ for the curvature J⁻ᵀ·diag(κ)·J⁻¹ and the gradient J⁻ᵀ·c.
+      q[12] = w * i00 * i00, q[13] = w * i00 * i01, q[14] = w * i01 * i01;
+      q[15] = w * i10 * i10, q[16] = w * i10 * i11, q[17] = w * i11 * i11;
+      q[18] = w * i00, q[19] = w * i01, q[20] = w * i10, q[21] = w * i11;
       ++k;
     }
-    if (k < 3) return false;
-    // In float whatever S is: the corrections are a fraction of a pixel on values of hundreds.
-    Model m = model;
+    if (k < 6) return false;
+    const double f = double(cam_.focal());
+    const double sigma = opt_.dequantise.noise_sigma_px, sigma2 = sigma * sigma;
+    const double prior = fit_tilt && opt_.ground_tilt.prior_sigma_rad > 0
+                             ? sigma2 / (opt_.ground_tilt.prior_sigma_rad * opt_.ground_tilt.prior_sigma_rad)
+                             : 0.0;
+    const float kmin = float(std::clamp(opt_.dequantise.min_curvature, 1e-3, 1.0));
+    GroundMotion m = init;
+    // Start from the least-squares fit to the rounded values themselves: where no block is near a
+    // rounding step the likelihood is flat and Newton keeps its start, which must then not be
+    // one without the tilt (RANSAC's).
+    if (fit_tilt) {
+      const TiltedGroundFit ls = fit_ground_motion(affine_moments(corr, mask.data()), f, init, fit_scale, true, opt_.ground_tilt);
+      if (ls.ok) m = ls.motion;
+    }
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Identity();
     const int iterations = std::max(1, opt_.dequantise.iterations);
     for (int it = 0; it < iterations; ++it) {
-      // The model as a 2×2 linear part and a translation (std::complex products are slow).
-      const float c = float(scale_of(m) * std::cos(m.angle())), sn = float(scale_of(m) * std::sin(m.angle()));
-      const float tx = float(m.translation().x()), ty = float(m.translation().y());
-      // Moments in float, two sets for alternate points (the sums are chains of dependent
-      // additions otherwise): the coordinates are centred on the optical axis (|p| < ~10³ px), so
-      // float sums over thousands of points keep ~1e-6 relative, far below what EM needs.
-      struct FloatMoments {
-        float w = 0, px = 0, py = 0, qx = 0, qy = 0, pp = 0, qq = 0, cr = 0, ci = 0;
-        void add(float wi, float sx, float sy, float tx_, float ty_) noexcept {
-          w += wi, px += wi * sx, py += wi * sy, qx += wi * tx_, qy += wi * ty_;
-          pp += wi * (sx * sx + sy * sy), qq += wi * (tx_ * tx_ + ty_ * ty_);
-          cr += wi * (tx_ * sx + ty_ * sy), ci += wi * (ty_ * sx - tx_ * sy);
-        }
-      } m1, m2;
-      auto step = [&](std::size_t t, FloatMoments& acc) {
-        const float* q = &pack_[kPack * t];
-        float nx, ny;
-        interval_mean(q, c, sn, tx, ty, nx, ny);
-        acc.add(q[4], q[0], q[1], nx, ny);
-      };
-      // The steps before the last use every other inlier: the fraction of blocks on each side
-      // of a rounding step is as clear in half of them, at half the cost.
-      const std::size_t stride = it + 1 < iterations && k >= 64 ? 2 : 1;
-      std::size_t t = 0;
-      for (; t + stride < k; t += 2 * stride) {
-        step(t, m1);
-        step(t + stride, m2);
-      }
-      if (t < k) step(t, m1);
-      detail::Moments mo;
-      mo.w = double(m1.w) + double(m2.w), mo.px = double(m1.px) + double(m2.px), mo.py = double(m1.py) + double(m2.py);
-      mo.qx = double(m1.qx) + double(m2.qx), mo.qy = double(m1.qy) + double(m2.qy), mo.pp = double(m1.pp) + double(m2.pp);
-      mo.qq = double(m1.qq) + double(m2.qq), mo.cr = double(m1.cr) + double(m2.cr), mo.ci = double(m1.ci) + double(m2.ci);
-      Model next;
-      if (!fit(mo, next) || !next.translation().allFinite()) return false;
-      // EM creeps where the intervals are narrow against σ (linear convergence): over-relax the
-      // step in the model's parameters (ω = 1.8, inside the stable range 0–2), all but the last;
-      // stop once a step moves the model by less than 1e-3 px anywhere in the image.
+      Eigen::Matrix2d A;
+      Eigen::Vector2d b;
+      m.affine(f, A, b);
+      const Affine2f af(A, b);
+      // The steps before the last use every other inlier: where the rounding steps fall is
+      // as clear in half of them, at half the cost.
       const bool last = it + 1 == iterations;
-      const S moved = (next.translation() - m.translation()).norm() + S(500) * std::abs(next.angle() - m.angle());
-      m = last ? next : relax(m, next, S(1.8));
-      if (moved < S(1e-3)) break;
+      const std::size_t stride = !last && k >= 64 ? 2 : 1;
+      // In float whatever S is: coordinates centred on the optical axis (|p| < ~10³ px), sums
+      // over thousands of points keep ~1e-6 relative, far below what the step needs.
+      // Two loops: the per-point terms (table look-ups, not vectorisable) into structure-of-
+      // arrays scratch, then their 24 moments with lane-wise partial sums (vectorisable without
+      // reassociating float additions).
+      const std::size_t cap = newton_.size() / kNewton;
+      float* const px = newton_.data();
+      float *const py = px + cap, *const p00 = py + cap, *const p01 = p00 + cap, *const p11 = p01 + cap;
+      float *const pgx = p11 + cap, *const pgy = pgx + cap;
+      std::size_t cnt = 0;
+      for (std::size_t t = 0; t < k; t += stride, ++cnt) {
+        const float* q = &pack_[kPack * t];
+        const float ex = af.a00 * q[0] + af.a01 * q[1] + af.bx - q[2], ey = af.a10 * q[0] + af.a11 * q[1] + af.by - q[3];
+        // δ = J⁻¹·e: the prediction's offset from the rounded value in raw pixels, where the
+        // rounding happened; gradient J⁻ᵀ·c and curvature J⁻ᵀ·diag(κ)·J⁻¹ back in level units.
+        const float dx = q[8] * ex + q[9] * ey, dy = q[10] * ex + q[11] * ey;
+        float cx, kx, cy, ky;
+        tn_.moments(dx, cx, kx);
+        tn_.moments(dy, cy, ky);
+        kx = std::max(kx, kmin), ky = std::max(ky, kmin);
+        if (last) {
+          // The dequantised dst (interval means) for the height-rate refit, at the model this
+          // last step starts from.
+          const float zx = dx + cx, zy = dy + cy;
+          dst_x_[inlier_idx_[t]] = S(q[2] + q[4] * zx + q[5] * zy);
+          dst_y_[inlier_idx_[t]] = S(q[3] + q[6] * zx + q[7] * zy);
+        }
+        px[cnt] = q[0], py[cnt] = q[1];
+        pgx[cnt] = cx * q[18] + cy * q[20], pgy[cnt] = cx * q[19] + cy * q[21];
+        p00[cnt] = kx * q[12] + ky * q[15];
+        p01[cnt] = kx * q[13] + ky * q[16];
+        p11[cnt] = kx * q[14] + ky * q[17];
+      }
+      constexpr std::size_t L = 8;
+      float part[24][L] = {};
+      auto add = [&](std::size_t i, std::size_t j) {
+        const float sx = px[i], sy = py[i], xx = sx * sx, xy = sx * sy, yy = sy * sy;
+        const float m0 = p00[i], m1 = p01[i], m2 = p11[i], g0 = pgx[i], g1 = pgy[i];
+        part[0][j] += m0 * xx, part[1][j] += m0 * xy, part[2][j] += m0 * sx, part[3][j] += m0 * yy, part[4][j] += m0 * sy, part[5][j] += m0;
+        part[6][j] += m1 * xx, part[7][j] += m1 * xy, part[8][j] += m1 * sx, part[9][j] += m1 * yy, part[10][j] += m1 * sy, part[11][j] += m1;
+        part[12][j] += m2 * xx, part[13][j] += m2 * xy, part[14][j] += m2 * sx, part[15][j] += m2 * yy, part[16][j] += m2 * sy, part[17][j] += m2;
+        part[18][j] += g0 * sx, part[19][j] += g0 * sy, part[20][j] += g0, part[21][j] += g1 * sx, part[22][j] += g1 * sy, part[23][j] += g1;
+      };
+      std::size_t i = 0;
+      for (; i + L <= cnt; i += L)
+        for (std::size_t j = 0; j < L; ++j) add(i + j, j);
+      for (std::size_t j = 0; i < cnt; ++i, ++j) add(i, j);
+      float acc[24];
+      for (int r = 0; r < 24; ++r) {
+        acc[r] = 0;
+        for (std::size_t j = 0; j < L; ++j) acc[r] += part[r][j];
+      }
+      CurvatureMoments cm;
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 6; ++c) cm.m[r][c] = double(acc[6 * r + c]);
+      for (int r = 0; r < 2; ++r)
+        for (int c = 0; c < 3; ++c) cm.g[r][c] = double(acc[18 + 3 * r + c]);
+      if (!ground_motion_newton_step(cm, f, fit_scale, fit_tilt, prior / double(stride), m, H)) return false;
     }
-    // The dequantised dst at the final model (the height-rate refit reads them).
-    const float c = float(scale_of(m) * std::cos(m.angle())), sn = float(scale_of(m) * std::sin(m.angle()));
-    const float tx = float(m.translation().x()), ty = float(m.translation().y());
-    for (std::size_t t = 0; t < k; ++t) {
-      float nx, ny;
-      interval_mean(&pack_[kPack * t], c, sn, tx, ty, nx, ny);
-      dst_x_[inlier_idx_[t]] = S(nx);
-      dst_y_[inlier_idx_[t]] = S(ny);
-    }
-    model = m;
-    return true;
+    result = ground_motion_result(m, H, fit_scale, fit_tilt, sigma2);
+    return result.ok;
   }
 
-  // One packed inlier's dst at its interval mean under the model (c, sn: its linear part; tx, ty).
-  void interval_mean(const float* q, float c, float sn, float tx, float ty, float& nx, float& ny) const noexcept {
-    const float ex = c * q[0] - sn * q[1] + tx - q[2], ey = sn * q[0] + c * q[1] + ty - q[3];
-    // δ = J⁻¹·e: the prediction's offset from the rounded value, in raw pixels; then the interval
-    // mean as an offset from the rounded value, back through J.
-    const float dx = q[9] * ex + q[10] * ey, dy = q[11] * ex + q[12] * ey;
-    const float zx = dx + tn_.correction(dx), zy = dy + tn_.correction(dy);
-    nx = q[2] + q[5] * zx + q[6] * zy;
-    ny = q[3] + q[7] * zx + q[8] * zy;
-  }
-
-  static S scale_of(const SE2<S>&) noexcept { return S(1); }
-  static S scale_of(const Sim2<S>& m) noexcept { return m.scale(); }
-  static SE2<S> relax(const SE2<S>& a, const SE2<S>& b, S w) noexcept {
-    return SE2<S>(a.angle() + w * S(wrap_angle(double(b.angle() - a.angle()))), a.translation() + w * (b.translation() - a.translation()));
-  }
-  static Sim2<S> relax(const Sim2<S>& a, const Sim2<S>& b, S w) noexcept {
-    return Sim2<S>(a.scale() * std::pow(b.scale() / a.scale(), w), a.angle() + w * S(wrap_angle(double(b.angle() - a.angle()))),
-                   a.translation() + w * (b.translation() - a.translation()));
-  }
+  struct Affine2f {
+    float a00, a01, a10, a11, bx, by;
+    Affine2f(const Eigen::Matrix2d& A, const Eigen::Vector2d& b) noexcept
+        : a00(float(A(0, 0))), a01(float(A(0, 1))), a10(float(A(1, 0))), a11(float(A(1, 1))), bx(float(b.x())), by(float(b.y())) {}
+  };
 
   void copy_mask(Span<const std::uint8_t> mask) noexcept {
     for (std::size_t k = 0; k < mask.size(); ++k)
@@ -763,8 +826,11 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   RansacWorkspace ransac_ws_;
   TruncatedNormalMean tn_;
   std::vector<S> jac_;   // per correspondence: d dst / d raw px (row-major 2×2)
-  static constexpr std::size_t kPack = 13;  // per packed inlier: src, rounded dst, weight, J, J⁻¹
+  // Per packed inlier: src, rounded dst, J, J⁻¹, w·(J⁻¹ products), w·J⁻¹.
+  static constexpr std::size_t kPack = 22;
   std::vector<float> pack_;
+  static constexpr std::size_t kNewton = 7;  // per point of a Newton pass, SoA: x, y, m00, m01, m11, g_x, g_y
+  std::vector<float> newton_;
   std::vector<std::uint32_t> inlier_idx_;
 
 };

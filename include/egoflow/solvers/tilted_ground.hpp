@@ -1,0 +1,253 @@
+#pragma once
+// The rectified field when the level frame is not quite level: SE(2)/Sim(2) plus a ground tilt.
+//
+// Rectification puts the ground fronto-parallel only as well as the attitude is known (the
+// autopilot's roll/pitch carries an offset that the attitude filter can only separate from the
+// tilt once the vehicle has yawed), and real ground slopes. If the ground's normal in the level
+// frame is off the optical axis by a small angle, a ray m (normalised level coordinates) meets it
+// at depth h/(1 + gᵀm) instead of h, and the camera's displacement d (τ = d/h), level in truth,
+// has a vertical part −gᵀd in that frame. A ray then moves by (first order in g)
+//     m_prev = s·(1 + gᵀτ)·R(θ)·m + τ·(1 + gᵀm)
+// with g = (Δpitch, −Δroll) for an attitude estimate off by (Δroll, Δpitch). The term τ·gᵀm is
+// a linear field of rank one along τ; a similarity fit takes its antisymmetric half,
+// (τ_y·g_x − τ_x·g_y)/2, for yaw. At 1 m/s over 1 m with a 0.4° tilt error that is 1e-4 rad per
+// frame at 30 fps — the same sign for as long as the vehicle keeps its course, so it integrates
+// into the heading and from there into the position. Fitting g with the motion removes it: g is
+// seen in the field's shear and divergence along τ, which the similarity has no parameters for.
+//
+// The fit works on the correspondences' second moments only (the model is affine in the source
+// point, so Σ w·ŝŝᵀ and Σ w·q·ŝᵀ with ŝ = (p, 1) are sufficient statistics) and refines a given
+// SE(2)/Sim(2) fit by Gauss–Newton. With no motion g is not observable; a prior N(0, σ_g²) keeps
+// the problem well posed there and costs nothing when moving (the data's σ for g is ~0.2° per
+// frame at 1 m/s over 1 m on 2-px vectors).
+#include <Eigen/Core>
+#include <Eigen/LU>  // FullPivLU on fixed 6×6: no allocation
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+
+#include "egoflow/geometry/se2.hpp"
+#include "egoflow/solvers/procrustes.hpp"
+
+namespace egoflow {
+
+/// Σ w·ŝŝᵀ, Σ w·q·ŝᵀ and Σ w·|q|² over a correspondence set, ŝ = (p_x, p_y, 1).
+struct AffineMoments {
+  Eigen::Matrix3d ss = Eigen::Matrix3d::Zero();
+  Eigen::Matrix<double, 2, 3> qs = Eigen::Matrix<double, 2, 3>::Zero();
+  double qq = 0;
+  std::size_t count = 0;
+
+  void add(double w, double px, double py, double qx, double qy) noexcept {
+    ss(0, 0) += w * px * px, ss(0, 1) += w * px * py, ss(1, 1) += w * py * py;
+    ss(0, 2) += w * px, ss(1, 2) += w * py, ss(2, 2) += w;
+    qs(0, 0) += w * qx * px, qs(0, 1) += w * qx * py, qs(0, 2) += w * qx;
+    qs(1, 0) += w * qy * px, qs(1, 1) += w * qy * py, qs(1, 2) += w * qy;
+    qq += w * (qx * qx + qy * qy);
+    ++count;
+  }
+  Eigen::Matrix3d symmetric() const noexcept {
+    Eigen::Matrix3d m = ss;
+    m(1, 0) = m(0, 1), m(2, 0) = m(0, 2), m(2, 1) = m(1, 2);
+    return m;
+  }
+};
+
+/// Moments over the correspondences whose mask entry is set.
+template <class S>
+AffineMoments affine_moments(const Correspondences<S>& d, const std::uint8_t* mask) noexcept {
+  AffineMoments m;
+  for (std::size_t i = 0; i < d.size; ++i)
+    if (!mask || mask[i]) m.add(double(d.w(i)), double(d.src_x[i]), double(d.src_y[i]), double(d.dst_x[i]), double(d.dst_y[i]));
+  return m;
+}
+
+struct TiltedGroundOptions {
+  bool enabled = true;
+  /// Prior σ of the ground's tilt in the level frame: attitude error plus slope (≈ 3°).
+  double prior_sigma_rad = 0.05;
+  int iterations = 3;  ///< Gauss–Newton steps (the model is nearly linear: 2 suffice)
+};
+
+/// q ≈ s·R(θ)·p + t·(1 + gᵀp/f) in the correspondences' units (focal-scaled coordinates: t in
+/// px; g, the ground normal's offset in the level frame, in rad).
+struct GroundMotion {
+  double tx = 0, ty = 0, theta = 0, log_scale = 0;
+  Eigen::Vector2d tilt = Eigen::Vector2d::Zero();
+
+  /// As an affine map q ≈ A·p + b (f: the focal length in px).
+  void affine(double f, Eigen::Matrix2d& A, Eigen::Vector2d& b) const noexcept {
+    const double s = std::exp(log_scale) * (1 + (tx * tilt.x() + ty * tilt.y()) / f);
+    const double c = std::cos(theta), sn = std::sin(theta);
+    A << s * c + tx * tilt.x() / f, -s * sn + tx * tilt.y() / f, s * sn + ty * tilt.x() / f, s * c + ty * tilt.y() / f;
+    b << tx, ty;
+  }
+};
+
+struct TiltedGroundFit {
+  bool ok = false;
+  GroundMotion motion;
+  /// Of (t_x, t_y, θ, g_x, g_y, ln s); rows of parameters not fitted are zero.
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  double residual_rms = 0;
+  /// var(θ) with g fitted over var(θ) with g held at zero (≥ 1): what separating the tilt costs.
+  double theta_variance_inflation = 1;
+};
+
+namespace detail {
+// ∂X/∂p_k for X = [A | b] of GroundMotion, p = (t_x, t_y, θ, g_x, g_y, ln s):
+// A = s·(1 + gᵀt/f)·R(θ) + t·gᵀ/f, b = t.
+inline void ground_motion_jacobians(const Eigen::Matrix<double, 6, 1>& p, double f, Eigen::Matrix<double, 2, 3> (&D)[6]) noexcept {
+  const double s0 = std::exp(p(5)), s = s0 * (1 + (p(0) * p(3) + p(1) * p(4)) / f);
+  const double c = std::cos(p(2)), sn = std::sin(p(2));
+  const double kx = s0 * p(3) / f, ky = s0 * p(4) / f, lx = s0 * p(0) / f, ly = s0 * p(1) / f;
+  D[0] << kx * c + p(3) / f, -kx * sn + p(4) / f, 1, kx * sn, kx * c, 0;
+  D[1] << ky * c, -ky * sn, 0, ky * sn + p(3) / f, ky * c + p(4) / f, 1;
+  D[2] << -s * sn, -s * c, 0, s * c, -s * sn, 0;
+  D[3] << lx * c + p(0) / f, -lx * sn, 0, lx * sn + p(1) / f, lx * c, 0;
+  D[4] << ly * c, -ly * sn + p(0) / f, 0, ly * sn, ly * c + p(1) / f, 0;
+  D[5] << s * c, -s * sn, 0, s * sn, s * c, 0;
+}
+inline Eigen::Matrix<double, 6, 1> ground_motion_vector(const GroundMotion& m, bool fit_tilt) noexcept {
+  Eigen::Matrix<double, 6, 1> p;
+  p << m.tx, m.ty, m.theta, fit_tilt ? m.tilt.x() : 0.0, fit_tilt ? m.tilt.y() : 0.0, m.log_scale;
+  return p;
+}
+// The fit's result from the normal matrix H (σ² units, identity rows for parameters not fitted).
+inline bool finish_ground_fit(const Eigen::Matrix<double, 6, 6>& H, const Eigen::Matrix<double, 6, 1>& p, const bool (&fitted)[6],
+                              double sigma2, TiltedGroundFit& out) noexcept {
+  const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
+  if (!lu.isInvertible() || !p.allFinite()) return false;
+  out.covariance = sigma2 * lu.inverse();
+  for (int k = 0; k < 6; ++k)
+    if (!fitted[k]) out.covariance.row(k).setZero(), out.covariance.col(k).setZero();
+  out.motion.tx = p(0), out.motion.ty = p(1), out.motion.theta = p(2), out.motion.log_scale = p(5);
+  out.motion.tilt = p.segment<2>(3);
+  out.theta_variance_inflation = 1;
+  if (fitted[3]) {
+    // θ's variance with g held: the same information without g's rows and columns.
+    Eigen::Matrix<double, 6, 6> Hf = H;
+    Hf.row(3).setZero(), Hf.row(4).setZero(), Hf.col(3).setZero(), Hf.col(4).setZero();
+    Hf(3, 3) = Hf(4, 4) = 1;
+    const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> luf(Hf);
+    if (luf.isInvertible()) {
+      const double held = luf.inverse()(2, 2) * sigma2;
+      if (held > 0) out.theta_variance_inflation = std::max(1.0, out.covariance(2, 2) / held);
+    }
+  }
+  out.ok = true;
+  return true;
+}
+}  // namespace detail
+
+/// The sufficient statistics of one Newton step of a likelihood whose per-point curvature is a
+/// 2×2 matrix M_i and gradient g_i (both in the correspondences' units, σ² factored out), for a
+/// model affine in the source point: Σ M_i,ab·ŝ_c·ŝ_d and Σ g_i,a·ŝ_c, ŝ = (p_x, p_y, 1).
+struct CurvatureMoments {
+  double m[3][6] = {};  ///< ab ∈ {00, 01, 11} × cd ∈ {xx, xy, x1, yy, y1, 11}
+  double g[2][3] = {};
+};
+
+/// One Newton step on `m` from the moments (prior_weight: σ²/σ_g², the prior on g in σ² units).
+/// H receives the normal matrix at the step's start (identity rows for parameters not fitted).
+inline bool ground_motion_newton_step(const CurvatureMoments& cm, double f, bool fit_scale, bool fit_tilt, double prior_weight,
+                                      GroundMotion& m, Eigen::Matrix<double, 6, 6>& H) noexcept {
+  const bool fitted[6] = {true, true, true, fit_tilt, fit_tilt, fit_scale};
+  Eigen::Matrix<double, 6, 1> p = detail::ground_motion_vector(m, fit_tilt);
+  Eigen::Matrix<double, 2, 3> D[6];
+  detail::ground_motion_jacobians(p, f, D);
+  // T[a][b][c][d] = Σ M_ab·ŝ_c·ŝ_d unpacked from the symmetric storage.
+  static constexpr int ab_index[2][2] = {{0, 1}, {1, 2}};
+  static constexpr int cd_index[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
+  H.setIdentity();
+  Eigen::Matrix<double, 6, 1> G = Eigen::Matrix<double, 6, 1>::Zero();
+  for (int k = 0; k < 6; ++k) {
+    if (!fitted[k]) continue;
+    for (int a = 0; a < 2; ++a)
+      for (int c = 0; c < 3; ++c) G(k) += D[k](a, c) * cm.g[a][c];
+    for (int l = 0; l <= k; ++l) {
+      if (!fitted[l]) continue;
+      double h = 0;
+      for (int a = 0; a < 2; ++a)
+        for (int b = 0; b < 2; ++b)
+          for (int c = 0; c < 3; ++c)
+            for (int d = 0; d < 3; ++d) h += D[k](a, c) * D[l](b, d) * cm.m[ab_index[a][b]][cd_index[c][d]];
+      H(k, l) = H(l, k) = h;
+    }
+  }
+  for (int k = 3; k < 5 && fit_tilt; ++k) G(k) -= prior_weight * p(k), H(k, k) += prior_weight;
+  const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
+  if (!lu.isInvertible()) return false;
+  const Eigen::Matrix<double, 6, 1> step = lu.solve(G);
+  if (!step.allFinite()) return false;
+  p += step;
+  m.tx = p(0), m.ty = p(1), m.theta = p(2), m.log_scale = p(5);
+  m.tilt = p.segment<2>(3);
+  return true;
+}
+
+/// The result of Newton steps: covariance σ²·H⁻¹ from the last step's normal matrix.
+inline TiltedGroundFit ground_motion_result(const GroundMotion& m, const Eigen::Matrix<double, 6, 6>& H, bool fit_scale,
+                                            bool fit_tilt, double sigma2) noexcept {
+  const bool fitted[6] = {true, true, true, fit_tilt, fit_tilt, fit_scale};
+  TiltedGroundFit out;
+  detail::finish_ground_fit(H, detail::ground_motion_vector(m, fit_tilt), fitted, sigma2, out);
+  return out;
+}
+
+/// Least squares of GroundMotion to the moments by Gauss–Newton from `init`: t and θ always, ln s
+/// if fit_scale (else held at init's), g if fit_tilt (else zero). f: the focal length in px.
+inline TiltedGroundFit fit_ground_motion(const AffineMoments& mo, double f, const GroundMotion& init, bool fit_scale,
+                                         bool fit_tilt, const TiltedGroundOptions& opt) noexcept {
+  TiltedGroundFit out;
+  const Eigen::Matrix3d S2 = mo.symmetric();
+  const double W = S2(2, 2);
+  if (!(W > 0) || !(f > 0) || mo.count < 6) return out;
+  // p = (t_x, t_y, θ, g_x, g_y, ln s); parameters not fitted keep an identity row in the normal
+  // equations (fixed sizes throughout: no allocation).
+  const bool fitted[6] = {true, true, true, fit_tilt, fit_tilt, fit_scale};
+  const int P = 3 + (fit_tilt ? 2 : 0) + (fit_scale ? 1 : 0);
+  Eigen::Matrix<double, 6, 1> p = detail::ground_motion_vector(init, fit_tilt);
+  // X(p) = [A | b]; the cost Σ w|q − X·ŝ|² is qq − 2·tr(X·qsᵀ) + tr(X·S2·Xᵀ), its gradient
+  // 2·tr((X·S2 − qs)·∂Xᵀ) and its Gauss–Newton Hessian 2·tr(∂X·S2·∂Xᵀ).
+  Eigen::Matrix<double, 6, 6> H;
+  double rss = 0, sigma2 = 1;
+  for (int it = 0; it <= opt.iterations; ++it) {
+    GroundMotion cur;
+    cur.tx = p(0), cur.ty = p(1), cur.theta = p(2), cur.tilt = p.segment<2>(3), cur.log_scale = p(5);
+    Eigen::Matrix2d A;
+    Eigen::Vector2d b;
+    cur.affine(f, A, b);
+    Eigen::Matrix<double, 2, 3> X;
+    X << A, b;
+    rss = std::max(0.0, mo.qq - 2 * X.cwiseProduct(mo.qs).sum() + (X * S2 * X.transpose()).trace());
+    // Data σ² from the current residuals (at least 0.1 px): it sets the prior's weight.
+    sigma2 = std::max(1e-2, rss / std::max(1.0, 2 * W - P));
+    const double prior = opt.prior_sigma_rad > 0 ? sigma2 / (opt.prior_sigma_rad * opt.prior_sigma_rad) : 0;
+    Eigen::Matrix<double, 2, 3> D[6];
+    detail::ground_motion_jacobians(p, f, D);
+    const Eigen::Matrix<double, 2, 3> G = X * S2 - mo.qs;
+    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+    H.setIdentity();
+    for (int k = 0; k < 6; ++k) {
+      if (!fitted[k]) continue;
+      g(k) = G.cwiseProduct(D[k]).sum() + (k == 3 || k == 4 ? prior * p(k) : 0.0);
+      const Eigen::Matrix<double, 2, 3> DS = D[k] * S2;
+      for (int l = 0; l <= k; ++l)
+        if (fitted[l]) H(k, l) = H(l, k) = DS.cwiseProduct(D[l]).sum();
+      if (k == 3 || k == 4) H(k, k) += prior;
+    }
+    if (it == opt.iterations) break;  // the last pass only evaluates H at the solution
+    const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
+    if (!lu.isInvertible()) return out;
+    const Eigen::Matrix<double, 6, 1> step = -lu.solve(g);
+    if (!step.allFinite()) return out;
+    p += step;
+  }
+  out.residual_rms = std::sqrt(rss / std::max(1.0, 2 * W));
+  detail::finish_ground_fit(H, p, fitted, sigma2, out);
+  return out;
+}
+
+
+}  // namespace egoflow
