@@ -53,12 +53,11 @@ GroundMotion start_of(const GroundMotion& m) {  // what RANSAC would give: no ti
 }  // namespace
 
 TEST_CASE("The tilted-ground fit recovers an exact field", "[tilted_ground]") {
-  TiltedGroundOptions opt;
-  opt.prior_sigma_rad = 0;  // no prior: exact data must come back exactly
-  opt.iterations = 6;
+  TiltPrior none;
+  none.sigma_rad = 0;  // no prior: exact data must come back exactly
   const GroundMotion truth = motion(17.7, -6.0, 0.012, 0.010, -0.020, 0.004);
   const AffineMoments mo = moments_of(make_points(truth, 0, 1));
-  const TiltedGroundFit fit = fit_ground_motion(mo, kF, start_of(truth), true, true, opt);
+  const TiltedGroundFit fit = fit_ground_motion(mo, kF, start_of(truth), true, true, none, 6);
   REQUIRE(fit.ok);
   CHECK(fit.motion.tx == Approx(truth.tx).margin(1e-8));
   CHECK(fit.motion.ty == Approx(truth.ty).margin(1e-8));
@@ -69,11 +68,23 @@ TEST_CASE("The tilted-ground fit recovers an exact field", "[tilted_ground]") {
   CHECK(fit.residual_rms < 1e-4);  // from moments: Σ|q|² ≈ 1e8 px² cancels to ~1e-8
   // The scale held at its true value: the same answer from five parameters.
   const GroundMotion level = motion(17.7, -6.0, 0.012, 0.010, -0.020, 0.0);
-  const TiltedGroundFit held = fit_ground_motion(moments_of(make_points(level, 0, 1)), kF, start_of(level), false, true, opt);
+  const TiltedGroundFit held = fit_ground_motion(moments_of(make_points(level, 0, 1)), kF, start_of(level), false, true, none, 6);
   REQUIRE(held.ok);
   CHECK(held.motion.tilt.y() == Approx(level.tilt.y()).margin(1e-8));
   CHECK(held.motion.log_scale == 0.0);
   CHECK(held.covariance(5, 5) == 0.0);  // not fitted
+  // Restricted to a direction: that component of g comes back, the other stays at the start's.
+  TiltPrior across;
+  across.sigma_rad = 0;
+  across.direction = Eigen::Vector2d(0, 1);
+  const TiltedGroundFit one = fit_ground_motion(mo, kF, start_of(truth), true, true, across, 6);
+  REQUIRE(one.ok);
+  CHECK(one.motion.tilt.x() == 0.0);
+  CHECK(one.covariance(4, 4) == 0.0);
+  // Without g_x (0.01) in the model its divergence goes to the scale and its trace term: the fit
+  // is no longer exact, but θ and g_y stay close.
+  CHECK(one.motion.tilt.y() == Approx(truth.tilt.y()).margin(2e-3));
+  CHECK(one.motion.theta == Approx(truth.theta).margin(2e-4));
 }
 
 TEST_CASE("The tilt fit removes the similarity's yaw bias, and its covariance matches the scatter", "[tilted_ground]") {
@@ -82,7 +93,7 @@ TEST_CASE("The tilt fit removes the similarity's yaw bias, and its covariance ma
   const double sigma = 0.3;
   const GroundMotion truth = motion(17.7, 0.0, 0.0, 0.0, -0.5 * M_PI / 180, 0.0);
   const double bias = -truth.tx * truth.tilt.y() / (2 * kF);
-  TiltedGroundOptions opt;
+  const TiltPrior opt;
   double sum_tilt = 0, sum_sim = 0, sum_z2 = 0;
   const int runs = 200;
   for (int k = 0; k < runs; ++k) {
@@ -110,17 +121,17 @@ TEST_CASE("The tilt fit removes the similarity's yaw bias, and its covariance ma
 TEST_CASE("Without motion the tilt is unobservable and the prior holds it at zero", "[tilted_ground]") {
   const GroundMotion truth = motion(0.0, 0.0, 0.02, 0.0, 0.0, 0.01);
   const AffineMoments mo = moments_of(make_points(truth, 0.2, 3));
-  const TiltedGroundFit fit = fit_ground_motion(mo, kF, motion(0.3, -0.2, 0.0, 0, 0, 0), true, true, TiltedGroundOptions{});
+  const TiltedGroundFit fit = fit_ground_motion(mo, kF, motion(0.3, -0.2, 0.0, 0, 0, 0), true, true, TiltPrior{});
   REQUIRE(fit.ok);
   CHECK(fit.motion.tilt.norm() < 1e-3);
   CHECK(fit.motion.theta == Approx(0.02).margin(1e-4));
   // The tilt's σ is the prior's.
-  CHECK(std::sqrt(fit.covariance(3, 3)) == Approx(TiltedGroundOptions{}.prior_sigma_rad).epsilon(0.05));
+  CHECK(std::sqrt(fit.covariance(3, 3)) == Approx(TiltPrior{}.sigma_rad).epsilon(0.05));
   // Too few points, or none: refused, not a guess.
   AffineMoments few;
   few.add(1, 0, 0, 1, 1);
-  CHECK_FALSE(fit_ground_motion(few, kF, truth, true, true, TiltedGroundOptions{}).ok);
-  CHECK_FALSE(fit_ground_motion(AffineMoments{}, kF, truth, true, true, TiltedGroundOptions{}).ok);
+  CHECK_FALSE(fit_ground_motion(few, kF, truth, true, true).ok);
+  CHECK_FALSE(fit_ground_motion(AffineMoments{}, kF, truth, true, true).ok);
 }
 
 TEST_CASE("A Newton step with unit curvature is the least-squares step", "[tilted_ground]") {
@@ -128,14 +139,13 @@ TEST_CASE("A Newton step with unit curvature is the least-squares step", "[tilte
   // curvature moments is Gauss–Newton on the same points: both converge to the same fit.
   const GroundMotion truth = motion(-9.0, 12.0, -0.03, 0.02, 0.01, -0.006);
   const Points p = make_points(truth, 0.25, 11);
-  TiltedGroundOptions opt;
-  opt.iterations = 8;
-  const TiltedGroundFit ls = fit_ground_motion(moments_of(p), kF, start_of(truth), true, true, opt);
+  const TiltPrior opt;
+  const TiltedGroundFit ls = fit_ground_motion(moments_of(p), kF, start_of(truth), true, true, opt, 8);
   REQUIRE(ls.ok);
   // The likelihood in σ² units (curvature I, gradient r) with the least-squares fit's σ², which
   // also sets its prior's weight σ²/σ_g².
   const double sigma2 = std::pow(ls.residual_rms, 2) * 2 * 900 / (2 * 900 - 6);
-  const double prior = sigma2 / (opt.prior_sigma_rad * opt.prior_sigma_rad);
+  const double prior = sigma2 / (opt.sigma_rad * opt.sigma_rad);
   GroundMotion m = start_of(truth);
   Eigen::Matrix<double, 6, 6> H;
   for (int it = 0; it < 8; ++it) {
@@ -151,7 +161,7 @@ TEST_CASE("A Newton step with unit curvature is the least-squares step", "[tilte
       const double lin[3] = {x, y, 1};
       for (int c = 0; c < 3; ++c) cm.g[0][c] += r.x() * lin[c], cm.g[1][c] += r.y() * lin[c];
     }
-    REQUIRE(ground_motion_newton_step(cm, kF, true, true, prior, m, H));
+    REQUIRE(ground_motion_newton_step(cm, kF, true, true, prior, opt, m, H));
   }
   CHECK(m.tx == Approx(ls.motion.tx).margin(1e-7));
   CHECK(m.ty == Approx(ls.motion.ty).margin(1e-7));

@@ -1,6 +1,5 @@
 // egoflow replay DIR [--output est.csv] [--plot out.png] [--source vectors]
 // egoflow score DIR est.csv
-#include <cstdlib>
 #include <unistd.h>
 
 #include <cmath>
@@ -45,8 +44,8 @@ void add_replay(CLI::App& app) {
   struct Args {
     std::string dir, output, plot, source = "vectors", model = "se2";
     double height = 0;
-    bool no_gyro = false, no_attitude = false, single = false, quiet = false, no_dequantise = false;
-    double vector_sigma = -1;
+    bool no_gyro = false, no_attitude = false, single = false, quiet = false, no_dequantise = false, no_ground_tilt = false;
+    double vector_sigma = -1, tilt_sigma = -1;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("dir", a->dir, "Recording directory")->required();
@@ -62,6 +61,10 @@ void add_replay(CLI::App& app) {
   cmd->add_flag("--no-attitude", a->no_attitude, "Ignore attitude.csv (gyro-integrated tilt)");
   cmd->add_flag("--float", a->single, "Run the core in single precision (as on the Pi)");
   cmd->add_flag("--no-dequantise", a->no_dequantise, "Fit vectors.bin's rounded vectors as plain values (not as their 2-px intervals)");
+  cmd->add_flag("--no-ground-tilt", a->no_ground_tilt,
+                "Fit a plain similarity: no ground tilt in the level frame (attitude error, slope) fitted with the motion");
+  cmd->add_option("--slope-sigma", a->tilt_sigma, "Prior sigma of the ground slope, deg (default 0.29; the attitude filter adds its own tilt sigma)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--vector-sigma", a->vector_sigma, "The encoder's vector error before rounding, px (dequantisation; default 0.25)")
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
@@ -74,8 +77,9 @@ void add_replay(CLI::App& app) {
       opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
     }
     opt.estimator.dequantise.enabled = !a->no_dequantise;
+    opt.estimator.ground_tilt.enabled = !a->no_ground_tilt;
+    if (a->tilt_sigma >= 0) opt.estimator.ground_tilt.slope_sigma_rad = a->tilt_sigma * M_PI / 180;
     if (a->vector_sigma > 0) opt.estimator.dequantise.noise_sigma_px = a->vector_sigma;
-    if (const char* it = std::getenv("EGOFLOW_EM_ITER")) opt.estimator.dequantise.iterations = std::atoi(it);
     opt.use_gyro = !a->no_gyro;
     opt.use_attitude = !a->no_attitude;
     opt.single_precision = a->single;

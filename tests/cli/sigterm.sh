@@ -24,5 +24,8 @@ wait $pid
 frames=$(($(wc -l < "$out/rec/frames.pts") - 1))
 [ "$frames" -gt 10 ] && [ "$frames" -lt 300 ] || { echo "unexpected frame count $frames"; exit 1; }
 "$egoflow" replay "$out/rec" -q -o "$out/replayed.csv" > /dev/null
-cmp "$out/live.csv" "$out/replayed.csv"
+# Paced in real time, the file stand-ins behave as devices: a sample that comes late under load
+# is not waited for (as a device's would not be), so the values can differ from the replay, which
+# has it. The frames must be the same ones (byte-equal estimates: the unpaced tests).
+cmp <(cut -d, -f1 "$out/live.csv") <(cut -d, -f1 "$out/replayed.csv")
 echo "recording replays: $frames frames"

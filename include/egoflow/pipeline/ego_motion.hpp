@@ -399,6 +399,17 @@ class EgoMotionEstimator : private detail::EgoMotionState {
 
     // 4–5. vision
     const double gyro_dyaw = wrap_angle(yaw_pred - std::atan2(R_prev(1, 0), R_prev(0, 0)));
+    // The tilt's prior for this frame's fit: what the attitude filter does not know of the tilt
+    // (large until a turn has separated the source's offset from it), plus the ground's slope.
+    // Only its component across the translation is fitted (the one the yaw needs; along it, the
+    // tilt would take the range ratio's error for itself).
+    TiltPrior tilt_prior;
+    {
+      const double att = e.flags & flag_attitude_from_gyro ? opt_.ground_tilt.prior_sigma_rad * opt_.ground_tilt.prior_sigma_rad
+                                                           : 0.5 * (P_att_(0, 0) + P_att_(1, 1));
+      const double slope = opt_.ground_tilt.slope_sigma_rad;
+      tilt_prior.sigma_rad = std::min(opt_.ground_tilt.prior_sigma_rad, std::sqrt(att + slope * slope));
+    }
     double eps = 0;  // yaw the gyro missed
     bool vision_ok = false;
     Status status = field ? Status::ok : no_field_reason;
@@ -413,7 +424,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
                                       weight_.data(), n};
         e.vectors = n;
         const S f = cam_.focal();
-        double h0 = h_prev, tx = 0, ty = 0, theta = 0, cxx = 0, cxy = 0, cyy = 0, th_var = 0;
+        double h0 = h_prev, tx = 0, ty = 0, theta = 0, cxx = 0, cxy = 0, cyy = 0, th_var = 0, th_inflation = 1;
         RansacOptions ro = opt_.ransac;
         ro.seed = opt_.ransac.seed ^ frame_index_;  // reproducible, but not the same samples every frame
         // What both models give: translation, rotation, their covariance, the inliers.
@@ -441,18 +452,20 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           GroundMotion init;
           init.tx = tx, init.ty = ty, init.theta = theta, init.log_scale = log_s;
           TiltedGroundFit fit;
+          const double tn = std::hypot(tx, ty);
+          tilt_prior.direction = tn > 1e-9 ? Eigen::Vector2d(-ty / tn, tx / tn) : Eigen::Vector2d(1, 0);
           if (quantised) {
-            if (dequantise_inliers(corr, r.inlier_mask, init, fit_scale, tilt, fit)) e.flags |= flag_dequantised;
+            if (dequantise_inliers(corr, r.inlier_mask, init, fit_scale, tilt, tilt_prior, fit)) e.flags |= flag_dequantised;
           } else if (tilt) {
             fit = fit_ground_motion(affine_moments(corr, r.inlier_mask.data()), double(f), init, fit_scale, true,
-                                    opt_.ground_tilt);
+                                    tilt_prior, opt_.ground_tilt.iterations);
           }
           if (!fit.ok) return Refined{log_s, 0.0};
           tx = fit.motion.tx, ty = fit.motion.ty, theta = fit.motion.theta;
           if (tilt) {
             // θ's variance grows by what separating the tilt costs it; otherwise the covariance
             // stays RANSAC's (the one of the vectors as they came).
-            th_var *= fit.theta_variance_inflation;
+            th_inflation = fit.theta_variance_inflation;
             e.ground_tilt_rad = fit.motion.tilt;
             e.flags |= flag_ground_tilt;
           }
@@ -468,7 +481,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
             // cost 0.4–0.6° of heading over a 20-s flight): the scale stays the range ratio there
             // and ḣ comes from a least-squares Sim(2) on the same (dequantised) inliers.
             const bool want_rate = opt_.fixed_height_m <= 0 && opt_.vision_height_rate;
-            const Refined rf = refine(r, 0.0, want_rate && !quantised);
+            const Refined rf = refine(r, 0.0, want_rate);
             if (want_rate) {
               double log_s = rf.log_scale, sig_s = rf.sigma;
               if (!(sig_s > 0)) {
@@ -515,7 +528,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           // Yaw bias (one-state Kalman filter): ε = (b̂ − b)·Δt + noise.
           const double inlier_ratio = double(e.inliers) / double(std::max<std::size_t>(1, n));
           const double g_var = gyro_increment_var(dt);
-          th_var = std::max(th_var, opt_.yaw.vision_sigma_floor_rad * opt_.yaw.vision_sigma_floor_rad);
+          th_var = std::max(th_var, opt_.yaw.vision_sigma_floor_rad * opt_.yaw.vision_sigma_floor_rad) * th_inflation;
           if (gyro_ok && opt_.yaw.estimate_bias && inlier_ratio >= opt_.yaw.min_inlier_ratio) {
             P_bz_ += opt_.yaw.bias_walk_rps_per_sqrt_s * opt_.yaw.bias_walk_rps_per_sqrt_s * dt;
             // A tilt error δ makes a translation at v over height h look like a rotation of about
@@ -695,7 +708,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   // σ small against the step the interval means sit on the model's own predictions wherever these
   // are inside the interval, so a fit of them afterwards would return the model it was given.
   bool dequantise_inliers(const Correspondences<S>& corr, Span<const std::uint8_t> mask, const GroundMotion& init,
-                          bool fit_scale, bool fit_tilt, TiltedGroundFit& result) noexcept {
+                          bool fit_scale, bool fit_tilt, const TiltPrior& tilt_prior, TiltedGroundFit& result) noexcept {
     std::size_t k = 0;
     for (std::size_t i = 0; i < mask.size(); ++i) {
       if (!mask[i]) continue;
@@ -718,16 +731,15 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     if (k < 6) return false;
     const double f = double(cam_.focal());
     const double sigma = opt_.dequantise.noise_sigma_px, sigma2 = sigma * sigma;
-    const double prior = fit_tilt && opt_.ground_tilt.prior_sigma_rad > 0
-                             ? sigma2 / (opt_.ground_tilt.prior_sigma_rad * opt_.ground_tilt.prior_sigma_rad)
-                             : 0.0;
+    const double prior = fit_tilt && tilt_prior.sigma_rad > 0 ? sigma2 / (tilt_prior.sigma_rad * tilt_prior.sigma_rad) : 0.0;
     const float kmin = float(std::clamp(opt_.dequantise.min_curvature, 1e-3, 1.0));
     GroundMotion m = init;
     // Start from the least-squares fit to the rounded values themselves: where no block is near a
     // rounding step the likelihood is flat and Newton keeps its start, which must then not be
     // one without the tilt (RANSAC's).
     if (fit_tilt) {
-      const TiltedGroundFit ls = fit_ground_motion(affine_moments(corr, mask.data()), f, init, fit_scale, true, opt_.ground_tilt);
+      const TiltedGroundFit ls =
+          fit_ground_motion(affine_moments(corr, mask.data()), f, init, fit_scale, true, tilt_prior, opt_.ground_tilt.iterations);
       if (ls.ok) m = ls.motion;
     }
     Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Identity();
@@ -798,9 +810,9 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         for (int c = 0; c < 6; ++c) cm.m[r][c] = double(acc[6 * r + c]);
       for (int r = 0; r < 2; ++r)
         for (int c = 0; c < 3; ++c) cm.g[r][c] = double(acc[18 + 3 * r + c]);
-      if (!ground_motion_newton_step(cm, f, fit_scale, fit_tilt, prior / double(stride), m, H)) return false;
+      if (!ground_motion_newton_step(cm, f, fit_scale, fit_tilt, prior / double(stride), tilt_prior, m, H)) return false;
     }
-    result = ground_motion_result(m, H, fit_scale, fit_tilt, sigma2);
+    result = ground_motion_result(m, H, fit_scale, fit_tilt, sigma2, tilt_prior.direction);
     return result.ok;
   }
 

@@ -64,9 +64,22 @@ AffineMoments affine_moments(const Correspondences<S>& d, const std::uint8_t* ma
 
 struct TiltedGroundOptions {
   bool enabled = true;
-  /// Prior σ of the ground's tilt in the level frame: attitude error plus slope (≈ 3°).
+  /// Largest prior σ of the ground's tilt in the level frame (≈ 3°: no attitude source).
   double prior_sigma_rad = 0.05;
+  /// σ of the ground's slope; the pipeline adds the attitude filter's tilt σ (EgoMotionEstimator).
+  double slope_sigma_rad = 0.005;
   int iterations = 3;  ///< Gauss–Newton steps (the model is nearly linear: 2 suffice)
+};
+
+/// Prior N(mean, σ²·I) on g for one fit, and which part of g the fit may change.
+struct TiltPrior {
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  double sigma_rad = 0.05;  ///< ≤ 0: no prior
+  /// Unit vector: only g's component along it is fitted (the rest stays at the start's); zero:
+  /// both. Across the translation is the part a similarity would take for yaw; along it g only
+  /// makes a divergence, which the range ratio's error makes too, and for a small translation
+  /// that would read as a large tilt.
+  Eigen::Vector2d direction = Eigen::Vector2d::Zero();
 };
 
 /// q ≈ s·R(θ)·p + t·(1 + gᵀp/f) in the correspondences' units (focal-scaled coordinates: t in
@@ -108,6 +121,21 @@ inline void ground_motion_jacobians(const Eigen::Matrix<double, 6, 1>& p, double
   D[4] << ly * c, -ly * sn + p(0) / f, 0, ly * sn, ly * c + p(1) / f, 0;
   D[5] << s * c, -s * sn, 0, s * sn, s * c, 0;
 }
+// With a tilt direction n, the parameters' g_x slot stands for γ (g = g₀ + γ·n): its Jacobian is
+// n_x·∂X/∂g_x + n_y·∂X/∂g_y and g_y is not fitted.
+inline void restrict_tilt(const Eigen::Vector2d& n, Eigen::Matrix<double, 2, 3> (&D)[6]) noexcept {
+  if (n.isZero()) return;
+  D[3] = n.x() * D[3] + n.y() * D[4];
+}
+inline void apply_step(const Eigen::Vector2d& n, const Eigen::Matrix<double, 6, 1>& step, Eigen::Matrix<double, 6, 1>& p) noexcept {
+  if (n.isZero()) {
+    p += step;
+    return;
+  }
+  for (int k = 0; k < 6; ++k)
+    if (k != 3 && k != 4) p(k) += step(k);
+  p(3) += step(3) * n.x(), p(4) += step(3) * n.y();
+}
 inline Eigen::Matrix<double, 6, 1> ground_motion_vector(const GroundMotion& m, bool fit_tilt) noexcept {
   Eigen::Matrix<double, 6, 1> p;
   p << m.tx, m.ty, m.theta, fit_tilt ? m.tilt.x() : 0.0, fit_tilt ? m.tilt.y() : 0.0, m.log_scale;
@@ -148,14 +176,17 @@ struct CurvatureMoments {
   double g[2][3] = {};
 };
 
-/// One Newton step on `m` from the moments (prior_weight: σ²/σ_g², the prior on g in σ² units).
+/// One Newton step on `m` from the moments (prior_weight: σ²/σ_g², the prior N(prior_mean, σ_g²)
+/// on g in σ² units).
 /// H receives the normal matrix at the step's start (identity rows for parameters not fitted).
 inline bool ground_motion_newton_step(const CurvatureMoments& cm, double f, bool fit_scale, bool fit_tilt, double prior_weight,
-                                      GroundMotion& m, Eigen::Matrix<double, 6, 6>& H) noexcept {
-  const bool fitted[6] = {true, true, true, fit_tilt, fit_tilt, fit_scale};
+                                      const TiltPrior& prior, GroundMotion& m, Eigen::Matrix<double, 6, 6>& H) noexcept {
+  const Eigen::Vector2d& n = prior.direction;
+  const bool fitted[6] = {true, true, true, fit_tilt, fit_tilt && n.isZero(), fit_scale};
   Eigen::Matrix<double, 6, 1> p = detail::ground_motion_vector(m, fit_tilt);
   Eigen::Matrix<double, 2, 3> D[6];
   detail::ground_motion_jacobians(p, f, D);
+  detail::restrict_tilt(n, D);
   // T[a][b][c][d] = Σ M_ab·ŝ_c·ŝ_d unpacked from the symmetric storage.
   static constexpr int ab_index[2][2] = {{0, 1}, {1, 2}};
   static constexpr int cd_index[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
@@ -175,12 +206,17 @@ inline bool ground_motion_newton_step(const CurvatureMoments& cm, double f, bool
       H(k, l) = H(l, k) = h;
     }
   }
-  for (int k = 3; k < 5 && fit_tilt; ++k) G(k) -= prior_weight * p(k), H(k, k) += prior_weight;
+  const Eigen::Vector2d dev = p.segment<2>(3) - prior.mean;
+  if (fit_tilt && !n.isZero()) {
+    G(3) -= prior_weight * n.dot(dev), H(3, 3) += prior_weight;
+  } else if (fit_tilt) {
+    for (int k = 3; k < 5; ++k) G(k) -= prior_weight * dev(k - 3), H(k, k) += prior_weight;
+  }
   const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
   if (!lu.isInvertible()) return false;
   const Eigen::Matrix<double, 6, 1> step = lu.solve(G);
   if (!step.allFinite()) return false;
-  p += step;
+  detail::apply_step(n, step, p);
   m.tx = p(0), m.ty = p(1), m.theta = p(2), m.log_scale = p(5);
   m.tilt = p.segment<2>(3);
   return true;
@@ -188,8 +224,8 @@ inline bool ground_motion_newton_step(const CurvatureMoments& cm, double f, bool
 
 /// The result of Newton steps: covariance σ²·H⁻¹ from the last step's normal matrix.
 inline TiltedGroundFit ground_motion_result(const GroundMotion& m, const Eigen::Matrix<double, 6, 6>& H, bool fit_scale,
-                                            bool fit_tilt, double sigma2) noexcept {
-  const bool fitted[6] = {true, true, true, fit_tilt, fit_tilt, fit_scale};
+                                            bool fit_tilt, double sigma2, const Eigen::Vector2d& direction = {0, 0}) noexcept {
+  const bool fitted[6] = {true, true, true, fit_tilt, fit_tilt && direction.isZero(), fit_scale};
   TiltedGroundFit out;
   detail::finish_ground_fit(H, detail::ground_motion_vector(m, fit_tilt), fitted, sigma2, out);
   return out;
@@ -198,21 +234,22 @@ inline TiltedGroundFit ground_motion_result(const GroundMotion& m, const Eigen::
 /// Least squares of GroundMotion to the moments by Gauss–Newton from `init`: t and θ always, ln s
 /// if fit_scale (else held at init's), g if fit_tilt (else zero). f: the focal length in px.
 inline TiltedGroundFit fit_ground_motion(const AffineMoments& mo, double f, const GroundMotion& init, bool fit_scale,
-                                         bool fit_tilt, const TiltedGroundOptions& opt) noexcept {
+                                         bool fit_tilt, const TiltPrior& tilt_prior = {}, int iterations = 3) noexcept {
   TiltedGroundFit out;
   const Eigen::Matrix3d S2 = mo.symmetric();
   const double W = S2(2, 2);
   if (!(W > 0) || !(f > 0) || mo.count < 6) return out;
   // p = (t_x, t_y, θ, g_x, g_y, ln s); parameters not fitted keep an identity row in the normal
   // equations (fixed sizes throughout: no allocation).
-  const bool fitted[6] = {true, true, true, fit_tilt, fit_tilt, fit_scale};
-  const int P = 3 + (fit_tilt ? 2 : 0) + (fit_scale ? 1 : 0);
+  const Eigen::Vector2d& n = tilt_prior.direction;
+  const bool fitted[6] = {true, true, true, fit_tilt, fit_tilt && n.isZero(), fit_scale};
+  const int P = 3 + (fit_tilt ? (n.isZero() ? 2 : 1) : 0) + (fit_scale ? 1 : 0);
   Eigen::Matrix<double, 6, 1> p = detail::ground_motion_vector(init, fit_tilt);
   // X(p) = [A | b]; the cost Σ w|q − X·ŝ|² is qq − 2·tr(X·qsᵀ) + tr(X·S2·Xᵀ), its gradient
   // 2·tr((X·S2 − qs)·∂Xᵀ) and its Gauss–Newton Hessian 2·tr(∂X·S2·∂Xᵀ).
   Eigen::Matrix<double, 6, 6> H;
   double rss = 0, sigma2 = 1;
-  for (int it = 0; it <= opt.iterations; ++it) {
+  for (int it = 0; it <= iterations; ++it) {
     GroundMotion cur;
     cur.tx = p(0), cur.ty = p(1), cur.theta = p(2), cur.tilt = p.segment<2>(3), cur.log_scale = p(5);
     Eigen::Matrix2d A;
@@ -223,26 +260,29 @@ inline TiltedGroundFit fit_ground_motion(const AffineMoments& mo, double f, cons
     rss = std::max(0.0, mo.qq - 2 * X.cwiseProduct(mo.qs).sum() + (X * S2 * X.transpose()).trace());
     // Data σ² from the current residuals (at least 0.1 px): it sets the prior's weight.
     sigma2 = std::max(1e-2, rss / std::max(1.0, 2 * W - P));
-    const double prior = opt.prior_sigma_rad > 0 ? sigma2 / (opt.prior_sigma_rad * opt.prior_sigma_rad) : 0;
+    const double prior = tilt_prior.sigma_rad > 0 ? sigma2 / (tilt_prior.sigma_rad * tilt_prior.sigma_rad) : 0;
     Eigen::Matrix<double, 2, 3> D[6];
     detail::ground_motion_jacobians(p, f, D);
+    detail::restrict_tilt(n, D);
     const Eigen::Matrix<double, 2, 3> G = X * S2 - mo.qs;
+    const Eigen::Vector2d dev = p.segment<2>(3) - tilt_prior.mean;
     Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
     H.setIdentity();
     for (int k = 0; k < 6; ++k) {
       if (!fitted[k]) continue;
-      g(k) = G.cwiseProduct(D[k]).sum() + (k == 3 || k == 4 ? prior * p(k) : 0.0);
+      const double pk = k == 3 ? (n.isZero() ? dev.x() : n.dot(dev)) : k == 4 ? dev.y() : 0.0;
+      g(k) = G.cwiseProduct(D[k]).sum() + prior * pk;
       const Eigen::Matrix<double, 2, 3> DS = D[k] * S2;
       for (int l = 0; l <= k; ++l)
         if (fitted[l]) H(k, l) = H(l, k) = DS.cwiseProduct(D[l]).sum();
       if (k == 3 || k == 4) H(k, k) += prior;
     }
-    if (it == opt.iterations) break;  // the last pass only evaluates H at the solution
+    if (it == iterations) break;  // the last pass only evaluates H at the solution
     const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
     if (!lu.isInvertible()) return out;
     const Eigen::Matrix<double, 6, 1> step = -lu.solve(g);
     if (!step.allFinite()) return out;
-    p += step;
+    detail::apply_step(n, step, p);
   }
   out.residual_rms = std::sqrt(rss / std::max(1.0, 2 * W));
   detail::finish_ground_fit(H, p, fitted, sigma2, out);
