@@ -30,6 +30,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <memory>
+#include <utility>
 #include <vector>
 
 #include "egoflow/field/motion_field.hpp"
@@ -146,6 +148,31 @@ struct EgoMotionEstimate {
   /// (zero unless flag_ground_tilt).
   Eigen::Vector2d ground_tilt_rad = Eigen::Vector2d::Zero();
 };
+
+namespace detail {
+// An allocator whose value-less construct leaves the memory alone: resize() of a scratch buffer
+// then does not write (and so does not make resident) pages a small field never uses.
+template <class T>
+struct UninitialisedAllocator : std::allocator<T> {
+  template <class U>
+  struct rebind {
+    using other = UninitialisedAllocator<U>;
+  };
+  UninitialisedAllocator() = default;
+  template <class U>
+  UninitialisedAllocator(const UninitialisedAllocator<U>&) noexcept {}
+  template <class U>
+  void construct(U* p) noexcept {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+template <class T>
+using ScratchVector = std::vector<T, UninitialisedAllocator<T>>;
+}  // namespace detail
 
 namespace detail {
 // Everything an EgoMotionEstimator learns during a flight (no buffers): reset() assigns a fresh one.
@@ -840,9 +867,9 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   std::vector<S> jac_;   // per correspondence: d dst / d raw px (row-major 2×2)
   // Per packed inlier: src, rounded dst, J, J⁻¹, w·(J⁻¹ products), w·J⁻¹.
   static constexpr std::size_t kPack = 22;
-  std::vector<float> pack_;
+  detail::ScratchVector<float> pack_;
   static constexpr std::size_t kNewton = 7;  // per point of a Newton pass, SoA: x, y, m00, m01, m11, g_x, g_y
-  std::vector<float> newton_;
+  detail::ScratchVector<float> newton_;
   std::vector<std::uint32_t> inlier_idx_;
 
 };

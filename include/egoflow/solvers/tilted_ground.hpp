@@ -17,9 +17,11 @@
 //
 // The fit works on the correspondences' second moments only (the model is affine in the source
 // point, so Σ w·ŝŝᵀ and Σ w·q·ŝᵀ with ŝ = (p, 1) are sufficient statistics) and refines a given
-// SE(2)/Sim(2) fit by Gauss–Newton. With no motion g is not observable; a prior N(0, σ_g²) keeps
-// the problem well posed there and costs nothing when moving (the data's σ for g is ~0.2° per
-// frame at 1 m/s over 1 m on 2-px vectors).
+// SE(2)/Sim(2) fit by Gauss–Newton. With no motion g is not observable; a prior N(g₀, σ_g²) keeps
+// the problem well posed there (the data's σ for g is ~0.2° per frame at 1 m/s over 1 m on 2-px
+// vectors). The fit can be restricted to g's component across the translation (TiltPrior::
+// direction), the only one that touches the yaw: along it g makes a divergence ∝ |t|, which a
+// range-ratio error makes too, and for a small translation that would read as a large tilt.
 #include <Eigen/Core>
 #include <Eigen/LU>  // FullPivLU on fixed 6×6: no allocation
 #include <cmath>
