@@ -18,7 +18,10 @@
 //         m_prev = (h₁/h₀)·R(ε)·m_cur + d_xy/h₀                       (m: normalised level coords)
 //     with d the camera displacement in the current heading frame and ε the yaw the gyro missed.
 //  4. Fit: robust SE(2) (m_cur pre-scaled by the range ratio h₁/h₀) or Sim(2) (the scale is
-//     estimated, giving the vertical velocity) — the paper's Eq. 5–6 fit, robustly.
+//     estimated, giving the vertical velocity) — the paper's Eq. 5–6 fit, robustly. The final fit
+//     on the inliers adds the ground's tilt in the level frame across the translation
+//     (solvers/tilted_ground.hpp: an attitude offset or a slope would otherwise read as yaw), and
+//     fits rounded encoder vectors as their intervals (robust/dequantise.hpp).
 //  5. Metric: v = d_xy/Δt = t·h₀/(f·Δt) (the paper's Eq. 7 with the exact height at t₀).
 //  6. Yaw: ε measures the gyro's z bias (a one-state Kalman filter), and the fused yaw increment is
 //     the gyro's plus the variance-weighted share of ε.
