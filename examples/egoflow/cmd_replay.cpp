@@ -45,7 +45,7 @@ void add_replay(CLI::App& app) {
     std::string dir, output, plot, source = "vectors", model = "se2";
     double height = 0;
     bool no_gyro = false, no_attitude = false, single = false, quiet = false, no_dequantise = false, no_ground_tilt = false;
-    double vector_sigma = -1, tilt_sigma = -1;
+    double vector_sigma = -1, slope_sigma = -1;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("dir", a->dir, "Recording directory")->required();
@@ -63,7 +63,7 @@ void add_replay(CLI::App& app) {
   cmd->add_flag("--no-dequantise", a->no_dequantise, "Fit vectors.bin's rounded vectors as plain values (not as their 2-px intervals)");
   cmd->add_flag("--no-ground-tilt", a->no_ground_tilt,
                 "Fit a plain similarity: no ground tilt in the level frame (attitude error, slope) fitted with the motion");
-  cmd->add_option("--slope-sigma", a->tilt_sigma, "Prior sigma of the ground slope, deg (default 0.29; the attitude filter adds its own tilt sigma)")
+  cmd->add_option("--slope-sigma", a->slope_sigma, "Prior sigma of the ground slope, deg (default 0.29; the attitude filter adds its own tilt sigma)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--vector-sigma", a->vector_sigma, "The encoder's vector error before rounding, px (dequantisation; default 0.25)")
       ->check(CLI::PositiveNumber);
@@ -78,7 +78,7 @@ void add_replay(CLI::App& app) {
     }
     opt.estimator.dequantise.enabled = !a->no_dequantise;
     opt.estimator.ground_tilt.enabled = !a->no_ground_tilt;
-    if (a->tilt_sigma >= 0) opt.estimator.ground_tilt.slope_sigma_rad = a->tilt_sigma * M_PI / 180;
+    if (a->slope_sigma >= 0) opt.estimator.ground_tilt.slope_sigma_rad = a->slope_sigma * M_PI / 180;
     if (a->vector_sigma > 0) opt.estimator.dequantise.noise_sigma_px = a->vector_sigma;
     opt.use_gyro = !a->no_gyro;
     opt.use_attitude = !a->no_attitude;

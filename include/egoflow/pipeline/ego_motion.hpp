@@ -147,8 +147,9 @@ struct EgoMotionEstimate {
   double x_m = 0, y_m = 0, yaw_rad = 0;  ///< integrated planar pose (start at 0)
   double roll_rad = 0, pitch_rad = 0;    ///< attitude used for rectification
   Eigen::Vector3d gyro_bias_rps = Eigen::Vector3d::Zero();
-  /// The ground's normal in the level frame as the field sees it, (−δ_y, δ_x) for a tilt error δ
-  /// (zero unless flag_ground_tilt).
+  /// The ground's normal in the level frame as the field sees it: (Δpitch, −Δroll) for an attitude
+  /// estimate off by (Δroll, Δpitch), or the slope; only its component across the translation is
+  /// fitted (zero unless flag_ground_tilt).
   Eigen::Vector2d ground_tilt_rad = Eigen::Vector2d::Zero();
 };
 
@@ -728,15 +729,13 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     return Status::ok;
   }
 
-  // EM on the inliers' rounding intervals (robust/dequantise.hpp), in raw pixels through each
-  // block's Jacobian; `fit` solves the model's least squares from accumulated moments. The
-  // inliers are first packed contiguously (the loop then runs without gathers), and each step
-  // accumulates the next fit's moments as it goes. The dst arrays are left dequantised (the
-  // height-rate refit reads them).
   // The maximum-likelihood fit of GroundMotion to the rounded inliers' intervals by Newton's
-  // method (robust/dequantise.hpp), from RANSAC's model. The tilt has to be inside this fit: with
-  // σ small against the step the interval means sit on the model's own predictions wherever these
-  // are inside the interval, so a fit of them afterwards would return the model it was given.
+  // method (robust/dequantise.hpp), from RANSAC's model, in raw pixels through each block's
+  // Jacobian; the inliers are first packed contiguously (no gathers in the steps), and the dst
+  // arrays are left dequantised (the height-rate refit reads them). The tilt has to be inside this
+  // fit: with σ small against the step the interval means sit on the model's own predictions
+  // wherever these are inside the interval, so a fit of them afterwards would return the model it
+  // was given.
   bool dequantise_inliers(const Correspondences<S>& corr, Span<const std::uint8_t> mask, const GroundMotion& init,
                           bool fit_scale, bool fit_tilt, const TiltPrior& tilt_prior, TiltedGroundFit& result) noexcept {
     std::size_t k = 0;

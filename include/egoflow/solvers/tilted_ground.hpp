@@ -84,8 +84,8 @@ struct TiltPrior {
   Eigen::Vector2d direction = Eigen::Vector2d::Zero();
 };
 
-/// q ≈ s·R(θ)·p + t·(1 + gᵀp/f) in the correspondences' units (focal-scaled coordinates: t in
-/// px; g, the ground normal's offset in the level frame, in rad).
+/// q ≈ s·(1 + gᵀt/f)·R(θ)·p + t·(1 + gᵀp/f) in the correspondences' units (focal-scaled
+/// coordinates: t in px; g, the ground normal's offset in the level frame, in rad).
 struct GroundMotion {
   double tx = 0, ty = 0, theta = 0, log_scale = 0;
   Eigen::Vector2d tilt = Eigen::Vector2d::Zero();
@@ -143,31 +143,6 @@ inline Eigen::Matrix<double, 6, 1> ground_motion_vector(const GroundMotion& m, b
   p << m.tx, m.ty, m.theta, fit_tilt ? m.tilt.x() : 0.0, fit_tilt ? m.tilt.y() : 0.0, m.log_scale;
   return p;
 }
-// The fit's result from the normal matrix H (σ² units, identity rows for parameters not fitted).
-inline bool finish_ground_fit(const Eigen::Matrix<double, 6, 6>& H, const Eigen::Matrix<double, 6, 1>& p, const bool (&fitted)[6],
-                              double sigma2, TiltedGroundFit& out) noexcept {
-  const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
-  if (!lu.isInvertible() || !p.allFinite()) return false;
-  out.covariance = sigma2 * lu.inverse();
-  for (int k = 0; k < 6; ++k)
-    if (!fitted[k]) out.covariance.row(k).setZero(), out.covariance.col(k).setZero();
-  out.motion.tx = p(0), out.motion.ty = p(1), out.motion.theta = p(2), out.motion.log_scale = p(5);
-  out.motion.tilt = p.segment<2>(3);
-  out.theta_variance_inflation = 1;
-  if (fitted[3]) {
-    // θ's variance with g held: the same information without g's rows and columns.
-    Eigen::Matrix<double, 6, 6> Hf = H;
-    Hf.row(3).setZero(), Hf.row(4).setZero(), Hf.col(3).setZero(), Hf.col(4).setZero();
-    Hf(3, 3) = Hf(4, 4) = 1;
-    const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> luf(Hf);
-    if (luf.isInvertible()) {
-      const double held = luf.inverse()(2, 2) * sigma2;
-      if (held > 0) out.theta_variance_inflation = std::max(1.0, out.covariance(2, 2) / held);
-    }
-  }
-  out.ok = true;
-  return true;
-}
 }  // namespace detail
 
 /// The sufficient statistics of one Newton step of a likelihood whose per-point curvature is a
@@ -194,19 +169,21 @@ inline bool ground_motion_newton_step(const CurvatureMoments& cm, double f, bool
   static constexpr int cd_index[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
   H.setIdentity();
   Eigen::Matrix<double, 6, 1> G = Eigen::Matrix<double, 6, 1>::Zero();
+  // H_kl = Σ_bd E_k[b][d]·D_l[b][d] with E_k[b][d] = Σ_ac D_k[a][c]·T[a][b][c][d].
+  Eigen::Matrix<double, 2, 3> E[6];
   for (int k = 0; k < 6; ++k) {
     if (!fitted[k]) continue;
     for (int a = 0; a < 2; ++a)
       for (int c = 0; c < 3; ++c) G(k) += D[k](a, c) * cm.g[a][c];
-    for (int l = 0; l <= k; ++l) {
-      if (!fitted[l]) continue;
-      double h = 0;
-      for (int a = 0; a < 2; ++a)
-        for (int b = 0; b < 2; ++b)
-          for (int c = 0; c < 3; ++c)
-            for (int d = 0; d < 3; ++d) h += D[k](a, c) * D[l](b, d) * cm.m[ab_index[a][b]][cd_index[c][d]];
-      H(k, l) = H(l, k) = h;
-    }
+    for (int b = 0; b < 2; ++b)
+      for (int d = 0; d < 3; ++d) {
+        double e = 0;
+        for (int a = 0; a < 2; ++a)
+          for (int c = 0; c < 3; ++c) e += D[k](a, c) * cm.m[ab_index[a][b]][cd_index[c][d]];
+        E[k](b, d) = e;
+      }
+    for (int l = 0; l <= k; ++l)
+      if (fitted[l]) H(k, l) = H(l, k) = E[k].cwiseProduct(D[l]).sum();
   }
   const Eigen::Vector2d dev = p.segment<2>(3) - prior.mean;
   if (fit_tilt && !n.isZero()) {
@@ -224,12 +201,31 @@ inline bool ground_motion_newton_step(const CurvatureMoments& cm, double f, bool
   return true;
 }
 
-/// The result of Newton steps: covariance σ²·H⁻¹ from the last step's normal matrix.
+/// The result of Newton steps: covariance σ²·H⁻¹ from the last step's normal matrix H (σ² units,
+/// identity rows for parameters not fitted).
 inline TiltedGroundFit ground_motion_result(const GroundMotion& m, const Eigen::Matrix<double, 6, 6>& H, bool fit_scale,
                                             bool fit_tilt, double sigma2, const Eigen::Vector2d& direction = {0, 0}) noexcept {
   const bool fitted[6] = {true, true, true, fit_tilt, fit_tilt && direction.isZero(), fit_scale};
   TiltedGroundFit out;
-  detail::finish_ground_fit(H, detail::ground_motion_vector(m, fit_tilt), fitted, sigma2, out);
+  const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
+  if (!lu.isInvertible() || !detail::ground_motion_vector(m, fit_tilt).allFinite()) return out;
+  out.covariance = sigma2 * lu.inverse();
+  for (int k = 0; k < 6; ++k)
+    if (!fitted[k]) out.covariance.row(k).setZero(), out.covariance.col(k).setZero();
+  out.motion = m;
+  if (!fit_tilt) out.motion.tilt.setZero();
+  if (fit_tilt) {
+    // θ's variance with g held: the same information without g's rows and columns.
+    Eigen::Matrix<double, 6, 6> Hf = H;
+    Hf.row(3).setZero(), Hf.row(4).setZero(), Hf.col(3).setZero(), Hf.col(4).setZero();
+    Hf(3, 3) = Hf(4, 4) = 1;
+    const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> luf(Hf);
+    if (luf.isInvertible()) {
+      const double held = luf.inverse()(2, 2) * sigma2;
+      if (held > 0) out.theta_variance_inflation = std::max(1.0, out.covariance(2, 2) / held);
+    }
+  }
+  out.ok = true;
   return out;
 }
 
@@ -241,55 +237,39 @@ inline TiltedGroundFit fit_ground_motion(const AffineMoments& mo, double f, cons
   const Eigen::Matrix3d S2 = mo.symmetric();
   const double W = S2(2, 2);
   if (!(W > 0) || !(f > 0) || mo.count < 6) return out;
-  // p = (t_x, t_y, θ, g_x, g_y, ln s); parameters not fitted keep an identity row in the normal
-  // equations (fixed sizes throughout: no allocation).
-  const Eigen::Vector2d& n = tilt_prior.direction;
-  const bool fitted[6] = {true, true, true, fit_tilt, fit_tilt && n.isZero(), fit_scale};
-  const int P = 3 + (fit_tilt ? (n.isZero() ? 2 : 1) : 0) + (fit_scale ? 1 : 0);
-  Eigen::Matrix<double, 6, 1> p = detail::ground_motion_vector(init, fit_tilt);
-  // X(p) = [A | b]; the cost Σ w|q − X·ŝ|² is qq − 2·tr(X·qsᵀ) + tr(X·S2·Xᵀ), its gradient
-  // 2·tr((X·S2 − qs)·∂Xᵀ) and its Gauss–Newton Hessian 2·tr(∂X·S2·∂Xᵀ).
+  const int P = 3 + (fit_tilt ? (tilt_prior.direction.isZero() ? 2 : 1) : 0) + (fit_scale ? 1 : 0);
+  // A Gaussian likelihood is the Newton step's special case: per point the curvature w·I (its
+  // moments Σ w·ŝŝᵀ for M₀₀ and M₁₁, none for M₀₁) and the gradient w·(q − X·ŝ), whose moments
+  // are qs − X·S2 (X = [A | b]).
+  CurvatureMoments cm;
+  static constexpr int cd[6][2] = {{0, 0}, {0, 1}, {0, 2}, {1, 1}, {1, 2}, {2, 2}};
+  for (int c = 0; c < 6; ++c) cm.m[0][c] = cm.m[2][c] = S2(cd[c][0], cd[c][1]);
+  GroundMotion m = init;
+  if (!fit_tilt) m.tilt.setZero();
   Eigen::Matrix<double, 6, 6> H;
   double rss = 0, sigma2 = 1;
   for (int it = 0; it <= iterations; ++it) {
-    GroundMotion cur;
-    cur.tx = p(0), cur.ty = p(1), cur.theta = p(2), cur.tilt = p.segment<2>(3), cur.log_scale = p(5);
     Eigen::Matrix2d A;
     Eigen::Vector2d b;
-    cur.affine(f, A, b);
+    m.affine(f, A, b);
     Eigen::Matrix<double, 2, 3> X;
     X << A, b;
+    // Σ w|q − X·ŝ|² = qq − 2·tr(X·qsᵀ) + tr(X·S2·Xᵀ).
     rss = std::max(0.0, mo.qq - 2 * X.cwiseProduct(mo.qs).sum() + (X * S2 * X.transpose()).trace());
     // Data σ² from the current residuals (at least 0.1 px): it sets the prior's weight.
     sigma2 = std::max(1e-2, rss / std::max(1.0, 2 * W - P));
     const double prior = tilt_prior.sigma_rad > 0 ? sigma2 / (tilt_prior.sigma_rad * tilt_prior.sigma_rad) : 0;
-    Eigen::Matrix<double, 2, 3> D[6];
-    detail::ground_motion_jacobians(p, f, D);
-    detail::restrict_tilt(n, D);
-    const Eigen::Matrix<double, 2, 3> G = X * S2 - mo.qs;
-    const Eigen::Vector2d dev = p.segment<2>(3) - tilt_prior.mean;
-    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
-    H.setIdentity();
-    for (int k = 0; k < 6; ++k) {
-      if (!fitted[k]) continue;
-      const double pk = k == 3 ? (n.isZero() ? dev.x() : n.dot(dev)) : k == 4 ? dev.y() : 0.0;
-      g(k) = G.cwiseProduct(D[k]).sum() + prior * pk;
-      const Eigen::Matrix<double, 2, 3> DS = D[k] * S2;
-      for (int l = 0; l <= k; ++l)
-        if (fitted[l]) H(k, l) = H(l, k) = DS.cwiseProduct(D[l]).sum();
-      if (k == 3 || k == 4) H(k, k) += prior;
-    }
+    const Eigen::Matrix<double, 2, 3> G = mo.qs - X * S2;
+    for (int a = 0; a < 2; ++a)
+      for (int c = 0; c < 3; ++c) cm.g[a][c] = G(a, c);
+    GroundMotion next = m;
+    if (!ground_motion_newton_step(cm, f, fit_scale, fit_tilt, prior, tilt_prior, next, H)) return out;
     if (it == iterations) break;  // the last pass only evaluates H at the solution
-    const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
-    if (!lu.isInvertible()) return out;
-    const Eigen::Matrix<double, 6, 1> step = -lu.solve(g);
-    if (!step.allFinite()) return out;
-    detail::apply_step(n, step, p);
+    m = next;
   }
+  out = ground_motion_result(m, H, fit_scale, fit_tilt, sigma2, tilt_prior.direction);
   out.residual_rms = std::sqrt(rss / std::max(1.0, 2 * W));
-  detail::finish_ground_fit(H, p, fitted, sigma2, out);
   return out;
 }
-
 
 }  // namespace egoflow
