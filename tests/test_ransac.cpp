@@ -3,7 +3,9 @@
 // σ_t = sqrt(σ²/k + σ_θ²·|p̄|²) at the image origin; we accept 5 standard deviations.
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <algorithm>
 #include <limits>
+#include <random>
 #include <vector>
 
 #include "egoflow/egoflow.hpp"
@@ -277,4 +279,120 @@ TEST_CASE("Raspivid inline layout: extra column skipped, little-endian SAD", "[f
   CHECK(mv.sad == 0x1234u);
   CHECK(view[29].displacement_px.x() == 0.0f);  // last real block of row 0, not the junk record
   CHECK(view.time_s() == 1.5);
+}
+
+namespace {
+// The smallest policy ransac() accepts (PoseLib style): a 2-D translation, one-point samples, no
+// optional hook at all. It counts its residual evaluations, which is the work the loop does.
+struct TranslationOnly {
+  using Scalar = double;
+  struct Model {
+    using Scalar = double;
+    static constexpr int dof = 2;
+    Eigen::Vector2d t = Eigen::Vector2d::Zero();
+  };
+  static constexpr std::size_t sample_size = 1;
+  static constexpr int dof = 2;
+  const std::vector<Eigen::Vector2d>* d = nullptr;
+  mutable std::size_t evaluations = 0;
+  std::size_t num_data() const { return d->size(); }
+  double weight(std::size_t) const { return 1.0; }
+  bool minimal_solve(const std::uint32_t* s, Model& m) const {
+    m.t = (*d)[s[0]];
+    return true;
+  }
+  double squared_error(const Model& m, std::size_t i) const {
+    ++evaluations;
+    return ((*d)[i] - m.t).squaredNorm();
+  }
+};
+
+std::vector<Eigen::Vector2d> translation_data(std::size_t n, double outliers, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> noise(0, 0.3);
+  std::uniform_real_distribution<double> u(-50, 50);
+  std::vector<Eigen::Vector2d> d(n);
+  for (std::size_t i = 0; i < n; ++i)
+    d[i] = double(i) < outliers * double(n) ? Eigen::Vector2d(u(rng), u(rng)) : Eigen::Vector2d(3 + noise(rng), -2 + noise(rng));
+  return d;
+}
+}  // namespace
+
+TEST_CASE("A policy with no optional hook runs; its covariance is unknown (NaN), never zero", "[ransac]") {
+  const auto data = translation_data(400, 0.4, seed_from("hookless"));
+  TranslationOnly est;
+  est.d = &data;
+  RansacWorkspace ws(data.size());
+  RansacOptions opt;
+  opt.max_error_px = 1.5;
+  const auto r = ransac(est, opt, ws);
+  REQUIRE(r.ok());
+  // No least squares: the model is the best sample, within the noise (σ = 0.3) of the truth.
+  CHECK((r.model.t - Eigen::Vector2d(3, -2)).norm() < 1.0);
+  CHECK(r.num_inliers >= 220);  // 240 inliers, ≥ 92 % of them within 1.5 px of any one of them
+  CHECK(r.num_inliers <= 250);
+  for (std::size_t i = 0; i < 160; ++i)
+    if (r.inlier_mask[i]) CHECK((data[i] - Eigen::Vector2d(3, -2)).norm() < 5);  // no outlier taken in
+  CHECK_FALSE(r.has_covariance());
+  CHECK(std::isnan(r.covariance(0, 0)));
+  CHECK(std::isnan(r.covariance(1, 1)));
+  CHECK(r.residual_rms > 0);
+  // The library's own SE(2) policy has the hooks: a finite covariance.
+  const Sim2d truth(1.0, 0.01, Eigen::Vector2d(2.0, -1.0));
+  FieldSpec spec;
+  spec.noise_px = 0.5;
+  const auto field = make_field<double>(truth, spec, seed_from("hooked"));
+  FieldFitWorkspace<double> fws(field.size());
+  const auto s = fit_field_se2(MotionFieldView<double>(field.data(), field.size(), 0.0), RansacOptions{}, fws);
+  REQUIRE(s.ok());
+  CHECK(s.has_covariance());
+  CHECK(s.covariance(0, 0) > 0);
+}
+
+TEST_CASE("The early bail-out changes the work done, not the result", "[ransac]") {
+  const auto data = translation_data(600, 0.6, seed_from("bailout"));
+  RansacOptions opt;
+  opt.max_error_px = 1.5;
+  opt.adaptive = false;
+  opt.min_iterations = opt.max_iterations = 300;
+  RansacWorkspace ws(data.size());
+  TranslationOnly with, without;
+  with.d = without.d = &data;
+  opt.early_bailout = true;
+  const auto a = ransac(with, opt, ws);
+  const std::vector<std::uint8_t> mask_a(a.inlier_mask.begin(), a.inlier_mask.end());
+  opt.early_bailout = false;
+  const auto b = ransac(without, opt, ws);
+  REQUIRE(a.ok());
+  REQUIRE(b.ok());
+  CHECK(a.iterations == b.iterations);
+  CHECK(a.best_iteration == b.best_iteration);
+  CHECK(a.model.t == b.model.t);
+  CHECK(a.cost == b.cost);
+  CHECK(a.num_inliers == b.num_inliers);
+  CHECK(std::equal(mask_a.begin(), mask_a.end(), b.inlier_mask.begin()));
+  // 300 samples of 600 points: without the bail-out every sample is scored in full (180,000
+  // evaluations plus the final pass). With it, a sample drawn from the 60 % outliers (cost ≈ n·τ²)
+  // stops once it passes the best's cost, ≈ (0.6 + 0.4·E[e²]/τ²)·n·τ² with E[e²] = 4·0.3² for a
+  // best that is itself a noisy inlier: after ~66 % of the points. Expected total ≈ (0.4 + 0.6·0.66)
+  // = 0.80 of the full count (measured 0.73); 0.85 is the bound.
+  INFO("evaluations with " << with.evaluations << ", without " << without.evaluations);
+  CHECK(without.evaluations >= 300 * 600);
+  CHECK(double(with.evaluations) < 0.85 * double(without.evaluations));
+  // The vectorised SE(2) policy: the same result either way.
+  FieldSpec spec;
+  spec.noise_px = 0.5;
+  spec.outlier_ratio = 0.5;
+  const auto field = make_field<double>(Sim2d(1.0, 0.02, Eigen::Vector2d(5, -3)), spec, seed_from("bailout se2"));
+  FieldFitWorkspace<double> fws(field.size());
+  const MotionFieldView<double> view(field.data(), field.size(), 0.0);
+  RansacOptions o2;
+  const auto c = fit_field_se2(view, o2, fws);
+  const auto c_t = c.model.translation();
+  const auto c_iter = c.iterations;
+  o2.early_bailout = false;
+  const auto d = fit_field_se2(view, o2, fws);
+  CHECK(c_iter == d.iterations);
+  CHECK(c_t == d.model.translation());
+  CHECK(c.num_inliers == d.num_inliers);
 }

@@ -89,7 +89,7 @@ void add_live(CLI::App& app) {
   struct SensorArgs {
     std::string gyro, range;
     std::size_t count = 10;
-    live::GyroConfig g;
+    live::SensorPrintOptions opt;
   };
   auto s = std::make_shared<SensorArgs>();
   auto* sen = app.add_subcommand("sensors", "Bring-up: print readings of one sensor as CSV");
@@ -97,13 +97,13 @@ void add_live(CLI::App& app) {
   auto* ro = sen->add_option("--range", s->range, "serial:/dev/ttyAMA0, pwm:gpiochip0:LINE or file:range.csv");
   go->excludes(ro);
   sen->add_option("--count,-n", s->count, "Readings to print")->capture_default_str();
-  sen->add_option("--rate", s->g.rate_hz, "Gyro output rate: 100, 200, 400, 800 Hz")->capture_default_str();
-  sen->add_option("--full-scale", s->g.full_scale_dps, "Gyro full scale: 245, 500, 2000 dps")->capture_default_str();
+  sen->add_option("--rate", s->opt.gyro.rate_hz, "Gyro output rate: 100, 200, 400, 800 Hz")->capture_default_str();
+  sen->add_option("--full-scale", s->opt.gyro.full_scale_dps, "Gyro full scale: 245, 500, 2000 dps")->capture_default_str();
   sen->callback([s]() {
     if (s->gyro.empty() && s->range.empty()) throw CLI::ValidationError("sensors", "give --gyro URI or --range URI");
     install_signal_handlers();
     const bool gyro = !s->gyro.empty();
-    const std::size_t n = live::print_sensor(gyro ? "gyro" : "range", gyro ? s->gyro : s->range, s->count, stdout, g_stop, s->g);
+    const std::size_t n = live::print_sensor(gyro ? "gyro" : "range", gyro ? s->gyro : s->range, s->count, stdout, g_stop, s->opt);
     if (n < s->count) std::fprintf(stderr, "egoflow sensors: %zu of %zu readings%s\n", n, s->count, g_stop ? " (stopped)" : "");
   });
 }

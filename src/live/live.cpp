@@ -355,7 +355,11 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
       while (!halt) {
         buf.clear();
         const i2c::GyroStatus gs = dev->poll(buf);
-        st.set(gs == i2c::GyroStatus::ok || gs == i2c::GyroStatus::no_data ? "ok" : std::string(i2c::to_string(gs)) + ": " + dev->message());
+        // A fault is not the end in flight: poll() reopens and reconfigures the part (a loose
+        // wire can come back), and the status line says so.
+        st.set(gs == i2c::GyroStatus::ok || gs == i2c::GyroStatus::no_data
+                   ? "ok"
+                   : std::string(i2c::to_string(gs)) + ": " + dev->message() + " (reconnecting)");
         for (const auto& g : buf) {
           if (r) r->gyro(g.t_s, g.rate_rps.x(), g.rate_rps.y(), g.rate_rps.z());
           q.push({g.t_s, g.rate_rps.x(), g.rate_rps.y(), g.rate_rps.z()}, halt);
@@ -388,7 +392,8 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
         // (as from range.csv); timeouts and garbled lines are not readings.
         const bool value = s.status == RangeStatus::good || s.status == RangeStatus::no_echo || s.status == RangeStatus::below_minimum;
         std::lock_guard<std::mutex> l(st.m);
-        st.status = to_string(s.status);
+        // No reading: the backend reopens the port or keeps listening, and the status says so.
+        st.status = s.status == RangeStatus::timeout ? std::string("timeout (reconnecting)") : std::string(to_string(s.status));
         if (!value) {
           ++st.rejected;
           continue;
@@ -516,10 +521,16 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
 }
 
 std::size_t print_sensor(const std::string& kind, const std::string& uri, std::size_t count, std::FILE* out,
-                         const std::atomic<bool>& stop, const GyroConfig& gcfg) {
+                         const std::atomic<bool>& stop, const SensorPrintOptions& popt) {
   const auto [scheme, rest] = split_uri(uri);
   const double origin = monotonic_s();
   std::size_t printed = 0;
+  // Bring-up gives up on a fault that yields no reading for give_up_s (live keeps retrying).
+  double last_reading_s = origin;
+  auto give_up_if_silent = [&](const std::string& what) {
+    if (monotonic_s() - last_reading_s > popt.give_up_s)
+      throw std::runtime_error(kind + ": " + what + fmt(" (no reading for %.1f s; giving up)", popt.give_up_s));
+  };
   if (kind == "gyro") {
     std::fprintf(out, "t_s,wx_rps,wy_rps,wz_rps\n");
     if (scheme == "file") {
@@ -530,8 +541,8 @@ std::size_t print_sensor(const std::string& kind, const std::string& uri, std::s
     }
 #ifdef EGOFLOW_LIVE_HAVE_I2C
     if (scheme == "i2c") {
-      const i2c::L3gd20hOptions go = gyro_options(rest, gcfg, origin);
-      i2c::L3gd20h g(go);
+      const i2c::L3gd20hOptions go = gyro_options(rest, popt.gyro, origin);
+      i2c::L3gd20h g(go, popt.i2c_device ? popt.i2c_device : i2c::system_device());
       if (g.open() != i2c::GyroStatus::ok) throw std::runtime_error("gyro: " + g.message());
       std::fprintf(stderr, "L3GD20%s at 0x%02X on %s: %.0f Hz, %.1f Hz low-pass, %d dps, die %.0f C\n",
                    g.config().who_am_i == 0xD7 ? "H" : "", g.config().address, go.bus.c_str(), g.config().odr_hz,
@@ -545,6 +556,8 @@ std::size_t print_sensor(const std::string& kind, const std::string& uri, std::s
           last = g.message();
           std::fprintf(stderr, "gyro: %s: %s\n", i2c::to_string(s), last.c_str());
         }
+        if (!buf.empty()) last_reading_s = monotonic_s();
+        else give_up_if_silent(s == i2c::GyroStatus::no_data ? std::string("no samples from the FIFO") : std::string(i2c::to_string(s)) + ": " + g.message());
         for (const auto& r : buf) {
           if (printed >= count) break;
           printed += std::fprintf(out, "%.6f,%.7f,%.7f,%.7f\n", r.t_s, r.rate_rps.x(), r.rate_rps.y(), r.rate_rps.z()) > 0;
@@ -582,9 +595,12 @@ std::size_t print_sensor(const std::string& kind, const std::string& uri, std::s
     so.path = rest;
     so.clock_origin_s = origin;
     auto port = std::make_shared<serial::HrlvSerial>(so);
-    read = [port]() {
+    read = [port, &give_up_if_silent]() {
       const RangeSample s = port->read();
-      if (s.status == RangeStatus::garbled || s.status == RangeStatus::timeout) std::fprintf(stderr, "range: %s\n", port->message().c_str());
+      if (s.status == RangeStatus::garbled || s.status == RangeStatus::timeout) {
+        std::fprintf(stderr, "range: %s\n", port->message().c_str());
+        give_up_if_silent(port->message());
+      }
       return s;
     };
   }
@@ -592,9 +608,12 @@ std::size_t print_sensor(const std::string& kind, const std::string& uri, std::s
 #ifdef EGOFLOW_LIVE_HAVE_GPIO
   if (scheme == "pwm") {
     auto pw = pwm_range(uri, rest, origin).first;
-    read = [pw]() {
+    read = [pw, &give_up_if_silent]() {
       const RangeSample s = pw->read();
-      if (s.status == RangeStatus::garbled || s.status == RangeStatus::timeout) std::fprintf(stderr, "range: %s\n", pw->message().c_str());
+      if (s.status == RangeStatus::garbled || s.status == RangeStatus::timeout) {
+        std::fprintf(stderr, "range: %s\n", pw->message().c_str());
+        give_up_if_silent(pw->message());
+      }
       return s;
     };
   }
@@ -602,6 +621,7 @@ std::size_t print_sensor(const std::string& kind, const std::string& uri, std::s
   if (!read) throw FormatError("range source '" + uri + "': expected serial:PORT, pwm:CHIP:LINE or file:PATH (in this build)");
   while (printed < count && !stop) {
     const RangeSample s = read();
+    if (s.status != RangeStatus::timeout) last_reading_s = monotonic_s();
     printed += std::fprintf(out, "%.6f,%.3f,%s\n", s.t_s, s.range_m, to_string(s.status)) > 0;
     std::fflush(out);
   }

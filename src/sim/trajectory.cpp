@@ -155,6 +155,23 @@ Trajectory flight(double seconds) {
       [](double t) { return Eigen::Vector2d(1 * kDeg * std::sin(2 * M_PI * 0.8 * t), 0.8 * kDeg * std::cos(2 * M_PI * 0.65 * t)); });
 }
 
+Trajectory agile(double seconds) {
+  // The fast end of the envelope: the flight preset's pattern, faster and higher — up to 2.6 m/s,
+  // yaw rates up to 46 deg/s, height 1 -> 3 m, up to ~11 deg of tilt from the acceleration and the
+  // same 1 deg oscillation.
+  const double ramp = std::min(2.0, 0.3 * seconds);
+  return Trajectory(
+      [=](double t) {
+        const double tau = (seconds - ramp) * move_profile(t, seconds, ramp);
+        const double w = 2 * M_PI;
+        return PathPoint{3.0 * std::sin(w * tau / 16) + 0.6 * std::sin(w * tau / 4.6),
+                         1.8 * std::sin(w * tau / 9) + 0.25 * std::sin(w * tau / 4.3), 2.0 - 1.0 * std::cos(w * tau / 11),
+                         1.0 * std::sin(w * tau / 12) + 0.2 * std::sin(w * tau / 4.4)};
+      },
+      Attitude::multirotor, seconds,
+      [](double t) { return Eigen::Vector2d(1 * kDeg * std::sin(2 * M_PI * 0.8 * t), 0.8 * kDeg * std::cos(2 * M_PI * 0.65 * t)); });
+}
+
 }  // namespace
 
 Eigen::Matrix3d Pose::world_R_cam() const { return rotation_from_rpy(roll_rad, pitch_rad, yaw_rad); }
@@ -219,6 +236,7 @@ const std::vector<PresetInfo>& presets() {
       {"circles", "level camera 0.8 m high, circles of 1 m radius at 0.6 m/s, heading along the circle (the paper's Circles)"},
       {"hover", "hover at 1.2 m with slow drift, a 180 deg turn in place, +-3 deg tilt oscillation at 1 Hz"},
       {"flight", "agile multirotor flight: height 1.0 -> 2.5 -> 1.5 m, up to ~2 m/s, yaw turns, tilt from acceleration"},
+      {"agile", "fast agile flight: up to 2.6 m/s, 46 deg/s yaw, height 1 -> 3 m, up to ~11 deg tilt from acceleration"},
   };
   return p;
 }
@@ -229,6 +247,7 @@ Trajectory make_preset(const std::string& name, double seconds) {
   if (name == "circles") return circles(seconds);
   if (name == "hover") return hover(seconds);
   if (name == "flight") return flight(seconds);
+  if (name == "agile") return agile(seconds);
   std::string names;
   for (const auto& p : presets()) names += (names.empty() ? "" : ", ") + p.name;
   throw std::invalid_argument("unknown trajectory preset '" + name + "' (presets: " + names + ")");

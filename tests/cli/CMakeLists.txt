@@ -15,8 +15,19 @@ add_test(NAME cli_score COMMAND egoflow score ${_sample} ${CMAKE_CURRENT_BINARY_
 set_tests_properties(cli_score PROPERTIES FIXTURES_REQUIRED cli_estimates PASS_REGULAR_EXPRESSION "\\| sample \\| 599 \\| 599 \\| 0\\.00[0-9][0-9] ")
 add_test(NAME cli_limits COMMAND egoflow limits --fps 30 --height 1)
 set_tests_properties(cli_limits PROPERTIES PASS_REGULAR_EXPRESSION "\\| 1\\.00 \\| 0\\.0566 / 3\\.62")
-add_test(NAME cli_missing_dir_exits_2 COMMAND egoflow replay /nonexistent/recording)
-set_tests_properties(cli_missing_dir_exits_2 PROPERTIES WILL_FAIL TRUE)
+# egoflow_expect_exit(NAME EXIT CODE EXPECT REGEX [WITHIN_S S] COMMAND ...): exactly that exit
+# code, that message, in that time.
+function(egoflow_expect_exit name)
+  cmake_parse_arguments(X "" "EXIT;EXPECT;WITHIN_S" "COMMAND" ${ARGN})
+  if(NOT X_WITHIN_S)
+    set(X_WITHIN_S 60)
+  endif()
+  string(REPLACE ";" "|" _cmd "${X_COMMAND}")  # one -D value; the script splits it again
+  add_test(NAME ${name} COMMAND ${CMAKE_COMMAND} "-DCMD=${_cmd}" -DEXIT=${X_EXIT} "-DEXPECT=${X_EXPECT}"
+                                -DWITHIN_S=${X_WITHIN_S} -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+endfunction()
+egoflow_expect_exit(cli_missing_dir_exits_2 EXIT 2 EXPECT "/nonexistent/recording"
+                    COMMAND $<TARGET_FILE:egoflow> replay /nonexistent/recording)
 if(TARGET egoflow_ffmpeg)
   add_test(NAME cli_replay_h264 COMMAND egoflow replay ${_sample} --source h264 -q)
   set_tests_properties(cli_replay_h264 PROPERTIES PASS_REGULAR_EXPRESSION "\\| sample \\| 599 \\| 599 \\| 0\\.00")
@@ -79,8 +90,15 @@ if(TARGET egoflow_live)
   set_tests_properties(cli_sensors_gyro_file PROPERTIES PASS_REGULAR_EXPRESSION "t_s,wx_rps,wy_rps,wz_rps\n-0\\.500000,")
   add_test(NAME cli_sensors_range_file COMMAND egoflow sensors --range file:${_sample}/range.csv -n 2)
   set_tests_properties(cli_sensors_range_file PROPERTIES PASS_REGULAR_EXPRESSION "t_s,range_m,status\n.*,good\n.*,good\n")
-  add_test(NAME cli_sensors_no_i2c_bus COMMAND egoflow sensors --gyro i2c:/dev/i2c-nonexistent:0x6b --count 1)
-  set_tests_properties(cli_sensors_no_i2c_bus PROPERTIES PASS_REGULAR_EXPRESSION "/dev/i2c-nonexistent: no such I2C bus")
+  # Bring-up that ends: a fault it cannot get past exits 2 within 3 s with the device's message.
+  egoflow_expect_exit(cli_sensors_no_i2c_bus EXIT 2 EXPECT "/dev/i2c-nonexistent: no such I2C bus" WITHIN_S 3
+                      COMMAND $<TARGET_FILE:egoflow> sensors --gyro i2c:/dev/i2c-nonexistent:0x6b --count 1)
+  egoflow_expect_exit(cli_sensors_bus_not_a_device EXIT 2 EXPECT "gyro: /: cannot open: Is a directory" WITHIN_S 3
+                      COMMAND $<TARGET_FILE:egoflow> sensors --gyro i2c:/ --count 1)
+  egoflow_expect_exit(cli_sensors_no_serial_port EXIT 2 EXPECT "/dev/ttyNONEXISTENT: cannot open" WITHIN_S 3
+                      COMMAND $<TARGET_FILE:egoflow> sensors --range serial:/dev/ttyNONEXISTENT --count 1)
+  egoflow_expect_exit(cli_sensors_serial_not_a_tty EXIT 2 EXPECT "not a serial port" WITHIN_S 3
+                      COMMAND $<TARGET_FILE:egoflow> sensors --range serial:${CMAKE_CURRENT_SOURCE_DIR}/check_png.cmake --count 1)
   add_test(NAME cli_live_bad_config COMMAND egoflow live -c ${CMAKE_CURRENT_SOURCE_DIR}/check_png.cmake)
   set_tests_properties(cli_live_bad_config PROPERTIES PASS_REGULAR_EXPRESSION "check_png.cmake:2: expected .key: value.")
 endif()

@@ -79,6 +79,12 @@ TEST_CASE("probe: address, WHO_AM_I and configuration", "[i2c][l3gd20h]") {
     L3gd20h g({}, dev);
     CHECK(g.open() == GyroStatus::wrong_id);
     CHECK_THAT(g.message(), Catch::Contains("0x33") && Catch::Contains("0xD7"));
+    // With the address given there is no second address to try: still wrong_id, not ok.
+    L3gd20hOptions at;
+    at.address = 0x6B;
+    L3gd20h h(at, dev);
+    CHECK(h.open() == GyroStatus::wrong_id);
+    CHECK_THAT(h.message(), Catch::Contains("@0x6B: WHO_AM_I is 0x33"));
   }
   SECTION("nothing answers") {
     dev->address = 0x55;

@@ -2,6 +2,7 @@
 // sonar on a pseudo-terminal, UDP output, Ctrl-C, and faults; the recording it writes replays to
 // the same result.
 #include <catch2/catch.hpp>
+#include <chrono>
 
 #include <arpa/inet.h>
 #include <fcntl.h>
@@ -220,7 +221,7 @@ TEST_CASE("live with the sonar on a serial port (pty), which goes away mid-run",
   sonar.join();
   CHECK(s.pipeline.frames == 61);
   CHECK(s.range_readings >= 8);
-  CHECK(s.range_status == "timeout");  // the port went away; the run went on
+  CHECK(s.range_status == "timeout (reconnecting)");  // the port went away; the run went on, and says it retries
   CHECK(s.pipeline.valid > 20);
 }
 
@@ -279,6 +280,90 @@ TEST_CASE("egoflow sensors prints readings as CSV (serial sonar on a pty)", "[li
   CHECK_THAT(text, Catch::Contains(",1.234,good\n") && Catch::Contains(",5.000,no_echo\n") && Catch::Contains(",0.000,garbled\n") &&
                        Catch::Contains(",0.300,below_minimum\n"));
 }
+
+TEST_CASE("egoflow sensors gives up on a sonar that sends nothing (not wired)", "[live][serial]") {
+  // The port opens (a Pi's UART always does) but no line ever comes: bring-up must end with the
+  // port's own message instead of printing timeouts forever.
+  const int master = posix_openpt(O_RDWR | O_NOCTTY);
+  REQUIRE(master >= 0);
+  REQUIRE(grantpt(master) == 0);
+  REQUIRE(unlockpt(master) == 0);
+  const std::string slave = ptsname(master);
+  std::FILE* out = std::fopen((testing::make_temp_dir("sensors_silent") + "/out.csv").c_str(), "wb");
+  std::atomic<bool> stop{false};
+  live::SensorPrintOptions opt;
+  opt.give_up_s = 1.0;
+  const auto t0 = std::chrono::steady_clock::now();
+  CHECK_THROWS_WITH(live::print_sensor("range", "serial:" + slave, 5, out, stop, opt),
+                    Catch::Contains(slave + ": no reading for") && Catch::Contains("giving up"));
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  CHECK(took >= 1.0);
+  CHECK(took < 3.0);
+  std::fclose(out);
+  ::close(master);
+}
+
+#ifdef EGOFLOW_TEST_HAVE_I2C
+#include "egoflow/i2c/l3gd20h.hpp"
+#include "i2c/emulated_l3gd20h.hpp"
+
+namespace {
+// Lets the emulated part work for a while, then pulls it off the bus.
+struct VanishingGyro final : i2c::Device {
+  std::shared_ptr<testing::EmulatedL3gd20h> part = std::make_shared<testing::EmulatedL3gd20h>();
+  int transfers_left = 1000000;
+  // The part's clock is virtual and moves with its transfers; the tool sleeps 20 ms of real time
+  // between polls: 5 ms per transfer keeps the samples coming at about real pace.
+  VanishingGyro() { part->transfer_s = 0.005; }
+  int open(const char* p, int f) override { return part->open(p, f); }
+  int close(int fd) override { return part->close(fd); }
+  int ioctl(int fd, unsigned long r, void* a) override {
+    if (--transfers_left < 0) part->fault = testing::EmulatedL3gd20h::Fault::vanished;
+    return part->ioctl(fd, r, a);
+  }
+  double monotonic_s() override { return part->monotonic_s(); }
+  void sleep_s(double s) override { part->sleep_s(s); }
+};
+}  // namespace
+
+TEST_CASE("egoflow sensors ends on a gyro it cannot get past, with the driver's message", "[live][i2c]") {
+  const std::string dir = testing::make_temp_dir("sensors_i2c");
+  std::atomic<bool> stop{false};
+  auto attempt = [&](const std::shared_ptr<VanishingGyro>& dev, std::size_t count, double give_up_s, std::size_t& printed) {
+    std::FILE* out = std::fopen((dir + "/out.csv").c_str(), "wb");
+    live::SensorPrintOptions opt;
+    opt.give_up_s = give_up_s;
+    opt.i2c_device = dev;
+    const auto t0 = std::chrono::steady_clock::now();
+    std::string what;
+    try {
+      printed = live::print_sensor("gyro", "i2c:/dev/i2c-1:0x6b", count, out, stop, opt);
+    } catch (const std::runtime_error& e) {
+      what = e.what();
+    }
+    std::fclose(out);
+    const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    INFO("count " << count << ": printed " << printed << " in " << took << " s: " << what);
+    CHECK(took < 3.0);
+    return what;
+  };
+  std::size_t printed = 0;
+  auto dev = std::make_shared<VanishingGyro>();
+  dev->part->who_am_i = 0x33;  // another part at the address
+  CHECK_THAT(attempt(dev, 5, 3.0, printed), Catch::Contains("WHO_AM_I is 0x33, expected 0xD7"));
+  dev = std::make_shared<VanishingGyro>();
+  dev->part->fault = testing::EmulatedL3gd20h::Fault::nack;  // nothing answers
+  CHECK_THAT(attempt(dev, 5, 3.0, printed), Catch::Contains("no L3GD20H answers at 0x6B"));
+  // A part that works: readings; then it goes away mid-run and never comes back.
+  dev = std::make_shared<VanishingGyro>();
+  CHECK(attempt(dev, 3, 3.0, printed).empty());
+  CHECK(printed == 3);
+  dev = std::make_shared<VanishingGyro>();
+  dev->transfers_left = 60;
+  const std::string lost = attempt(dev, 1000000, 1.0, printed);
+  CHECK_THAT(lost, Catch::Contains("device_lost") && Catch::Contains("no reading for 1.0 s; giving up"));
+}
+#endif
 
 #ifdef EGOFLOW_TEST_HAVE_FFMPEG
 #include "egoflow/ffmpeg/encoding_source.hpp"

@@ -418,3 +418,52 @@ TEST_CASE("reset() forgets the flight: the same flight again gives the same esti
     CHECK(a[i].gyro_bias_rps == b[i].gyro_bias_rps);
   }
 }
+
+TEMPLATE_TEST_CASE("A no-slip turn reads no lateral velocity: the velocity is in the interval's middle heading",
+                   "[pipeline]", float, double) {
+  // A vehicle drives a circle at v with its heading along the path (no side slip). The chord over
+  // a frame interval is parallel to the tangent at the interval's middle, so in that heading the
+  // lateral velocity is exactly 0; in the heading of the interval's end it would be
+  // −v·sin(ω·Δt/2) on every frame (3.3 cm/s at 2.5 m/s and 45°/s, 30 fps). The estimate's mean
+  // lateral velocity must stay below a tenth of that, level and tilted.
+  using S = TestType;
+  const double v = 2.5, w = 45 * M_PI / 180, r = v / w, dt = 1 / 30.0;
+  const double end_heading_vy = v * std::sin(w * dt / 2);
+  for (const double tilt : {0.0, 0.12}) {
+    INFO("roll " << tilt << " rad");
+    const Trajectory traj = [=](double t) {
+      Pose p;
+      p.centre_w = Eigen::Vector3d(r * std::sin(w * t), r * (1 - std::cos(w * t)), -1.5);
+      p.yaw = w * t;
+      p.roll = tilt;  // a coordinated turn banks into it
+      p.pitch = -0.5 * tilt;
+      return p;
+    };
+    FlightOptions fl;
+    fl.seconds = 2.0;
+    fl.attitude = true;
+    const Flight f = fly<S>(traj, EgoMotionOptions{}, fl);
+    REQUIRE(valid_count(f) == f.est.size());
+    double vy = 0, vx = 0;
+    for (std::size_t i = 5; i < f.est.size(); ++i) vy += f.est[i].velocity_mps.y(), vx += f.est[i].velocity_mps.x();
+    vy /= double(f.est.size() - 5), vx /= double(f.est.size() - 5);
+    CHECK(std::abs(vy) < 0.1 * end_heading_vy);
+    // The chord's length: 2r·sin(ωΔt/2)/Δt, a hair below v.
+    CHECK(vx == Approx(2 * r * std::sin(w * dt / 2) / dt).margin(0.1 * end_heading_vy));
+    // The truth the harness scores against is in the same heading: per frame within the noise.
+    CHECK(mean_velocity_error(f, 5) < 2 * tol_v<S>());
+    // The pose is the integral of the chords: it stays on the circle.
+    const Pose end = traj(f.est.back().t_s);
+    CHECK(std::hypot(f.est.back().x_m - end.centre_w.x(), f.est.back().y_m - end.centre_w.y()) < 0.01);
+  }
+  // A straight flight (no turn) is not touched by the rotation: to the float's digits.
+  const Trajectory straight = [](double t) {
+    Pose p;
+    p.centre_w = Eigen::Vector3d(1.5 * t, -0.5 * t, -1.2);
+    p.yaw = 0.3;
+    return p;
+  };
+  const Flight g = fly<S>(straight, EgoMotionOptions{}, FlightOptions{});
+  REQUIRE(valid_count(g) == g.est.size());
+  CHECK(max_velocity_error(g) < tol_v<S>());
+}

@@ -1,6 +1,8 @@
 // The pipeline allocates nothing per frame once constructed: the global operator new of this
 // program counts every allocation while 60 frames (fields prepared beforehand) go through it.
 #include <catch2/catch.hpp>
+#include <algorithm>
+#include <cmath>
 
 #include "egoflow/field/motion_field.hpp"
 #include "egoflow/pipeline/ego_motion.hpp"
@@ -36,26 +38,51 @@ TEMPLATE_TEST_CASE("EgoMotionEstimator::update allocates nothing per frame", "[a
     }
     fields.push_back(std::move(fs));
   }
-  EgoMotionOptions opt;
-  opt.camera = test_camera();
-  EgoMotionEstimator<S> est(opt);
-  double tg = -0.5, tr = -0.5, ta = -0.5;
-  auto feed = [&](double t) {
-    for (; tg <= t + 0.02; tg += 0.005) est.add_gyro({tg, body_rate(traj, tg)});
-    for (; tr <= t; tr += 0.1) est.add_range({tr, traj(tr).height(), RangeStatus::good});
-    for (; ta <= t; ta += 0.02) est.add_attitude({ta, traj(ta).roll, traj(ta).pitch});
-  };
-  feed(0);
-  est.update_without_field(0.0, Status::first_frame);
-  int valid = 0;
-  long counted = -1;
-  for (int k = 1; k <= frames; ++k) {
-    const double t = k / 30.0;
-    if (k == 11) counted = g_allocations.load();  // 10 frames of warm-up
-    feed(t);
-    valid += est.update(MotionFieldView<S>(fields[std::size_t(k - 1)].data(), fields[std::size_t(k - 1)].size(), t)).valid;
+  // The same fields in the raspivid layout (whole-pixel records): the Pi-vector path, where the
+  // rounded vectors are fitted as intervals together with the ground's tilt.
+  const InlineVectorLayout layout{480, 480, 16};
+  std::vector<std::vector<std::uint8_t>> records;
+  for (const auto& f : fields) {
+    std::vector<std::uint8_t> rec(layout.bytes_per_frame(), 0);
+    for (std::size_t i = 0; i < f.size(); ++i) {
+      std::uint8_t* b = &rec[((i / 30) * std::size_t(layout.stride_records()) + i % 30) * 4];
+      b[0] = std::uint8_t(std::int8_t(std::lround(std::clamp(double(f[i].displacement_px.x()), -128.0, 127.0))));
+      b[1] = std::uint8_t(std::int8_t(std::lround(std::clamp(double(f[i].displacement_px.y()), -128.0, 127.0))));
+      b[2] = 100;  // a non-zero SAD: an inter-coded block
+    }
+    records.push_back(std::move(rec));
   }
-  const long during = g_allocations.load() - counted;
-  CHECK(valid == frames);
-  CHECK(during == 0);
+  for (const bool inline_records : {false, true}) {
+    INFO((inline_records ? "InlineVectorFieldView (Pi vectors)" : "MotionFieldView"));
+    EgoMotionOptions opt;
+    opt.camera = test_camera();
+    EgoMotionEstimator<S> est(opt);
+    double tg = -0.5, tr = -0.5, ta = -0.5;
+    auto feed = [&](double t) {
+      for (; tg <= t + 0.02; tg += 0.005) est.add_gyro({tg, body_rate(traj, tg)});
+      for (; tr <= t; tr += 0.1) est.add_range({tr, traj(tr).height(), RangeStatus::good});
+      for (; ta <= t; ta += 0.02) est.add_attitude({ta, traj(ta).roll, traj(ta).pitch});
+    };
+    feed(0);
+    est.update_without_field(0.0, Status::first_frame);
+    int valid = 0;
+    std::uint16_t flags = 0xFFFF;
+    long counted = -1;
+    for (int k = 1; k <= frames; ++k) {
+      const double t = k / 30.0;
+      if (k == 11) counted = g_allocations.load();  // 10 frames of warm-up
+      feed(t);
+      const auto i = std::size_t(k - 1);
+      const EgoMotionEstimate e = inline_records ? est.update(InlineVectorFieldView<S>(records[i].data(), layout, t))
+                                                 : est.update(MotionFieldView<S>(fields[i].data(), fields[i].size(), t));
+      valid += e.valid;
+      flags &= e.flags;
+    }
+    const long during = g_allocations.load() - counted;
+    CHECK(valid == frames);
+    CHECK(during == 0);
+    // Every frame went through the final fit with the tilt, and the rounded ones through the interval fit.
+    CHECK((flags & flag_ground_tilt) != 0);
+    CHECK(((flags & flag_dequantised) != 0) == inline_records);
+  }
 }

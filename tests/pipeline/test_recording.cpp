@@ -85,6 +85,45 @@ TEST_CASE("A synthetic recording replays end to end", "[recording]") {
   CHECK(s.final_position_error_m < 0.05);
 }
 
+TEST_CASE("score() by hand: truth in the interval's middle heading, yaw RMS, final position", "[recording][score]") {
+  // Three truth frames, two intervals; the estimate of frame 0 is the first frame (not scored).
+  const std::vector<recorded::TruthRow> truth{
+      {0.0, 0.00, 0.00, 1, 0, 0, 0.0},
+      {0.1, 0.10, 0.00, 1, 0, 0, 0.2},
+      {0.2, 0.15, 0.05, 1, 0, 0, 0.6},
+  };
+  // Interval 1: chord (1, 0) m/s, middle heading 0.1 → (cos 0.1, −sin 0.1) = (0.995004, −0.099833);
+  //   the estimate is off by (0.03, 0.04): error 0.05. True yaw rate 2 rad/s, estimate 2.1.
+  // Interval 2: chord (0.5, 0.5) m/s, middle heading 0.4 → (0.655240, 0.265821); off by
+  //   (0, −0.01): error 0.01. True yaw rate 4 rad/s, estimate 3.9.
+  // Mean error 0.03, std √((0.05² + 0.01²)/2 − 0.03²) = 0.02; yaw RMS 0.1 rad/s = 5.729578 deg/s.
+  // Final position: truth (0.15, 0.05) from a start at yaw 0, estimate (0.18, 0.01): 0.05 m of a
+  // path of 0.1 + 0.05·√2 = 0.170711 m, 29.2893 %.
+  const std::vector<recorded::EstimateRow> est{
+      {0.0, 0, 0, 0, 0, 0, 0, false},
+      {0.1, 1.025004, -0.059833, 2.1, 0.10, 0.0, 0.21, true},
+      {0.2, 0.655240, 0.255821, 3.9, 0.18, 0.01, 0.60, true},
+  };
+  const auto s = recorded::score(truth, est);
+  CHECK(s.pairs == 3);
+  CHECK(s.matched == 2);
+  CHECK(s.valid == 2);
+  CHECK(s.mean_velocity_error_mps == Approx(0.03).margin(2e-6));
+  CHECK(s.std_velocity_error_mps == Approx(0.02).margin(2e-5));
+  CHECK(s.yaw_rate_rms_dps == Approx(5.729578).margin(1e-5));
+  CHECK(s.final_position_error_m == Approx(0.05).margin(1e-9));
+  CHECK(s.path_length_m == Approx(0.170711).margin(1e-6));
+  CHECK(s.final_position_error_pct() == Approx(29.2893).margin(1e-3));
+  CHECK(s.invalid_share() == Approx(1.0 / 3.0));
+
+  // Across ±π the middle heading is the mean of the unwrapped yaws (3.1 and 3.1 + 0.083185 = π),
+  // not of the wrapped ones (0): the chord (1, 0) reads (−1, 0) there.
+  const std::vector<recorded::TruthRow> across{{0.0, 0, 0, 1, 0, 0, 3.1}, {0.1, 0.1, 0, 1, 0, 0, -3.1}};
+  const auto w = recorded::score(across, {{0.1, -1.0, 0.0, 0.831853, 0, 0, 0, true}});
+  CHECK(w.mean_velocity_error_mps < 1e-6);
+  CHECK(w.yaw_rate_rms_dps < 1e-4);  // Δψ = 2π − 6.2 = 0.0831853 rad over 0.1 s
+}
+
 TEST_CASE("The inspection hook shows each pair's field and the fit's inliers", "[recording]") {
   const std::string dir = fresh("inspect", 1.0);
   // Corrupt a block region of frame 10's vectors: they must come back as outliers.

@@ -74,11 +74,12 @@ inline std::vector<MotionVector<double>> render_field(const Trajectory& traj, co
   return f;
 }
 
-/// Mean velocity over (t_prev, t_cur) in the heading frame of t_cur.
+/// Mean velocity over (t_prev, t_cur), the chord over the interval, in the heading at the
+/// interval's middle (yaw_prev + Δψ/2): the estimator's convention.
 inline Eigen::Vector2d true_velocity(const Trajectory& traj, double t_prev, double t_cur) {
   const Pose a = traj(t_prev), b = traj(t_cur);
   const Eigen::Vector3d d = (b.centre_w - a.centre_w) / (t_cur - t_prev);
-  return (rot_z(-b.yaw) * d).head<2>();
+  return (rot_z(-(a.yaw + 0.5 * wrap_angle(b.yaw - a.yaw))) * d).head<2>();
 }
 
 }  // namespace egoflow::testing

@@ -21,9 +21,14 @@
 #include <cstdio>
 #include <functional>
 #include <map>
+#include <memory>
 #include <string>
 
 #include "egoflow/recorded/replay.hpp"
+
+namespace egoflow::i2c {
+class Device;
+}
 
 namespace egoflow::live {
 
@@ -70,9 +75,20 @@ struct LiveSummary {
 LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
                 const std::function<void(const EgoMotionEstimate&)>& on_estimate = {});
 
+struct SensorPrintOptions {
+  GyroConfig gyro;
+  /// Bring-up ends: a fault that gives no reading for this long (no answer, a sonar that is not
+  /// wired, a gyro that went away) throws std::runtime_error with the sensor's own message.
+  double give_up_s = 3.0;
+  /// Test seam: the i2c-dev calls of an `i2c:` gyro (default: the system's).
+  std::shared_ptr<i2c::Device> i2c_device;
+};
+
 /// `egoflow sensors`: prints `count` readings of one sensor as CSV (gyro t_s,wx_rps,wy_rps,wz_rps;
-/// range t_s,range_m,status), with problems on stderr; returns the number printed.
+/// range t_s,range_m,status), with problems on stderr; returns the number printed. Unlike `live`,
+/// which keeps reconnecting (a loose wire can come back), it gives up: a device that cannot be
+/// opened or identified throws at once, one that yields no reading for give_up_s throws then.
 std::size_t print_sensor(const std::string& kind, const std::string& uri, std::size_t count, std::FILE* out,
-                         const std::atomic<bool>& stop, const GyroConfig& gyro = {});
+                         const std::atomic<bool>& stop, const SensorPrintOptions& opt = {});
 
 }  // namespace egoflow::live

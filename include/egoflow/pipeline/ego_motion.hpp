@@ -22,7 +22,8 @@
 //     on the inliers adds the ground's tilt in the level frame across the translation
 //     (solvers/tilted_ground.hpp: an attitude offset or a slope would otherwise read as yaw), and
 //     fits rounded encoder vectors as their intervals (robust/dequantise.hpp).
-//  5. Metric: v = d_xy/Δt = t·h₀/(f·Δt) (the paper's Eq. 7 with the exact height at t₀).
+//  5. Metric: v = d_xy/Δt = t·h₀/(f·Δt) (the paper's Eq. 7 with the exact height at t₀), turned
+//     from frame k's heading into the heading at the interval's middle, where the chord lies.
 //  6. Yaw: ε measures the gyro's z bias (a one-state Kalman filter), and the fused yaw increment is
 //     the gyro's plus the variance-weighted share of ε.
 // Frames without a usable field are bridged: yaw from the gyro, velocity held, flagged invalid.
@@ -133,7 +134,11 @@ struct EgoMotionEstimate {
   Status status = Status::first_frame;
   bool valid = false;
   std::uint16_t flags = 0;
-  Eigen::Vector2d velocity_mps = Eigen::Vector2d::Zero();  ///< heading frame, mean over the interval
+  /// Mean velocity over the interval (t_s − dt_s, t_s) — the chord over dt — expressed in the
+  /// heading at the interval's middle (yaw_{k−1} + Δψ/2, Δψ the fused yaw increment), on the camera's
+  /// level axes (x image right, y image down at zero attitude). Stamped at t_s, it belongs to the
+  /// interval, not to the instant t_s.
+  Eigen::Vector2d velocity_mps = Eigen::Vector2d::Zero();
   double vz_mps = 0;                                        ///< world z (down): climbing is negative
   double yaw_rate_rps = 0;                                  ///< fused
   double vision_yaw_rate_rps = 0;
@@ -586,19 +591,28 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     // 6. state update and integration
     R_wc_ = rot_z(eps) * R_pred;
     const double yaw_new = std::atan2(R_wc_(1, 0), R_wc_(0, 0));
-    e.yaw_rate_rps = wrap_angle(yaw_new - std::atan2(R_prev(1, 0), R_prev(0, 0))) / dt;
+    const double dyaw = wrap_angle(yaw_new - std::atan2(R_prev(1, 0), R_prev(0, 0)));  // fused Δψ
+    e.yaw_rate_rps = dyaw / dt;
     if (!vision_ok) {
       e.vision_yaw_rate_rps = 0;
       e.velocity_mps = last_velocity_;  // bridge: hold the last velocity
       e.flags |= flag_bridged;
       e.quality = 0;
     } else {
+      // The fit's d is the chord p_k − p_{k−1} in the heading of frame k; the chord is parallel
+      // to the path's tangent at the interval's middle, so the velocity is expressed there:
+      // v_mid = R(Δψ/2)·v_k. In frame k's heading a no-slip turn would read a lateral
+      // v·sin(Δψ/2) on every frame.
+      const Eigen::Matrix2d mid_R_cur = rot2(0.5 * dyaw);
+      e.velocity_mps = mid_R_cur * e.velocity_mps;
+      e.velocity_cov = mid_R_cur * e.velocity_cov * mid_R_cur.transpose();
       last_velocity_ = e.velocity_mps;
     }
     e.status = status;
     e.valid = vision_ok;
-    yaw_ += wrap_angle(yaw_new - std::atan2(R_prev(1, 0), R_prev(0, 0)));
-    const Eigen::Vector2d dp = rot2(yaw_) * e.velocity_mps * dt;
+    // The chord in the world: the velocity of the interval in its middle heading.
+    const Eigen::Vector2d dp = rot2(yaw_ + 0.5 * dyaw) * e.velocity_mps * dt;
+    yaw_ += dyaw;
     x_ += dp.x();
     y_ += dp.y();
     fill_pose(e);

@@ -120,9 +120,10 @@ struct Score {
   double invalid_share() const { return pairs ? 1.0 - double(valid) / double(pairs) : 0; }
 };
 
-/// Compares estimates with truth: the true velocity of pair (k−1, k) is Rz(yaw_k)ᵀ·(p_k − p_{k−1})/Δt
-/// (the heading frame of the later frame), the true yaw rate wrap(yaw_k − yaw_{k−1})/Δt; the
-/// integrated pose is compared start-aligned at the last frame.
+/// Compares estimates with truth: the true velocity of pair (k−1, k) is Rz(ψ_mid)ᵀ·(p_k − p_{k−1})/Δt
+/// with ψ_mid = yaw_{k−1} + wrap(yaw_k − yaw_{k−1})/2 (the heading at the interval's middle, as the
+/// estimator expresses it), the true yaw rate wrap(yaw_k − yaw_{k−1})/Δt; the integrated pose is
+/// compared start-aligned at the last matched frame.
 Score score(const std::vector<TruthRow>& truth, const std::vector<EstimateRow>& est);
 
 }  // namespace egoflow::recorded

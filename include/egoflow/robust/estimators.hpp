@@ -77,17 +77,15 @@ struct PointEstimatorBase {
     return f((ar * sx - ai * sy + (tx - dx)).square() + (ai * sx + ar * sy + (ty - dy)).square());
   }
 
-  /// MSAC cost Σ wᵢ·min(eᵢ², τ²); returns +inf once the model is shown worse than `bail`.
-  /// Sequential early rejection (in the spirit of Matas & Chum's SPRT, ICCV 2005): after each
-  /// block the partial cost is compared with `bail_ratio` times the best model's pro-rata cost; a
-  /// model that is bad on the first blocks is dropped without scoring the rest. bail_ratio ≤ 1 keeps
-  /// only the exact test (partial cost above the whole of `bail`).
+  /// MSAC cost Σ wᵢ·min(eᵢ², τ²); returns +inf once the model is shown worse than `bail`: the
+  /// partial sum is checked after each block of `chunk` points, and since every term is ≥ 0 a
+  /// partial sum above `bail` proves the whole one is (exact: the loop's result does not change).
   /// min() maps a NaN residual to τ² (SSE/NEON min returns its second operand on NaN): NaN is an outlier.
-  double cost(const Model& m, S tau2, double bail, double bail_ratio = 1.0) const noexcept {
-    return data.weight ? cost_impl<true>(m, tau2, bail, bail_ratio) : cost_impl<false>(m, tau2, bail, bail_ratio);
+  double cost(const Model& m, S tau2, double bail) const noexcept {
+    return data.weight ? cost_impl<true>(m, tau2, bail) : cost_impl<false>(m, tau2, bail);
   }
   template <bool Weighted>
-  double cost_impl(const Model& m, S tau2, double bail, double bail_ratio) const noexcept {
+  double cost_impl(const Model& m, S tau2, double bail) const noexcept {
     using V = typename detail::Simd<S>::v;
     using M = typename detail::Simd<S>::m;
     constexpr std::size_t lanes = detail::Simd<S>::lanes;
@@ -95,7 +93,6 @@ struct PointEstimatorBase {
     const S ar = a.real(), ai = a.imag(), tx = m.translation().x(), ty = m.translation().y();
     const S *SX = data.src_x, *SY = data.src_y, *DX = data.dst_x, *DY = data.dst_y, *W = data.weight;
     const V vtau2 = V{} + tau2;
-    const double per_point = bail_ratio > 1.0 ? bail / double(data.size) * bail_ratio : HUGE_VAL;
     double total = 0.0;
     for (std::size_t b = 0; b < data.size; b += chunk) {
       const std::size_t end = std::min(b + chunk, data.size);
@@ -118,8 +115,7 @@ struct PointEstimatorBase {
         part += (Weighted ? W[i] : S(1)) * (e2 < tau2 ? e2 : tau2);
       }
       total += double(part);
-      if (total > bail || (end < data.size && total > per_point * double(end)))
-        return std::numeric_limits<double>::infinity();
+      if (total > bail) return std::numeric_limits<double>::infinity();
     }
     return total;
   }

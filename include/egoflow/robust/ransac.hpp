@@ -11,9 +11,25 @@
 //   std::size_t num_data() const;            Scalar weight(std::size_t) const;
 //   bool minimal_solve(const std::uint32_t* sample, Model&) const;   // false: degenerate sample
 //   Scalar squared_error(const Model&, std::size_t) const;
-// optional hooks, used when present:
+// Optional hooks, detected at compile time and used when present (a policy with none still runs:
+// see tests/test_ransac.cpp's minimal estimator):
 //   bool least_squares(const std::uint32_t* idx, std::size_t n, Model&) const;
+//       non-minimal fit on an index list: enables local optimisation and the final refit.
+//   bool refit_inliers(const Model& m, Scalar tau2, Model& out, std::size_t& count, double& cost) const;
+//       one fused pass: least squares on m's inliers into `out`, and m's inlier count and MSAC
+//       cost; replaces flags + index list + least_squares + a scoring pass.
+//   double cost(const Model&, Scalar tau2, double bail) const;     // MSAC cost, +inf once > bail
+//   std::size_t count_inliers(const Model&, Scalar tau2) const;
+//   std::size_t inlier_flags(const Model&, Scalar tau2, std::uint8_t* mask) const;
+//       the batch scoring trio (vectorised), taken only all three together, instead of a loop
+//       over squared_error().
 //   void residual_jacobian(const Model&, std::size_t, Vec2& r, Eigen::Matrix<Scalar,2,dof>& J) const;
+//       per-datum residual and its Jacobian in the model's tangent order: gives the covariance.
+//   void inlier_information(const Model&, Scalar tau2, Eigen::Matrix<double,dof,dof>& H,
+//                           double& weighted_sq_residuals, std::size_t& count) const;
+//       H = Σ wᵢJᵢᵀJᵢ over the inliers in closed form (from moments), instead of residual_jacobian.
+// With neither residual_jacobian nor inlier_information the covariance is unknown: the result's
+// covariance is NaN (never a zero that would read as "exact").
 //
 // No allocation: everything lives in a RansacWorkspace sized once for the largest field.
 #include <Eigen/Core>
@@ -48,9 +64,10 @@ struct RansacOptions {
   /// Refits on the inliers when a new best model is found (0 disables LO); the final least squares
   /// then iterates (up to 3 more refits) unless the best is already converged.
   std::size_t local_optimization_steps = 4;
-  /// Early rejection of a sample's model once its partial cost exceeds this multiple of the best
-  /// model's pro-rata cost (1 = exact MSAC comparison only).
-  double early_reject_ratio = 1.5;
+  /// Stop scoring a sample's model once its partial MSAC cost exceeds the best model's whole cost:
+  /// it can no longer win. Exact — the same samples, models and result, less work on bad samples.
+  /// (Plain RANSAC counts inliers and cannot bail this way.)
+  bool early_bailout = true;
   /// LO runs on a new best only if its cost is below this fraction of the last LO'd model's
   /// (Chum et al. 2003 run LO on every new best; nearly all of those are raw samples a hair better).
   double lo_gain = 0.95;
@@ -119,8 +136,11 @@ struct RansacResult {
   std::size_t degenerate_samples = 0;  ///< samples the minimal solver refused
   Scalar residual_rms = Scalar(0);     ///< weighted RMS of the inlier residual norms
   Scalar cost = Scalar(0);             ///< MSAC cost of the model
-  /// Covariance of the model parameters in the estimator's order (SE(2): tx, ty, θ).
-  Eigen::Matrix<Scalar, dof, dof> covariance = Eigen::Matrix<Scalar, dof, dof>::Zero();
+  /// Covariance of the model parameters in the estimator's order (SE(2): tx, ty, θ); NaN when the
+  /// estimator has no Jacobian hook (unknown), see has_covariance().
+  Eigen::Matrix<Scalar, dof, dof> covariance = Eigen::Matrix<Scalar, dof, dof>::Constant(std::numeric_limits<Scalar>::quiet_NaN());
+
+  bool has_covariance() const noexcept { return covariance.allFinite(); }
 
   bool ok() const noexcept { return status == Status::ok; }
   Scalar inlier_ratio() const noexcept {
@@ -196,7 +216,7 @@ struct Score {
 // cost()/count_inliers() when it has them.
 template <class E>
 Score score_model(const E& est, const typename E::Model& m, double tau2, double bail_cost,
-                  bool want_count, double bail_ratio = 1.0) noexcept {
+                  bool want_count) noexcept {
   using S = typename E::Scalar;
   Score s;
   if constexpr (has_batch_score<E>::value) {
@@ -204,7 +224,7 @@ Score score_model(const E& est, const typename E::Model& m, double tau2, double 
     if (want_count) s.inliers = est.count_inliers(m, static_cast<S>(tau2));
     else s.cost = est.cost(m, static_cast<S>(tau2), bail_cost);
   } else {
-    (void)want_count, (void)bail_ratio;
+    (void)want_count;
     s.cost = 0.0;
     const S t2 = static_cast<S>(tau2);
     for (std::size_t i = 0; i < est.num_data(); ++i) {
@@ -361,8 +381,7 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
     }
     detail::Score s;
     if (opt.scoring == Scoring::msac) {
-      s = detail::score_model(est, cand, tau2, have_best ? best_score.cost : HUGE_VAL, false,
-                              opt.early_reject_ratio);
+      s = detail::score_model(est, cand, tau2, have_best && opt.early_bailout ? best_score.cost : HUGE_VAL, false);
       if (have_best && !(s.cost < best_score.cost)) continue;
     } else {
       // Plain RANSAC: the count decides; the cost is only needed to break ties.

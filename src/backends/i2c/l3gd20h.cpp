@@ -189,7 +189,10 @@ GyroStatus L3gd20h::open() {
   }
   close_bus();
   cfg_.address = 0;
-  if (wrong_id && last == GyroStatus::nack) last = GyroStatus::wrong_id;
+  // A part that answered with another identity: wrong_id, whether or not a second address was
+  // tried (with one address given, the last read *succeeded*, and returning its ok sent callers
+  // into a poll loop that reopened forever).
+  if (wrong_id && (last == GyroStatus::nack || last == GyroStatus::ok)) last = GyroStatus::wrong_id;
   message_ = last == GyroStatus::nack ? opt_.bus + ": no L3GD20H answers at " + (opt_.address ? hex(opt_.address) : std::string("0x6B or 0x6A")) + " (" + why + ")"
                                       : why;
   return last;

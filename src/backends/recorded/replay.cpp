@@ -249,7 +249,9 @@ Score score(const std::vector<TruthRow>& truth, const std::vector<EstimateRow>& 
     ++s.matched;
     const TruthRow &a = truth[j - 1], &b = truth[j];
     const double dt = b.t_s - a.t_s;
-    const double c = std::cos(b.yaw_rad), sn = std::sin(b.yaw_rad);
+    const double dyaw = std::remainder(b.yaw_rad - a.yaw_rad, 2 * M_PI);
+    const double yaw_mid = a.yaw_rad + 0.5 * dyaw;  // the heading the estimate's velocity is in
+    const double c = std::cos(yaw_mid), sn = std::sin(yaw_mid);
     const double dx = (b.x_m - a.x_m) / dt, dy = (b.y_m - a.y_m) / dt;
     const double vx = c * dx + sn * dy, vy = -sn * dx + c * dy;
     last = &e;
@@ -259,7 +261,7 @@ Score score(const std::vector<TruthRow>& truth, const std::vector<EstimateRow>& 
     const double err = std::hypot(e.vx_mps - vx, e.vy_mps - vy);
     sum += err;
     sum2 += err * err;
-    const double yr = std::remainder(b.yaw_rad - a.yaw_rad, 2 * M_PI) / dt;
+    const double yr = dyaw / dt;
     yaw2 += (e.yaw_rate_rps - yr) * (e.yaw_rate_rps - yr);
     ++nyaw;
   }

@@ -1,0 +1,17 @@
+# cmake -DCMD="prog|arg|..." -DEXIT=2 -DEXPECT=regex [-DWITHIN_S=3] -P expect_exit.cmake
+# The command exits with exactly EXIT, within WITHIN_S seconds, and its stderr+stdout match EXPECT.
+if(NOT DEFINED WITHIN_S)
+  set(WITHIN_S 60)
+endif()
+string(REPLACE "|" ";" CMD "${CMD}")
+string(TIMESTAMP _t0 "%s")
+execute_process(COMMAND ${CMD} RESULT_VARIABLE _rc OUTPUT_VARIABLE _out ERROR_VARIABLE _err TIMEOUT ${WITHIN_S})
+string(TIMESTAMP _t1 "%s")
+math(EXPR _took "${_t1} - ${_t0}")
+if(NOT _rc STREQUAL "${EXIT}")
+  message(FATAL_ERROR "exit '${_rc}' after ${_took} s (expected ${EXIT} within ${WITHIN_S} s)\nstdout: ${_out}\nstderr: ${_err}")
+endif()
+if(NOT "${_err}${_out}" MATCHES "${EXPECT}")
+  message(FATAL_ERROR "output does not match '${EXPECT}':\nstdout: ${_out}\nstderr: ${_err}")
+endif()
+message(STATUS "exit ${_rc} after ${_took} s: ${_err}")
