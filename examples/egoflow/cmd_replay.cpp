@@ -45,7 +45,7 @@ void add_replay(CLI::App& app) {
     std::string dir, output, plot, source = "vectors", model = "se2";
     double height = 0;
     bool no_gyro = false, no_attitude = false, single = false, quiet = false, no_dequantise = false, no_ground_tilt = false;
-    double vector_sigma = -1, slope_sigma = -1;
+    double vector_sigma = -1, slope_sigma = -1, yaw_sigma_floor = -1;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("dir", a->dir, "Recording directory")->required();
@@ -67,6 +67,8 @@ void add_replay(CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--vector-sigma", a->vector_sigma, "The encoder's vector error before rounding, px (dequantisation; default 0.25)")
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--yaw-sigma-floor", a->yaw_sigma_floor,
+                  "Floor on the per-frame sigma of the vision yaw increment, rad (default 1e-3 for vectors.bin, 1.25e-4 otherwise)");
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
   cmd->callback([a]() {
     recorded::ReplayOptions opt;
@@ -80,6 +82,7 @@ void add_replay(CLI::App& app) {
     opt.estimator.ground_tilt.enabled = !a->no_ground_tilt;
     if (a->slope_sigma >= 0) opt.estimator.ground_tilt.slope_sigma_rad = a->slope_sigma * M_PI / 180;
     if (a->vector_sigma > 0) opt.estimator.dequantise.noise_sigma_px = a->vector_sigma;
+    if (a->yaw_sigma_floor >= 0) opt.estimator.yaw.vision_sigma_floor_rad = a->yaw_sigma_floor;
     opt.use_gyro = !a->no_gyro;
     opt.use_attitude = !a->no_attitude;
     opt.single_precision = a->single;

@@ -25,7 +25,7 @@ enum class Status : std::uint8_t {
   intra_frame,          ///< the frame was coded intra: no motion vectors
   refused_reference,    ///< vectors refer to a frame other than the previous one (B-frames)
   // frame sources
-  bad_frame,            ///< image empty, not 8-bit grey, or not the configured size
+  bad_frame,            ///< image empty, not 8-bit grey or not the configured size; or decoded with errors (concealed)
 };
 
 constexpr const char* to_string(Status s) noexcept {

@@ -84,8 +84,12 @@ class PiVectorWriter {
           const double e = (d - truth).norm();
           errors.push_back(e);
           if (e > 4) ++outliers;
-          vx = 2 * int(std::lround(std::clamp(d.x(), -64.0, 64.0) / 2));
-          vy = 2 * int(std::lround(std::clamp(d.y(), -64.0, 64.0) / 2));
+          // Ties (x264's quarter-pel vector exactly on an odd pixel, ~1/8 of the values) go to
+          // the even step (nearbyint under the default rounding mode): lround's half-away-from-
+          // zero put a +0.1 px bias on every vector's magnitude, a rotation and speed error a
+          // real encoder's output need not have.
+          vx = 2 * int(std::nearbyint(std::clamp(d.x(), -64.0, 64.0) / 2));
+          vy = 2 * int(std::nearbyint(std::clamp(d.y(), -64.0, 64.0) / 2));
         } else {
           ++outliers;  // intra: the Pi still reports its search result, unrelated to the motion
           vx = 2 * garbage(rng_);

@@ -23,8 +23,13 @@ double ramp_distance(double t, double ramp_s) {
   return ramp_s * u * u * u * u * (u * u - 3 * u + 2.5);
 }
 
-// Quintic Hermite track through knots (t, q ∈ Rⁿ) with finite-difference velocities and
-// accelerations, zero at the ends and at stops (a knot equal to its neighbour).
+// Quintic Hermite track through knots (t, q ∈ Rⁿ), at rest (velocity and acceleration zero) at
+// the ends and at stops (a knot equal to its neighbour). Between rests the knots' velocities and
+// accelerations are those of the clamped cubic spline through them (one tridiagonal solve per
+// run): mutually consistent, so the track's acceleration — a multirotor's tilt — is smooth.
+// Central differences (as before) are not: their small inconsistency is amplified ∝ 1/h in each
+// quintic's second derivative, and dense waypoints (20 Hz) gave ±1.5° of tilt jitter at the
+// knot rate, a vibration no flight has.
 class HermiteTrack {
  public:
   HermiteTrack(std::vector<double> t, std::vector<Eigen::VectorXd> q) : t_(std::move(t)), q_(std::move(q)) {
@@ -32,15 +37,20 @@ class HermiteTrack {
     const Eigen::Index d = q_.front().size();
     v_.assign(n, Eigen::VectorXd::Zero(d));
     a_.assign(n, Eigen::VectorXd::Zero(d));
-    for (std::size_t i = 1; i + 1 < n; ++i) {
-      const bool stop = (q_[i] - q_[i - 1]).cwiseAbs().maxCoeff() < 1e-12 || (q_[i + 1] - q_[i]).cwiseAbs().maxCoeff() < 1e-12;
-      if (stop) continue;
-      const Eigen::VectorXd s0 = (q_[i] - q_[i - 1]) / (t_[i] - t_[i - 1]);
-      const Eigen::VectorXd s1 = (q_[i + 1] - q_[i]) / (t_[i + 1] - t_[i]);
-      v_[i] = (q_[i + 1] - q_[i - 1]) / (t_[i + 1] - t_[i - 1]);
-      a_[i] = 2.0 * (s1 - s0) / (t_[i + 1] - t_[i - 1]);
-    }
+    auto same = [&](std::size_t i, std::size_t j) { return (q_[i] - q_[j]).cwiseAbs().maxCoeff() < 1e-12; };
+    std::size_t begin = 0;
+    for (std::size_t i = 1; i < n; ++i)
+      if (i + 1 == n || same(i, i + 1)) {  // a rest at i: the run [begin, i] ends there
+        if (i > begin && !same(begin, begin + 1)) spline_run(begin, i);
+        begin = i;
+        while (begin + 1 < n && same(begin, begin + 1)) ++begin;
+        i = begin;
+      }
   }
+  /// Knots with their exact velocities and accelerations (an analytic pattern).
+  HermiteTrack(std::vector<double> t, std::vector<Eigen::VectorXd> q, std::vector<Eigen::VectorXd> v, std::vector<Eigen::VectorXd> a)
+      : t_(std::move(t)), q_(std::move(q)), v_(std::move(v)), a_(std::move(a)) {}
+
   Eigen::VectorXd operator()(double t) const {
     if (t <= t_.front()) return q_.front();
     if (t >= t_.back()) return q_.back();
@@ -54,6 +64,39 @@ class HermiteTrack {
   }
 
  private:
+  // Clamped cubic spline (zero velocity at both rests) through knots [b, e]: second derivatives M
+  // from the tridiagonal system (Thomas algorithm), then each interior knot's velocity and
+  // acceleration; the rests keep zero acceleration (a hold has none).
+  void spline_run(std::size_t b, std::size_t e) {
+    const std::size_t m = e - b;
+    std::vector<double> h(m), diag(m + 1), upper(m + 1);
+    std::vector<Eigen::VectorXd> slope(m), rhs(m + 1);
+    for (std::size_t k = 0; k < m; ++k) {
+      h[k] = t_[b + k + 1] - t_[b + k];
+      slope[k] = (q_[b + k + 1] - q_[b + k]) / h[k];
+    }
+    for (std::size_t k = 0; k <= m; ++k) {
+      const double hl = k > 0 ? h[k - 1] : 0.0, hr = k < m ? h[k] : 0.0;
+      diag[k] = 2 * (hl + hr);
+      upper[k] = hr;
+      const Eigen::VectorXd sl = k > 0 ? slope[k - 1] : Eigen::VectorXd::Zero(q_[b].size());
+      const Eigen::VectorXd sr = k < m ? slope[k] : Eigen::VectorXd::Zero(q_[b].size());
+      rhs[k] = 6 * (sr - sl);
+    }
+    for (std::size_t k = 1; k <= m; ++k) {  // forward elimination; lower[k] = h[k − 1]
+      const double w = h[k - 1] / diag[k - 1];
+      diag[k] -= w * upper[k - 1];
+      rhs[k] -= w * rhs[k - 1];
+    }
+    std::vector<Eigen::VectorXd> M(m + 1);
+    M[m] = rhs[m] / diag[m];
+    for (std::size_t k = m; k-- > 0;) M[k] = (rhs[k] - upper[k] * M[k + 1]) / diag[k];
+    for (std::size_t k = 1; k < m; ++k) {
+      v_[b + k] = slope[k] - h[k] * (2 * M[k] + M[k + 1]) / 6;
+      a_[b + k] = M[k];
+    }
+  }
+
   std::vector<double> t_;
   std::vector<Eigen::VectorXd> q_, v_, a_;
 };
@@ -156,17 +199,37 @@ Trajectory flight(double seconds) {
 }
 
 Trajectory agile(double seconds) {
-  // The fast end of the envelope: the flight preset's pattern, faster and higher — up to 2.6 m/s,
-  // yaw rates up to 46 deg/s, height 1 -> 3 m, up to ~11 deg of tilt from the acceleration and the
-  // same 1 deg oscillation.
-  const double ramp = std::min(2.0, 0.3 * seconds);
+  // The fast end of the envelope, flown as a plane or a forward-flying multirotor flies: heading
+  // along the path (no side slip) at 2.5 m/s, S-turns ψ = Ψ·sin(2πτ/9 s) of up to 45 deg/s, height
+  // 1 -> 3 m, ~11 deg of bank from the centripetal acceleration (v·ω) plus a 1 deg oscillation. The
+  // plane position ∫ v·(cos ψ, sin ψ) dτ has no closed form: RK4 at 10 ms knots, joined by quintic
+  // Hermite segments with the exact velocity and acceleration at each knot; the time warp ramps
+  // the pattern from and to rest.
+  const double ramp = std::min(2.0, 0.3 * seconds), span = seconds - ramp;
+  const double v = 2.5, period = 9.0, w = 2 * M_PI / period, amp = 45 * kDeg / w;
+  auto psi = [=](double tau) { return amp * std::sin(w * tau); };
+  auto psi_rate = [=](double tau) { return amp * w * std::cos(w * tau); };
+  const double step = 0.01;
+  std::vector<double> knots;
+  std::vector<Eigen::VectorXd> q, dq, ddq;
+  Eigen::Vector2d p(0, 0);
+  auto vel = [&](double tau) { return Eigen::Vector2d(v * std::cos(psi(tau)), v * std::sin(psi(tau))); };
+  for (double tau = 0;; tau += step) {
+    const double c = std::cos(psi(tau)), sn = std::sin(psi(tau));
+    knots.push_back(tau);
+    q.push_back(p);
+    dq.push_back(Eigen::Vector2d(v * c, v * sn));
+    ddq.push_back(Eigen::Vector2d(-v * psi_rate(tau) * sn, v * psi_rate(tau) * c));
+    if (tau > span) break;
+    const Eigen::Vector2d k1 = vel(tau), k2 = vel(tau + step / 2), k4 = vel(tau + step);
+    p += step / 6 * (k1 + 4 * k2 + k4);  // RK4 of a right-hand side that depends on τ only (Simpson)
+  }
+  auto track = std::make_shared<HermiteTrack>(knots, q, dq, ddq);
   return Trajectory(
       [=](double t) {
-        const double tau = (seconds - ramp) * move_profile(t, seconds, ramp);
-        const double w = 2 * M_PI;
-        return PathPoint{3.0 * std::sin(w * tau / 16) + 0.6 * std::sin(w * tau / 4.6),
-                         1.8 * std::sin(w * tau / 9) + 0.25 * std::sin(w * tau / 4.3), 2.0 - 1.0 * std::cos(w * tau / 11),
-                         1.0 * std::sin(w * tau / 12) + 0.2 * std::sin(w * tau / 4.4)};
+        const double tau = span * move_profile(t, seconds, ramp);
+        const Eigen::VectorXd xy = (*track)(tau);
+        return PathPoint{xy[0], xy[1], 2.0 - 1.0 * std::cos(2 * M_PI * tau / 12), psi(tau)};
       },
       Attitude::multirotor, seconds,
       [](double t) { return Eigen::Vector2d(1 * kDeg * std::sin(2 * M_PI * 0.8 * t), 0.8 * kDeg * std::cos(2 * M_PI * 0.65 * t)); });
@@ -236,7 +299,7 @@ const std::vector<PresetInfo>& presets() {
       {"circles", "level camera 0.8 m high, circles of 1 m radius at 0.6 m/s, heading along the circle (the paper's Circles)"},
       {"hover", "hover at 1.2 m with slow drift, a 180 deg turn in place, +-3 deg tilt oscillation at 1 Hz"},
       {"flight", "agile multirotor flight: height 1.0 -> 2.5 -> 1.5 m, up to ~2 m/s, yaw turns, tilt from acceleration"},
-      {"agile", "fast agile flight: up to 2.6 m/s, 46 deg/s yaw, height 1 -> 3 m, up to ~11 deg tilt from acceleration"},
+      {"agile", "fast agile flight, heading along the path: 2.5 m/s, S-turns up to 45 deg/s, height 1 -> 3 m, ~11 deg bank"},
   };
   return p;
 }

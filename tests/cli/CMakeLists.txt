@@ -11,8 +11,20 @@ add_test(NAME cli_replay_vectors_memory
          COMMAND run_limited ${_max_kb} $<TARGET_FILE:egoflow> replay ${_sample} -q -o ${CMAKE_CURRENT_BINARY_DIR}/est.csv)
 # Exit code decides (run_limited fails over the limit); the output is checked by cli_score.
 set_tests_properties(cli_replay_vectors_memory PROPERTIES FIXTURES_SETUP cli_estimates)
-add_test(NAME cli_score COMMAND egoflow score ${_sample} ${CMAKE_CURRENT_BINARY_DIR}/est.csv)
-set_tests_properties(cli_score PROPERTIES FIXTURES_REQUIRED cli_estimates PASS_REGULAR_EXPRESSION "\\| sample \\| 599 \\| 599 \\| 0\\.00[0-9][0-9] ")
+# egoflow_check_row(NAME ROW r PAIRS n MAX_MEAN m/s MAX_YAW deg/s MAX_POS_PCT % COMMAND ...): the
+# command's accuracy table row, checked by number. Bounds: the measured value with a stated margin,
+# so that a 2× regression fails.
+function(egoflow_check_row name)
+  cmake_parse_arguments(X "" "ROW;PAIRS;MAX_MEAN;MAX_YAW;MAX_POS_PCT" "COMMAND" ${ARGN})
+  string(REPLACE ";" "|" _cmd "${X_COMMAND}")
+  add_test(NAME ${name} COMMAND ${CMAKE_COMMAND} "-DCMD=${_cmd}" -DROW=${X_ROW} -DPAIRS=${X_PAIRS} -DMAX_MEAN=${X_MAX_MEAN}
+                                -DMAX_YAW=${X_MAX_YAW} -DMAX_POS_PCT=${X_MAX_POS_PCT} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_row.cmake)
+endfunction()
+# data/sample (aero_flight), vectors: measured 0.0086 m/s, 0.071 deg/s, 0.78 % — bounds ≈ 1.3×, the
+# position at the issue's 1 % target.
+egoflow_check_row(cli_score ROW sample PAIRS 599 MAX_MEAN 0.0112 MAX_YAW 0.095 MAX_POS_PCT 1.0
+                  COMMAND $<TARGET_FILE:egoflow> score ${_sample} ${CMAKE_CURRENT_BINARY_DIR}/est.csv)
+set_tests_properties(cli_score PROPERTIES FIXTURES_REQUIRED cli_estimates)
 add_test(NAME cli_limits COMMAND egoflow limits --fps 30 --height 1)
 set_tests_properties(cli_limits PROPERTIES PASS_REGULAR_EXPRESSION "\\| 1\\.00 \\| 0\\.0566 / 3\\.62")
 # egoflow_expect_exit(NAME EXIT CODE EXPECT REGEX [WITHIN_S S] COMMAND ...): exactly that exit
@@ -29,8 +41,9 @@ endfunction()
 egoflow_expect_exit(cli_missing_dir_exits_2 EXIT 2 EXPECT "/nonexistent/recording"
                     COMMAND $<TARGET_FILE:egoflow> replay /nonexistent/recording)
 if(TARGET egoflow_ffmpeg)
-  add_test(NAME cli_replay_h264 COMMAND egoflow replay ${_sample} --source h264 -q)
-  set_tests_properties(cli_replay_h264 PROPERTIES PASS_REGULAR_EXPRESSION "\\| sample \\| 599 \\| 599 \\| 0\\.00")
+  # measured 0.0048 m/s, 0.052 deg/s, 0.19 %
+  egoflow_check_row(cli_replay_h264 ROW sample PAIRS 599 MAX_MEAN 0.0063 MAX_YAW 0.070 MAX_POS_PCT 0.38
+                    COMMAND $<TARGET_FILE:egoflow> replay ${_sample} --source h264 -q)
 endif()
 # Pictures (matplotlib scripts).
 add_test(NAME cli_replay_plot COMMAND egoflow replay ${_sample} -q --plot ${CMAKE_CURRENT_BINARY_DIR}/replay.png)
@@ -48,8 +61,10 @@ if(TARGET egoflow_sim_plugin)
   set_tests_properties(cli_sim_list PROPERTIES PASS_REGULAR_EXPRESSION "squares .*circles .*hover .*flight ")
   add_test(NAME cli_sim COMMAND egoflow sim --preset hover --seconds 2 --seed 5 --x264-preset fast --out ${_sim})
   set_tests_properties(cli_sim PROPERTIES FIXTURES_SETUP cli_sim PASS_REGULAR_EXPRESSION "wrote .*: 61 frames \\(0 dropped\\)")
-  add_test(NAME cli_sim_replay COMMAND egoflow replay ${_sim} -q)
-  set_tests_properties(cli_sim_replay PROPERTIES FIXTURES_REQUIRED cli_sim PASS_REGULAR_EXPRESSION "\\| sim_hover \\| 60 \\| 60 \\| 0\\.0")
+  # measured 0.0131 m/s, 0.138 deg/s, 0.003 m of a 0.07-m path (4.7 %)
+  egoflow_check_row(cli_sim_replay ROW sim_hover PAIRS 60 MAX_MEAN 0.017 MAX_YAW 0.18 MAX_POS_PCT 8.5
+                    COMMAND $<TARGET_FILE:egoflow> replay ${_sim} -q)
+  set_tests_properties(cli_sim_replay PROPERTIES FIXTURES_REQUIRED cli_sim)
   add_test(NAME cli_sim_bad_texture COMMAND egoflow sim --texture /nonexistent/ground.png --out ${CMAKE_CURRENT_BINARY_DIR}/sim_bad)
   set_tests_properties(cli_sim_bad_texture PROPERTIES PASS_REGULAR_EXPRESSION "/nonexistent/ground.png: cannot open")
   add_test(NAME cli_sim_unknown_preset COMMAND egoflow sim --preset loops --out ${CMAKE_CURRENT_BINARY_DIR}/sim_bad)

@@ -239,6 +239,11 @@ TEST_CASE("Bad input: missing, not H.264, garbage, truncated", "[ffmpeg][errors]
   { std::ofstream(dir + "/damaged.h264", std::ios::binary) << damaged; }
   const auto dd = decode(dir + "/damaged.h264");
   CHECK(dd.frames.size() >= 5);
+  INFO("warnings: " << dd.warnings.size());
+  REQUIRE_FALSE(dd.warnings.empty());
+  CHECK_THAT(dd.warnings.front(), Catch::Contains("damaged.h264") && Catch::Contains("concealed"));
+  // The concealed picture is not taken as a measurement.
+  CHECK(std::count_if(dd.frames.begin(), dd.frames.end(), [](const auto& f) { return f.status == Status::bad_frame; }) >= 1);
 }
 
 TEST_CASE("The bundled sample through the h264 source meets the agile-flight targets", "[ffmpeg][e2e]") {

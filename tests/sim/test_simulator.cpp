@@ -51,12 +51,13 @@ sim::SimOptions flight_options(const std::string& name, double seconds) {
 }
 
 // What the simulated errors allow (per frame pair, at the flight's mean height h):
-//   vision:   σ_px · h · fps / f / √(N/4)   — the encoder's per-vector error over a quarter of
-//             the blocks (inliers, and their errors are not independent);
-//   rounding: 0.77 px · h · fps / f          — the mean error of one 2-px-rounded translation
-//             (E|r| for r uniform in ±1 px per axis); only for vectors.bin;
-//   gyro:     σ_g · h · √(fps / rate)         — rotation noise left over one interval;
-//   bias:     |b| · h                         — a gyro bias the estimator has not yet learnt.
+//   vision:   σ · h · fps / f / √(N/4)   — the per-vector error σ over a quarter of the blocks
+//             (inliers, and their errors are not independent); σ is the encoder's (from the
+//             simulator's own comparison with the true flow) and, for vectors.bin, its 2-px
+//             rounding in quadrature (q/√12 per axis: the interval fit leaves no rounding bias,
+//             only the rounding's noise);
+//   gyro:     σ_g · h · √(fps / rate)     — rotation noise left over one interval;
+//   bias:     |b| · h                     — a gyro bias the estimator has not yet learnt.
 struct Tolerance {
   double velocity_mps, yaw_dps;
 };
@@ -64,13 +65,12 @@ Tolerance tolerance(const sim::SimOptions& o, const sim::SimSummary& s, double h
   const CameraModel<double> cam = recorded::read_camera_yaml(o.camera_path);
   const double fps = cam.fps, f = cam.focal();
   const double blocks = double((cam.width_px / 16) * (cam.height_px / 16));
-  const double sigma_px = 1.4826 * s.median_vector_error_px;
+  const double sigma_px = std::hypot(1.4826 * s.median_vector_error_px, rounded ? 2.0 / std::sqrt(12.0) : 0.0);
   const double vision = sigma_px * h * fps / f / std::sqrt(blocks / 4);
-  const double rounding = rounded ? 0.77 * h * fps / f : 0.0;
   const double gyro = o.sensors.gyro_noise_rps * std::sqrt(fps / o.sensors.gyro_rate_hz);
   const double bias = s.gyro_bias_rps.norm();
   Tolerance t;
-  t.velocity_mps = 3 * std::hypot(vision, gyro * h) + rounding + bias * h;
+  t.velocity_mps = 3 * std::hypot(vision, gyro * h) + bias * h;
   t.yaw_dps = (3 * gyro + std::abs(s.gyro_bias_rps.z())) * 180 / M_PI;
   return t;
 }
@@ -239,4 +239,25 @@ TEST_CASE("dropped frames, jitter, brightness change and moving objects", "[sim]
   const auto r = testing::replay_and_score(o.out_dir, ro);
   CHECK(r.summary.pairs == s.frames - 1);
   check_score(r, tolerance(o, s, 0.8, false));
+}
+
+TEST_CASE("the fast agile flight: the Pi vectors' final position within max(1 %, 0.03 m)", "[sim][e2e]") {
+  // 2.5 m/s with the heading along the path, S-turns of 45 deg/s, ~11 deg of bank, 1 -> 3 m: the
+  // flight on which vectors.bin once drifted 1.3-1.5 % of the path. Two causes, both fixed: the
+  // simulator's rounding put x264's ties (exactly odd pixels) away from zero, a +0.1 px bias on
+  // every vector's magnitude that read as rotation; and a hovering start that rocks about x/y
+  // hid the z bias from the stationary start, so it had to be learnt from the 2-px vision yaw
+  // while the heading drifted (1° over the first 8 s).
+  sim::SimOptions o = flight_options("sim_agile", 15);
+  o.preset = "agile";
+  o.seed = 3;
+  const sim::SimSummary s = sim::simulate(o);
+  REQUIRE(s.frames == 451);
+  recorded::ReplayOptions ro;
+  const auto r = testing::replay_and_score(o.out_dir, ro);
+  const recorded::Score& sc = r.score;
+  INFO("mean " << sc.mean_velocity_error_mps << " yaw " << sc.yaw_rate_rms_dps << " pos " << sc.final_position_error_m << " m of "
+               << sc.path_length_m << " m (" << sc.final_position_error_pct() << " %)");
+  CHECK(sc.invalid_share() == 0);
+  CHECK(sc.final_position_error_m <= std::max(0.01 * sc.path_length_m, 0.03));
 }

@@ -161,3 +161,34 @@ TEST_CASE("trajectory files: waypoints, stops, given attitude, errors", "[sim][t
     CHECK_THROWS_WITH(load_trajectory("/nonexistent/f.csv"), Catch::Contains("/nonexistent/f.csv"));
   }
 }
+
+TEST_CASE("dense waypoints of a smooth flight give a smooth tilt (no knot-rate vibration)", "[sim][trajectory]") {
+  // A circle of 2 m radius at 2 m/s (centripetal 2 m/s², a multirotor tilt of atan(2/g) = 11.5°),
+  // written as waypoints every 50 ms and entered from rest over 2 s. In the cruise the tilt
+  // must be the analytic one; knots with inconsistent derivatives gave ±1.5° at 20 Hz.
+  const double r = 2.0, v = 2.0, ramp = 2.0, T = 12.0;
+  std::string text = "t_s,x_m,y_m,height_m,yaw_rad\n";
+  for (int k = 0; k <= int(T / 0.05); ++k) {
+    const double t = 0.05 * k;
+    // Arc length of a C2 ramp to speed v (move_profile's shape), then cruise.
+    const double s = v * (T - ramp) * move_profile(t, T, ramp);
+    char line[160];
+    std::snprintf(line, sizeof line, "%.3f,%.9f,%.9f,1.5,%.9f\n", t, r * std::sin(s / r), r * (1 - std::cos(s / r)), s / r);
+    text += line;
+  }
+  const Trajectory traj = load_trajectory(write_file("circle.csv", text), Attitude::multirotor);
+  const double expected = std::atan(v * v / r / 9.80665);
+  double worst = 0, worst_rate = 0;
+  for (double t = 3.0; t < 9.0; t += 0.01) {
+    const Pose p = traj.pose(t);
+    worst = std::max(worst, std::abs(std::acos(p.world_R_cam()(2, 2)) - expected));
+    // Roll/pitch rates stay those of a steady turn: the body rate about x/y is tiny.
+    const Eigen::Vector3d w = traj.body_rate_rps(t);
+    worst_rate = std::max(worst_rate, w.head<2>().norm());
+  }
+  INFO("worst tilt error " << worst * 180 / M_PI << " deg, worst x/y rate " << worst_rate * 180 / M_PI << " deg/s");
+  CHECK(worst < 0.1 * M_PI / 180);
+  // A steady banked turn at ω = 1 rad/s: the body x/y rate is ω·sin(tilt) ≈ 0.2 rad/s (yaw rate seen
+  // in the tilted frame) — bounded, no vibration on top.
+  CHECK(worst_rate < 1.0 * std::sin(expected) + 0.02);
+}

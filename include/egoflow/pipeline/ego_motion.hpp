@@ -644,8 +644,10 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     frame_index_ = 1;
     R_wc_.setIdentity();
     P_bz_ = opt_.yaw.initial_bias_sigma_rps * opt_.yaw.initial_bias_sigma_rps;
-    bool stationary_bias = false;
-    // Initial bias from a stationary stretch before the first frame.
+    bool stationary_bias = false, stationary_z = false;
+    // Initial bias from a stationary stretch before the first frame, axis by axis: a hovering
+    // multirotor rocks about x/y (no flat rate there) but does not yaw, and its z bias — the one
+    // only the vision yaw could teach later, slowly, while the heading drifts — is known at once.
     if (opt_.initial_bias_from_stationary && gyro_.size() > 0) {
       Eigen::Vector3d sum = Eigen::Vector3d::Zero();
       std::size_t n = 0;
@@ -657,18 +659,23 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       }
       if (n >= 20) {
         const Eigen::Vector3d mean = sum / double(n);
-        double max_dev = 0;
+        Eigen::Vector3d max_dev = Eigen::Vector3d::Zero();
         for (std::size_t i = 0; i < gyro_.size(); ++i) {
           const GyroSample& g = gyro_[i];
           if (g.t_s < t - opt_.stationary_window_s || g.t_s > t) continue;
-          max_dev = std::max(max_dev, (g.rate_rps - mean).cwiseAbs().maxCoeff());
+          max_dev = max_dev.cwiseMax((g.rate_rps - mean).cwiseAbs());
         }
-        // Stationary: small mean, and no sample further from it than the white noise explains
-        // (a slow turn or a tilt oscillation has a small mean too, but not a flat rate).
+        // Stationary (per axis): small mean, and no sample further from it than the white noise
+        // explains (a slow turn or a tilt oscillation has a small mean too, but not a flat rate).
         const double noise = 5.0 * std::sqrt(std::max(gyro_var_, 1e-10)) + 0.002;
-        if (mean.cwiseAbs().maxCoeff() < opt_.stationary_max_rate_rps && max_dev < noise) {
+        bool flat[3];
+        for (int a = 0; a < 3; ++a) flat[a] = std::abs(mean[a]) < opt_.stationary_max_rate_rps && max_dev[a] < noise;
+        if (flat[0] && flat[1] && flat[2]) {
           bias_ = mean;
           stationary_bias = true;
+        } else if (flat[2]) {
+          bias_.z() = mean.z();
+          stationary_z = true;
         }
       }
     }
@@ -680,7 +687,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     P_att_(0, 4) = P_att_(4, 0) = -o2;  // the first source tilt = truth + offset: δθ and o start anti-correlated
     P_att_(1, 5) = P_att_(5, 1) = -o2;
     offset_.setZero();
-    if (stationary_bias) P_bz_ *= 0.01;
+    if (stationary_bias || stationary_z) P_bz_ *= 0.01;
     AttitudeSample as;
     if (attitude_.for_time(t, opt_.attitude.max_gap_s, as)) {
       R_wc_ = rotation_from_rpy(as.roll_rad, as.pitch_rad, 0.0) * opt_.attitude.body_R_camera;

@@ -154,6 +154,14 @@ struct H264VectorSource::Impl {
       const std::int64_t pts = frame->best_effort_timestamp;
       out.t_s = pts == AV_NOPTS_VALUE ? double(out.index) / 30.0 : double(pts) * info.time_base_s;
     }
+    // A damaged slice is not an error of receive_frame: the decoder conceals it (copies from the
+    // neighbours) and says so only in the frame's flags. Those vectors are not measurements.
+    if (frame->decode_error_flags || (frame->flags & AV_FRAME_FLAG_CORRUPT)) {
+      ++damaged_packets;
+      warnings.push_back(url + ": frame " + std::to_string(out.index) + " (packet at byte offset " + std::to_string(frame->pkt_pos) +
+                         ") decoded with errors and concealed; its vectors are not used (bad_frame)");
+      out.status = Status::bad_frame;
+    }
     detail::fill_vectors(frame, info.width_px, info.height_px, out);
     av_frame_unref(frame);
     return true;
