@@ -55,9 +55,19 @@ Eigen::Vector2d reproject(const CameraModel<double>& cam, const Pose& a, const P
 class PiVectorWriter {
  public:
   PiVectorWriter(const CameraModel<double>& cam, std::uint64_t seed)
-      : cam_(cam), layout_{cam.width_px, cam.height_px, 16}, rng_(seed ^ 0x1b7a),
+      : cam_(cam), layout_{cam.width_px, cam.height_px, 16}, rng_(seed ^ 0x1b7a), tie_(0, 1),
         sum_(std::size_t(layout_.mb_cols()) * std::size_t(layout_.mb_rows())),
         weight_(sum_.size()), records_(layout_.bytes_per_frame()) {}
+
+  // To the Pi's 2-px steps. x264's vectors are quarter-pel, so ~1/8 of them sit exactly on an
+  // odd pixel, a tie: broken at random (seeded), the reading's mean is the vector itself. A fixed
+  // rule biases: half away from zero (lround) added +0.1 px to every vector's magnitude, read as
+  // rotation and speed; half to even rounded a uniform 9-px field always down.
+  int round_to_step(double v) {
+    const double h = std::clamp(v, -64.0, 64.0) / 2, lo = std::floor(h);
+    if (std::abs(h - lo - 0.5) < 1e-9) return 2 * int(lo + double(tie_(rng_)));
+    return 2 * int(std::lround(h));
+  }
 
   /// The frame's records (valid until the next call).
   const std::uint8_t* records(const ffmpeg::VectorFrame& vf, const std::uint8_t* prev, const std::uint8_t* cur, const Pose& pose_prev,
@@ -84,12 +94,8 @@ class PiVectorWriter {
           const double e = (d - truth).norm();
           errors.push_back(e);
           if (e > 4) ++outliers;
-          // Ties (x264's quarter-pel vector exactly on an odd pixel, ~1/8 of the values) go to
-          // the even step (nearbyint under the default rounding mode): lround's half-away-from-
-          // zero put a +0.1 px bias on every vector's magnitude, a rotation and speed error a
-          // real encoder's output need not have.
-          vx = 2 * int(std::nearbyint(std::clamp(d.x(), -64.0, 64.0) / 2));
-          vy = 2 * int(std::nearbyint(std::clamp(d.y(), -64.0, 64.0) / 2));
+          vx = round_to_step(d.x());
+          vy = round_to_step(d.y());
         } else {
           ++outliers;  // intra: the Pi still reports its search result, unrelated to the motion
           vx = 2 * garbage(rng_);
@@ -119,6 +125,7 @@ class PiVectorWriter {
   CameraModel<double> cam_;
   InlineVectorLayout layout_;
   std::mt19937_64 rng_;
+  std::uniform_int_distribution<int> tie_;
   std::vector<Eigen::Vector2d> sum_;
   std::vector<double> weight_;
   std::vector<std::uint8_t> records_;

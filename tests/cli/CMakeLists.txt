@@ -61,8 +61,8 @@ if(TARGET egoflow_sim_plugin)
   set_tests_properties(cli_sim_list PROPERTIES PASS_REGULAR_EXPRESSION "squares .*circles .*hover .*flight ")
   add_test(NAME cli_sim COMMAND egoflow sim --preset hover --seconds 2 --seed 5 --x264-preset fast --out ${_sim})
   set_tests_properties(cli_sim PROPERTIES FIXTURES_SETUP cli_sim PASS_REGULAR_EXPRESSION "wrote .*: 61 frames \\(0 dropped\\)")
-  # measured 0.0131 m/s, 0.138 deg/s, 0.003 m of a 0.07-m path (4.7 %)
-  egoflow_check_row(cli_sim_replay ROW sim_hover PAIRS 60 MAX_MEAN 0.017 MAX_YAW 0.18 MAX_POS_PCT 8.5
+  # measured 0.0062 m/s, 0.191 deg/s, 0.2 mm of a 0.07-m path (0.28 %)
+  egoflow_check_row(cli_sim_replay ROW sim_hover PAIRS 60 MAX_MEAN 0.009 MAX_YAW 0.25 MAX_POS_PCT 0.5
                     COMMAND $<TARGET_FILE:egoflow> replay ${_sim} -q)
   set_tests_properties(cli_sim_replay PROPERTIES FIXTURES_REQUIRED cli_sim)
   add_test(NAME cli_sim_bad_texture COMMAND egoflow sim --texture /nonexistent/ground.png --out ${CMAKE_CURRENT_BINARY_DIR}/sim_bad)

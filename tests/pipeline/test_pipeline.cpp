@@ -146,12 +146,12 @@ TEMPLATE_TEST_CASE("An attitude source's offset does not turn into yaw: the grou
   // cannot tell the offset from a tilt: the level frame stays 0.5° off. Over 1 m at 1 m/s and
   // 30 fps (τ = 1/30 per frame) a similarity fit then reads ≈ |τ|·δ/2 = 1.5e-4 rad per frame
   // (4.4e-3 rad/s, 0.25 deg/s) of rotation, the same sign every frame: 2.6° of heading over 10 s.
-  // Fitting the tilt takes it out: on exact vectors entirely (measured 1e-6 rad/s). On 2-px
+  // Fitting the tilt takes it out: on exact vectors to 1 % (measured 3.6e-5 rad/s). On 2-px
   // records of this uniform 17.7-px field hardly any block is near a rounding step, and the
   // intervals cannot tell the 0.1-px pattern from none: the fit keeps close to its prior (the
-  // attitude filter's tilt σ, ~0.6° here) and removes only part of the bias (measured 15 %).
-  // Real fields vary across the image (perspective, turns, height changes) and show it: on
-  // aero_flight's vectors.bin the heading error over 20 s fell from 1.8° to 0.2° (README).
+  // attitude filter's tilt σ, ~0.6° here) and removes only part of the bias (measured 14 %).
+  // Real fields vary across the image (perspective, turns, height changes) and show it (README:
+  // aero_flight's vectors.bin with and without the tilt fit).
   using S = TestType;
   const double v = 1.0, delta = 0.5 * M_PI / 180;
   const Trajectory traj = [v](double t) {
@@ -185,7 +185,7 @@ TEMPLATE_TEST_CASE("An attitude source's offset does not turn into yaw: the grou
     CHECK(std::abs(mean_vision_yaw(without)) > 0.6 * expected_bias);
     CHECK(std::abs(mean_vision_yaw(without)) < 1.6 * expected_bias);
     if (rounded)
-      CHECK(std::abs(mean_vision_yaw(with)) < 0.95 * std::abs(mean_vision_yaw(without)));
+      CHECK(std::abs(mean_vision_yaw(with)) < 0.9 * std::abs(mean_vision_yaw(without)));  // measured 0.86
     else
       CHECK(std::abs(mean_vision_yaw(with)) < 0.01 * expected_bias);
     // The fitted tilt is the level frame's error: g = (Δpitch, −Δroll) for the attitude's error
@@ -222,14 +222,15 @@ TEMPLATE_TEST_CASE("Encoder-like vectors: 2-px rounding, outliers, gyro bias and
   fl.gyro_noise_rps = 0.003;
   const Flight f = fly<S>(traj, EgoMotionOptions{}, fl);
   REQUIRE(valid_count(f) == f.est.size());
-  // Rounding noise bounds the per-frame error; its mean stays well below 2 cm/s.
-  CHECK(mean_velocity_error(f, 30) < 0.02);
+  // Rounding (σ = 2/√12 px), noise and outliers: measured 0.0024 m/s mean error; 0.004 fails a 2×
+  // regression.
+  CHECK(mean_velocity_error(f, 30) < 0.004);
   // The bias is learnt: x/y from the attitude source, z from the vision yaw.
   const Eigen::Vector3d b = f.est.back().gyro_bias_rps;
-  CHECK((b - fl.gyro_bias).norm() < 1.5e-3);
+  CHECK((b - fl.gyro_bias).norm() < 1.5e-3);  // measured 1.05e-3 rad/s
   double yaw2 = 0;
   for (std::size_t i = 30; i < f.est.size(); ++i) yaw2 += std::pow(f.est[i].yaw_rate_rps - f.yaw_rate_true[i], 2);
-  CHECK(std::sqrt(yaw2 / double(f.est.size() - 30)) < 0.003);  // rad/s, ≈ 0.17 deg/s
+  CHECK(std::sqrt(yaw2 / double(f.est.size() - 30)) < 0.002);  // rad/s; measured 1.2e-3 (0.07 deg/s)
 }
 
 TEMPLATE_TEST_CASE("Rounded vectors are fitted as their intervals: no rounding bias in a uniform field", "[pipeline]", float,
@@ -466,4 +467,36 @@ TEMPLATE_TEST_CASE("A no-slip turn reads no lateral velocity: the velocity is in
   const Flight g = fly<S>(straight, EgoMotionOptions{}, FlightOptions{});
   REQUIRE(valid_count(g) == g.est.size());
   CHECK(max_velocity_error(g) < tol_v<S>());
+}
+
+TEST_CASE("A hovering start that rocks about x/y still gives the z bias at once", "[pipeline]") {
+  // Before the first frame the vehicle hovers: ±2° of roll at 1 Hz (no flat x/y rate), no yaw.
+  // The z bias is the gyro's mean z then (to the noise of 100 samples); learning it from the
+  // vision yaw instead takes seconds while the heading drifts.
+  const Trajectory traj = [](double t) {
+    Pose p;
+    p.roll = 0.035 * std::sin(2 * M_PI * t);
+    p.centre_w = Eigen::Vector3d(t > 0 ? 0.5 * t * t : 0.0, 0, -1.0);
+    return p;
+  };
+  FlightOptions fl;
+  fl.seconds = 0.5;
+  fl.attitude = true;
+  fl.gyro_bias = Eigen::Vector3d(0.004, -0.003, 0.0025);
+  fl.gyro_noise_rps = 0.002;
+  const Flight f = fly<double>(traj, EgoMotionOptions{}, fl);
+  REQUIRE(!f.est.empty());
+  const double se = fl.gyro_noise_rps / std::sqrt(100.0);  // the mean of 0.5 s at 200 Hz
+  CHECK(f.est.front().gyro_bias_rps.z() == Approx(0.0025).margin(4 * se));
+  // A level, still start gives all three; a turning one gives none.
+  const Trajectory still = [](double) { return Pose{}; };
+  const Flight g = fly<double>(still, EgoMotionOptions{}, fl);
+  CHECK((g.est.front().gyro_bias_rps - fl.gyro_bias).norm() < 6 * se);
+  const Trajectory turning = [](double t) {
+    Pose p;
+    p.yaw = 0.3 * t;
+    return p;
+  };
+  const Flight h = fly<double>(turning, EgoMotionOptions{}, fl);
+  CHECK(std::abs(h.est.front().gyro_bias_rps.z()) < 1e-3);  // 0.3 rad/s is not taken for a bias
 }

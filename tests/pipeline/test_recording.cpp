@@ -80,9 +80,11 @@ TEST_CASE("A synthetic recording replays end to end", "[recording]") {
   const auto s = recorded::score(recorded::read_truth(dir + "/truth.csv"), recorded::read_estimates(csv));
   CHECK(s.pairs == 60);
   CHECK(s.valid == 60);
-  CHECK(s.mean_velocity_error_mps < 0.02);  // 2-px rounding at 0.5 m/s, 1 m
-  CHECK(s.yaw_rate_rms_dps < 0.5);
-  CHECK(s.final_position_error_m < 0.05);
+  // 2-px records at 0.5 m/s and 1 m, fitted as intervals: measured 0.0011 m/s, 0.016 deg/s and
+  // 0.6 mm; each bound fails a 2× regression.
+  CHECK(s.mean_velocity_error_mps < 0.002);
+  CHECK(s.yaw_rate_rms_dps < 0.03);
+  CHECK(s.final_position_error_m < 0.0011);
 }
 
 TEST_CASE("score() by hand: truth in the interval's middle heading, yaw RMS, final position", "[recording][score]") {
@@ -250,9 +252,9 @@ TEST_CASE("The bundled sample recording meets the accuracy targets", "[recording
     CHECK(sum.pairs == 599);
     // aero_flight: the 2-px floor is 0.0117 m/s; the target is within 0.0035 of it.
     CHECK(s.mean_velocity_error_mps <= 0.0117 + 0.0035);
-    CHECK(s.yaw_rate_rms_dps <= 0.3);
+    CHECK(s.yaw_rate_rms_dps <= 0.1);  // the target is 0.3; measured 0.069 in both precisions
     CHECK(s.invalid_share() <= 0.02);
-    // The issue's target: ≤ max(1 % of the path, 0.03 m) (measured 0.13 %, 0.032 m of 25 m).
+    // The target: ≤ max(1 % of the path, 0.03 m) (measured 0.59 %, 0.148 m of 25 m).
     CHECK((s.final_position_error_pct() <= 1.0 || s.final_position_error_m <= 0.03));
   }
 }

@@ -56,8 +56,13 @@ sim::SimOptions flight_options(const std::string& name, double seconds) {
 //             simulator's own comparison with the true flow) and, for vectors.bin, its 2-px
 //             rounding in quadrature (q/√12 per axis: the interval fit leaves no rounding bias,
 //             only the rounding's noise);
-//   gyro:     σ_g · h · √(fps / rate)     — rotation noise left over one interval;
-//   bias:     |b| · h                     — a gyro bias the estimator has not yet learnt.
+//   gyro:     σ_g · h · √(fps / rate)     — rotation noise left over one interval.
+// The per-frame velocity error then has σ_v = hypot(vision, gyro) per axis; its mean norm is
+// ≈ 1.25·σ_v (Rayleigh), and the bound is twice that, 2.5·σ_v, so that a 2× regression fails.
+// The blocks count as N/2 independent ones (inliers, errors shared between neighbours; N/4 for
+// 2-px records). The
+// gyro bias no longer enters: the stationary start gives it (tests/pipeline). Yaw RMS and final
+// position are bounded by their measured values with the margin stated at each call.
 struct Tolerance {
   double velocity_mps, yaw_dps;
 };
@@ -66,16 +71,18 @@ Tolerance tolerance(const sim::SimOptions& o, const sim::SimSummary& s, double h
   const double fps = cam.fps, f = cam.focal();
   const double blocks = double((cam.width_px / 16) * (cam.height_px / 16));
   const double sigma_px = std::hypot(1.4826 * s.median_vector_error_px, rounded ? 2.0 / std::sqrt(12.0) : 0.0);
-  const double vision = sigma_px * h * fps / f / std::sqrt(blocks / 4);
+  // Rounding errors are shared by more neighbours (a smooth field rounds alike): N/4 there.
+  const double vision = sigma_px * h * fps / f / std::sqrt(blocks / (rounded ? 4 : 2));
   const double gyro = o.sensors.gyro_noise_rps * std::sqrt(fps / o.sensors.gyro_rate_hz);
-  const double bias = s.gyro_bias_rps.norm();
+  (void)s;
   Tolerance t;
-  t.velocity_mps = 3 * std::hypot(vision, gyro * h) + bias * h;
-  t.yaw_dps = (3 * gyro + std::abs(s.gyro_bias_rps.z())) * 180 / M_PI;
+  t.velocity_mps = 2.5 * std::hypot(vision, gyro * h);
   return t;
 }
 
-void check_score(const testing::ReplayScore& r, const Tolerance& tol, double max_invalid = 0.02) {
+// yaw_dps and position_m: the measured values with a margin below 2× (given at each call).
+void check_score(const testing::ReplayScore& r, Tolerance tol, double yaw_dps, double position_m, double max_invalid = 0.02) {
+  tol.yaw_dps = yaw_dps;
   const recorded::Score& s = r.score;
   INFO("mean " << s.mean_velocity_error_mps << " (tol " << tol.velocity_mps << ") yaw " << s.yaw_rate_rms_dps << " (tol "
                << tol.yaw_dps << ") pos " << s.final_position_error_m << " of " << s.path_length_m << " invalid "
@@ -83,7 +90,7 @@ void check_score(const testing::ReplayScore& r, const Tolerance& tol, double max
   CHECK(s.invalid_share() <= max_invalid);
   CHECK(s.mean_velocity_error_mps <= tol.velocity_mps);
   CHECK(s.yaw_rate_rms_dps <= tol.yaw_dps);
-  CHECK(s.final_position_error_m <= 0.02 * s.path_length_m + 0.03);
+  CHECK(s.final_position_error_m <= position_m);
 }
 
 }  // namespace
@@ -170,21 +177,24 @@ TEST_CASE("a simulated flight replays through all three motion sources within it
 
   SECTION("vectors.bin (the Pi encoder's 2-px vectors)") {
     recorded::ReplayOptions ro;
-    check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, true));
+    // measured 0.0179 m/s, 0.123 deg/s, 0.009 m
+    check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, true), 0.2, 0.015);
   }
   SECTION("video.h264 through FFmpeg") {
     recorded::ReplayOptions ro;
     ro.source = "h264";
     ro.source_factory = ffmpeg::h264_replay_source();
     ro.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
-    check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, false));
+    // measured 0.0043 m/s, 0.124 deg/s, 0.009 m
+    check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, false), 0.2, 0.015);
   }
   SECTION("decoded frames through egoflow's block matching") {
     recorded::ReplayOptions ro;
     ro.source = "frames";
     ro.source_factory = opencv::frames_replay_source();
     ro.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
-    check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, false));
+    // measured 0.0044 m/s, 0.137 deg/s, 0.005 m
+    check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, false), 0.22, 0.009);
   }
 }
 
@@ -238,7 +248,7 @@ TEST_CASE("dropped frames, jitter, brightness change and moving objects", "[sim]
   ro.source_factory = ffmpeg::h264_replay_source();
   const auto r = testing::replay_and_score(o.out_dir, ro);
   CHECK(r.summary.pairs == s.frames - 1);
-  check_score(r, tolerance(o, s, 0.8, false));
+  check_score(r, tolerance(o, s, 0.8, false), 0.08, 0.012);  // measured 0.0032 m/s, 0.045 deg/s, 0.007 m
 }
 
 TEST_CASE("the fast agile flight: the Pi vectors' final position within max(1 %, 0.03 m)", "[sim][e2e]") {

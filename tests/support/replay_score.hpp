@@ -25,15 +25,17 @@ inline ReplayScore replay_and_score(const std::string& dir, const recorded::Repl
   return r;
 }
 
-/// The agile-flight targets every source is held to on the bundled sample (600 frames).
+/// The bundled sample (600 frames of aero_flight) through a sub-pixel source (h264, frames):
+/// measured 0.0048 / 0.0044 m/s, 0.052 / 0.054 deg/s, 0.14 / 0.20 % — bounds ~1.4× those (the
+/// position's at 0.38 %), well inside the targets (0.012 m/s, 0.15 deg/s, 1 %).
 inline void check_agile_targets(const ReplayScore& r) {
   const recorded::Score& s = r.score;
   INFO("mean " << s.mean_velocity_error_mps << " yaw " << s.yaw_rate_rms_dps << " pos " << s.final_position_error_pct());
   CHECK(r.summary.pairs == 599);
-  CHECK(s.invalid_share() <= 0.02);
-  CHECK(s.mean_velocity_error_mps <= 0.012);
-  CHECK(s.yaw_rate_rms_dps <= 0.15);
-  CHECK(s.final_position_error_m <= std::max(0.01 * s.path_length_m, 0.03));
+  CHECK(s.invalid_share() == 0);
+  CHECK(s.mean_velocity_error_mps <= 0.0065);
+  CHECK(s.yaw_rate_rms_dps <= 0.075);
+  CHECK(s.final_position_error_pct() <= 0.38);
 }
 
 }  // namespace egoflow::testing
