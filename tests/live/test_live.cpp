@@ -17,6 +17,7 @@
 #include <fstream>
 #include <iterator>
 #include <thread>
+#include <utility>
 
 #include "egoflow/live/live.hpp"
 #include "support/recording_writer.hpp"
@@ -24,6 +25,15 @@
 using namespace egoflow;
 
 namespace {
+
+// A pseudo-terminal pair: the master end plays the sonar, the slave is the "serial port".
+std::pair<int, std::string> open_pty() {
+  const int master = posix_openpt(O_RDWR | O_NOCTTY);
+  REQUIRE(master >= 0);
+  REQUIRE(grantpt(master) == 0);
+  REQUIRE(unlockpt(master) == 0);
+  return {master, ptsname(master)};
+}
 
 const testing::Trajectory kFlight = [](double t) {
   testing::Pose p;
@@ -199,11 +209,9 @@ TEST_CASE("a sensor that breaks mid-run: the program keeps running and reports i
 
 TEST_CASE("live with the sonar on a serial port (pty), which goes away mid-run", "[live][serial]") {
   const std::string rec = recording("live_pty", 2.0);
-  const int master = posix_openpt(O_RDWR | O_NOCTTY);
-  REQUIRE(master >= 0);
-  REQUIRE(grantpt(master) == 0);
-  REQUIRE(unlockpt(master) == 0);
-  const std::string slave = ptsname(master);
+  const auto pty = open_pty();
+  const int master = pty.first;
+  const std::string slave = pty.second;
   live::LiveConfig c = stand_ins(rec, testing::make_temp_dir("live_pty_out") + "/est.csv");
   c.range = "serial:" + slave;
   c.realtime = true;  // the recording plays at its own pace, on the clock the serial readings use
@@ -257,11 +265,9 @@ TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][co
 }
 
 TEST_CASE("egoflow sensors prints readings as CSV (serial sonar on a pty)", "[live][serial]") {
-  const int master = posix_openpt(O_RDWR | O_NOCTTY);
-  REQUIRE(master >= 0);
-  REQUIRE(grantpt(master) == 0);
-  REQUIRE(unlockpt(master) == 0);
-  const std::string slave = ptsname(master);
+  const auto pty = open_pty();
+  const int master = pty.first;
+  const std::string slave = pty.second;
   std::thread sonar([&]() {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
     const std::string s = "R1234\rR5000\rRxx\rR0300\r";
@@ -284,11 +290,9 @@ TEST_CASE("egoflow sensors prints readings as CSV (serial sonar on a pty)", "[li
 TEST_CASE("egoflow sensors gives up on a sonar that sends nothing (not wired)", "[live][serial]") {
   // The port opens (a Pi's UART always does) but no line ever comes: bring-up must end with the
   // port's own message instead of printing timeouts forever.
-  const int master = posix_openpt(O_RDWR | O_NOCTTY);
-  REQUIRE(master >= 0);
-  REQUIRE(grantpt(master) == 0);
-  REQUIRE(unlockpt(master) == 0);
-  const std::string slave = ptsname(master);
+  const auto pty = open_pty();
+  const int master = pty.first;
+  const std::string slave = pty.second;
   std::FILE* out = std::fopen((testing::make_temp_dir("sensors_silent") + "/out.csv").c_str(), "wb");
   std::atomic<bool> stop{false};
   live::SensorPrintOptions opt;
