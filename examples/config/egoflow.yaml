@@ -23,6 +23,8 @@ gyro:
 
 range:
   source: serial:/dev/ttyAMA0             # or pwm:gpiochip0:17:27 (pulse width on 17, trigger on 27)
+  min_m: 0.30                             # the sensor's minimum: shorter readings are not heights
+  max_m: 5.00                             # readings at or beyond it mean no echo (HRLV-EZ4: 5000 mm)
 
 attitude:
   source: none                            # an autopilot's roll/pitch would go here

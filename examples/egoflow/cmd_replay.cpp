@@ -46,6 +46,7 @@ void add_replay(CLI::App& app) {
     double height = 0;
     bool no_gyro = false, no_attitude = false, single = false, quiet = false, no_dequantise = false, no_ground_tilt = false;
     double vector_sigma = -1, slope_sigma = -1, yaw_sigma_floor = -1;
+    double range_min = RangeOptions{}.min_range_m, range_max = RangeOptions{}.max_range_m;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("dir", a->dir, "Recording directory")->required();
@@ -67,6 +68,10 @@ void add_replay(CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--vector-sigma", a->vector_sigma, "The encoder's vector error before rounding, px (dequantisation; default 0.25)")
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--range-min", a->range_min, "The range sensor's minimum, m: shorter readings are not heights (HRLV-EZ4: 0.30)")
+      ->capture_default_str();
+  cmd->add_option("--range-max", a->range_max, "The range sensor's maximum, m: readings at or beyond it mean no echo (HRLV-EZ4: 5.00)")
+      ->capture_default_str();
   cmd->add_option("--yaw-sigma-floor", a->yaw_sigma_floor,
                   "Floor on the per-frame sigma of the vision yaw increment, rad (default 1e-3 for vectors.bin, 1.25e-4 otherwise)");
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
@@ -83,6 +88,11 @@ void add_replay(CLI::App& app) {
     if (a->slope_sigma >= 0) opt.estimator.ground_tilt.slope_sigma_rad = a->slope_sigma * M_PI / 180;
     if (a->vector_sigma > 0) opt.estimator.dequantise.noise_sigma_px = a->vector_sigma;
     if (a->yaw_sigma_floor >= 0) opt.estimator.yaw.vision_sigma_floor_rad = a->yaw_sigma_floor;
+    if (!(a->range_min >= 0 && a->range_max > a->range_min))
+      throw CLI::ValidationError("--range-min/--range-max", "expected 0 <= min < max, got " + std::to_string(a->range_min) + " and " +
+                                                              std::to_string(a->range_max));
+    opt.estimator.range.min_range_m = a->range_min;
+    opt.estimator.range.max_range_m = a->range_max;
     opt.use_gyro = !a->no_gyro;
     opt.use_attitude = !a->no_attitude;
     opt.single_precision = a->single;

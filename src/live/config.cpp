@@ -80,7 +80,7 @@ const std::map<std::string, std::vector<std::string>>& known_keys() {
       {"camera", {"calibration"}},
       {"motion", {"source", "realtime", "pts_clock"}},
       {"gyro", {"source", "rate_hz", "bandwidth_hz", "full_scale_dps", "calibrate_s", "camera_R_gyro", "time_offset_s"}},
-      {"range", {"source"}},
+      {"range", {"source", "min_m", "max_m"}},
       {"attitude", {"source"}},
       {"output", {"csv", "udp", "status"}},
       {"record", {"dir"}},
@@ -158,6 +158,13 @@ LiveConfig read_config(const std::string& path) {
   }
   c.pipeline.estimator.gyro_time_offset_s = r.num("gyro.time_offset_s", 0);
   c.range = r.str("range.source", c.range);
+  // The range sensor's limits (defaults: the HRLV-EZ4's 0.30 m and 5.00 m = no echo).
+  RangeOptions& ro = c.pipeline.estimator.range;
+  ro.min_range_m = r.num("range.min_m", ro.min_range_m);
+  ro.max_range_m = r.num("range.max_m", ro.max_range_m);
+  if (!(ro.min_range_m >= 0 && ro.max_range_m > ro.min_range_m))
+    throw r.error(r.has("range.max_m") ? r.at("range.max_m") : r.at("range.min_m"),
+                  "range limits: expected 0 <= min_m < max_m, found " + std::to_string(ro.min_range_m) + " and " + std::to_string(ro.max_range_m));
   c.attitude = r.str("attitude.source", c.attitude);
   c.csv = r.str("output.csv", c.csv);
   c.udp = r.str("output.udp", c.udp);

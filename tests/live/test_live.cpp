@@ -239,6 +239,8 @@ TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][co
   CHECK(ex.range == "serial:/dev/ttyAMA0");
   CHECK(ex.motion.rfind("raspivid:", 0) == 0);
   CHECK(ex.gyro.rate_hz == 200);
+  CHECK(ex.pipeline.estimator.range.min_range_m == 0.30);
+  CHECK(ex.pipeline.estimator.range.max_range_m == 5.00);
   const std::string dir = testing::make_temp_dir("cfg");
   auto check = [&](const std::string& text, const std::string& expect) {
     const std::string path = dir + "/c.yaml";
@@ -252,6 +254,7 @@ TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][co
   check("gyro:\n  camera_R_gyro: [1, 0, 0, 0, 1, 0, 0, 0]\n", "expected 9 numbers");
   check("gyro:\n  camera_R_gyro: [2, 0, 0, 0, 1, 0, 0, 0, 1]\n", "rotation matrix");
   check("output:\n  status: maybe\n", "c.yaml:2: status: expected auto, on or off");
+  check("range:\n  min_m: 0.5\n  max_m: 0.4\n", "c.yaml:3: range limits: expected 0 <= min_m < max_m");
   check("motion source\n", "c.yaml:1: expected 'key: value'");
   CHECK_THROWS_WITH(live::read_config(dir + "/missing.yaml"), Catch::Contains("missing.yaml"));
   // A source that cannot be opened names itself.

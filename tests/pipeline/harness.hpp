@@ -18,6 +18,7 @@ struct FlightOptions {
   FieldOptions field;
   std::vector<int> drop_frames;  ///< frame indices that never arrive
   bool inline_records = false;   ///< deliver the field in the raspivid layout (whole-pixel records)
+  std::vector<int> intra_frames; ///< with inline_records: these frames come as the Pi's I-frames (all zero)
 };
 
 struct Flight {
@@ -70,7 +71,9 @@ Flight fly(const Trajectory& traj, EgoMotionOptions opt, const FlightOptions& fl
         std::uint8_t* b = &rec[(r * std::size_t(layout.stride_records()) + c) * 4];
         b[0] = std::uint8_t(std::int8_t(std::lround(std::clamp(f[i].displacement_px.x(), -128.0, 127.0))));
         b[1] = std::uint8_t(std::int8_t(std::lround(std::clamp(f[i].displacement_px.y(), -128.0, 127.0))));
+        b[2] = 0x40;  // an inter-coded block's SAD (all zero is the Pi's I-frame signature)
       }
+      if (std::find(fl.intra_frames.begin(), fl.intra_frames.end(), k) != fl.intra_frames.end()) std::fill(rec.begin(), rec.end(), 0);
       out.est.push_back(est.update(InlineVectorFieldView<S>(rec.data(), layout, t)));
     } else {
       out.est.push_back(est.update(MotionFieldView<S>(fs.data(), fs.size(), t)));

@@ -500,3 +500,47 @@ TEST_CASE("A hovering start that rocks about x/y still gives the z bias at once"
   const Flight h = fly<double>(turning, EgoMotionOptions{}, fl);
   CHECK(std::abs(h.est.front().gyro_bias_rps.z()) < 1e-3);  // 0.3 rad/s is not taken for a bias
 }
+
+TEMPLATE_TEST_CASE("The Pi's I-frames (all vectors and SADs zero) are bridged, never a measured standstill", "[pipeline]",
+                   float, double) {
+  // A vehicle at 1 m/s: frames 20 and 40 arrive as the Pi's intra frames. Taken as fields they
+  // would read v = 0 with every block an inlier; bridged, the velocity is held and flagged.
+  using S = TestType;
+  const Trajectory traj = [](double t) {
+    Pose p;
+    p.centre_w = Eigen::Vector3d(1.0 * t, 0.2 * t, -1.0);
+    p.yaw = 0.3 * t;
+    return p;
+  };
+  FlightOptions fl;
+  fl.inline_records = true;
+  fl.field.quantum_px = 2.0;
+  fl.field.noise_px = 0.2;
+  fl.intra_frames = {20, 40};
+  const Flight f = fly<S>(traj, EgoMotionOptions{}, fl);
+  REQUIRE(f.est.size() == 60);
+  for (const int k : fl.intra_frames) {
+    const EgoMotionEstimate& e = f.est[std::size_t(k - 1)];  // est[i] is frame i + 1
+    INFO("frame " << k);
+    CHECK(e.status == Status::intra_frame);
+    CHECK_FALSE(e.valid);
+    CHECK((e.flags & flag_bridged) != 0);
+    CHECK(e.quality == 0);
+    CHECK((e.velocity_mps - f.est[std::size_t(k - 2)].velocity_mps).norm() < 1e-12);  // held
+    CHECK(e.velocity_mps.norm() > 0.9);
+    CHECK(e.yaw_rate_rps == Approx(0.3).margin(2e-3));  // from the gyro
+  }
+  std::size_t valid = 0;
+  for (const auto& e : f.est) valid += e.valid;
+  CHECK(valid == 58);
+  // An all-zero buffer is the signature; one block that matched is not.
+  const InlineVectorLayout layout{480, 480, 16};
+  std::vector<std::uint8_t> rec(layout.bytes_per_frame(), 0);
+  CHECK(InlineVectorFieldView<S>(rec.data(), layout, 0).intra_signature());
+  rec[2] = 1;
+  CHECK_FALSE(InlineVectorFieldView<S>(rec.data(), layout, 0).intra_signature());
+  // The unused 31st record of each row does not count.
+  std::fill(rec.begin(), rec.end(), 0);
+  rec[30 * 4 + 2] = 7;
+  CHECK(InlineVectorFieldView<S>(rec.data(), layout, 0).intra_signature());
+}

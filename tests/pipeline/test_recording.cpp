@@ -202,6 +202,23 @@ TEST_CASE("CSV lines with missing or non-numeric fields and NaN values", "[recor
   CHECK_THROWS_WITH(run(d3), Contains("attitude.csv:1:") && Contains("t_s,roll_rad,pitch_rad"));
 }
 
+TEST_CASE("Range limits are the sensor's: a sonar that reads below 0.30 m", "[recording]") {
+  // Every reading 0.25 m: below the HRLV-EZ4's minimum, so by default no frame has a height; a
+  // sensor whose minimum is 0.10 m (ReplayOptions, replay --range-min, egoflow.yaml range.min_m)
+  // gives every frame one.
+  const std::string dir = fresh("range_limits");
+  std::string text = "t_s,range_m\n";
+  for (int i = 0; i < 20; ++i) text += std::to_string(-0.5 + 0.1 * i) + ",0.250\n";
+  write_file(dir + "/range.csv", text);
+  CHECK(run(dir).valid == 0);
+  recorded::ReplayOptions opt;
+  opt.estimator.range.min_range_m = 0.10;
+  CHECK(run(dir, opt).valid == 30);
+  // And the maximum: at 0.25 m a 0.20-m sensor has no echo.
+  opt.estimator.range.max_range_m = 0.20;
+  CHECK(run(dir, opt).valid == 0);
+}
+
 TEST_CASE("An unreadable camera.yaml", "[recording][errors]") {
   const std::string dir = fresh("yaml");
   write_file(dir + "/camera.yaml", "%YAML:1.0\n---\nimage_width: 480\nimage_height: 480\n");

@@ -107,6 +107,21 @@ class InlineVectorFieldView {
     return mv;
   }
 
+  /// The Pi encoder's I-frame signature: every block's vector *and SAD* zero (its intra frames,
+  /// every 60th by picamera's default, still emit a vector buffer). An inter frame over a real
+  /// scene never matches exactly everywhere, so this is no measurement of a standstill: there is
+  /// no field (Status::intra_frame).
+  bool intra_signature() const noexcept {
+    if (!bytes_) return false;
+    const std::size_t rows = static_cast<std::size_t>(layout_.mb_rows()), cols = static_cast<std::size_t>(layout_.mb_cols());
+    for (std::size_t r = 0; r < rows; ++r) {
+      const std::uint8_t* rec = bytes_ + r * static_cast<std::size_t>(layout_.stride_records()) * InlineVectorLayout::record_bytes;
+      for (std::size_t i = 0; i < cols * InlineVectorLayout::record_bytes; ++i)
+        if (rec[i]) return false;
+    }
+    return true;
+  }
+
  private:
   const std::uint8_t* bytes_ = nullptr;
   InlineVectorLayout layout_{};

@@ -285,9 +285,14 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   // ------------------------------------------------------------------ frames
 
   /// One frame with its motion-vector field (relative to the previous frame). Field: size(),
-  /// operator[](i) → MotionVector<T>, time_s().
+  /// operator[](i) → MotionVector<T>, time_s(). A raspivid-layout field with the Pi's I-frame
+  /// signature (all vectors and SADs zero) is bridged as Status::intra_frame.
   template <class Field>
   EgoMotionEstimate update(const Field& field) noexcept {
+    if constexpr (is_rounded_field<Field>::value) {
+      // The Pi's I-frames come as an all-zero buffer: bridged, never a measured standstill.
+      if (field.intra_signature()) return step<Field>(field.time_s(), nullptr, Status::intra_frame);
+    }
     return step(field.time_s(), &field, Status::ok);
   }
 
