@@ -49,13 +49,15 @@ def main():
         tt, vx, vy, wr, hh = [], [], [], [], []
         for k in range(1, len(t["t_s"])):
             dt = t["t_s"][k] - t["t_s"][k - 1]
-            c, s = math.cos(t["yaw_rad"][k]), math.sin(t["yaw_rad"][k])
+            # The chord in the interval's middle heading, as the estimates are (and egoflow score).
+            d = math.remainder(t["yaw_rad"][k] - t["yaw_rad"][k - 1], 2 * math.pi)
+            mid = t["yaw_rad"][k - 1] + 0.5 * d
+            c, s = math.cos(mid), math.sin(mid)
             dx = (t["x_m"][k] - t["x_m"][k - 1]) / dt
             dy = (t["y_m"][k] - t["y_m"][k - 1]) / dt
             tt.append(t["t_s"][k])
             vx.append(c * dx + s * dy)
             vy.append(-s * dx + c * dy)
-            d = math.remainder(t["yaw_rad"][k] - t["yaw_rad"][k - 1], 2 * math.pi)
             wr.append(math.degrees(d / dt))
             hh.append(t["height_m"][k])
         truth_series = {"vx_mps": vx, "vy_mps": vy, "yaw_rate_rps": wr, "height_m": hh, "t": tt}
@@ -71,7 +73,7 @@ def main():
         axp.grid(alpha=0.3)
         if i == 0:
             axp.legend(loc="upper right", fontsize=8)
-            axp.set_title("Velocities in the heading frame" + (" (red: invalid frames)" if invalid else ""))
+            axp.set_title("Velocities in the interval's middle heading" + (" (red: invalid frames)" if invalid else ""))
         if i == len(panels) - 1:
             axp.set_xlabel("time (s)")
     fig.tight_layout()
