@@ -215,11 +215,11 @@ Trajectory agile(double seconds) {
   Eigen::Vector2d p(0, 0);
   auto vel = [&](double tau) { return Eigen::Vector2d(v * std::cos(psi(tau)), v * std::sin(psi(tau))); };
   for (double tau = 0;; tau += step) {
-    const double c = std::cos(psi(tau)), sn = std::sin(psi(tau));
+    const Eigen::Vector2d d = vel(tau);
     knots.push_back(tau);
     q.push_back(p);
-    dq.push_back(Eigen::Vector2d(v * c, v * sn));
-    ddq.push_back(Eigen::Vector2d(-v * psi_rate(tau) * sn, v * psi_rate(tau) * c));
+    dq.push_back(d);
+    ddq.push_back(psi_rate(tau) * Eigen::Vector2d(-d.y(), d.x()));  // v·ψ'·(−sin ψ, cos ψ)
     if (tau > span) break;
     const Eigen::Vector2d k1 = vel(tau), k2 = vel(tau + step / 2), k4 = vel(tau + step);
     p += step / 6 * (k1 + 4 * k2 + k4);  // RK4 of a right-hand side that depends on τ only (Simpson)

@@ -65,14 +65,7 @@ Flight fly(const Trajectory& traj, EgoMotionOptions opt, const FlightOptions& fl
     }
     if (fl.inline_records) {
       const InlineVectorLayout layout{480, 480, 16};
-      std::vector<std::uint8_t> rec(layout.bytes_per_frame(), 0);
-      for (std::size_t i = 0; i < f.size(); ++i) {
-        const std::size_t r = i / 30, c = i % 30;
-        std::uint8_t* b = &rec[(r * std::size_t(layout.stride_records()) + c) * 4];
-        b[0] = std::uint8_t(std::int8_t(std::lround(std::clamp(f[i].displacement_px.x(), -128.0, 127.0))));
-        b[1] = std::uint8_t(std::int8_t(std::lround(std::clamp(f[i].displacement_px.y(), -128.0, 127.0))));
-        b[2] = 0x40;  // an inter-coded block's SAD (all zero is the Pi's I-frame signature)
-      }
+      std::vector<std::uint8_t> rec = inline_records(f, layout);
       if (std::find(fl.intra_frames.begin(), fl.intra_frames.end(), k) != fl.intra_frames.end()) std::fill(rec.begin(), rec.end(), 0);
       out.est.push_back(est.update(InlineVectorFieldView<S>(rec.data(), layout, t)));
     } else {

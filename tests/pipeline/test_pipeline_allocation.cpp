@@ -42,16 +42,7 @@ TEMPLATE_TEST_CASE("EgoMotionEstimator::update allocates nothing per frame", "[a
   // rounded vectors are fitted as intervals together with the ground's tilt.
   const InlineVectorLayout layout{480, 480, 16};
   std::vector<std::vector<std::uint8_t>> records;
-  for (const auto& f : fields) {
-    std::vector<std::uint8_t> rec(layout.bytes_per_frame(), 0);
-    for (std::size_t i = 0; i < f.size(); ++i) {
-      std::uint8_t* b = &rec[((i / 30) * std::size_t(layout.stride_records()) + i % 30) * 4];
-      b[0] = std::uint8_t(std::int8_t(std::lround(std::clamp(double(f[i].displacement_px.x()), -128.0, 127.0))));
-      b[1] = std::uint8_t(std::int8_t(std::lround(std::clamp(double(f[i].displacement_px.y()), -128.0, 127.0))));
-      b[2] = 100;  // a non-zero SAD: an inter-coded block
-    }
-    records.push_back(std::move(rec));
-  }
+  for (const auto& f : fields) records.push_back(inline_records(f, layout));
   for (const bool inline_records : {false, true}) {
     INFO((inline_records ? "InlineVectorFieldView (Pi vectors)" : "MotionFieldView"));
     EgoMotionOptions opt;

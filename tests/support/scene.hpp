@@ -3,6 +3,9 @@
 // corrupted like the Pi encoder's), exact body rates, range and attitude, from a pose function.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
 #include <functional>
 #include <random>
 #include <vector>
@@ -72,6 +75,22 @@ inline std::vector<MotionVector<double>> render_field(const Trajectory& traj, co
       f.push_back(mv);
     }
   return f;
+}
+
+/// A field of the 480×480 test camera (one vector per block, row-major) in the raspivid layout:
+/// whole-pixel records, clamped to int8, with a non-zero SAD (all zero is the Pi's I-frame
+/// signature, which the estimator bridges).
+template <class S>
+std::vector<std::uint8_t> inline_records(const std::vector<MotionVector<S>>& f, const InlineVectorLayout& layout) {
+  std::vector<std::uint8_t> rec(layout.bytes_per_frame(), 0);
+  const auto cols = std::size_t(layout.mb_cols());
+  for (std::size_t i = 0; i < f.size(); ++i) {
+    std::uint8_t* b = &rec[((i / cols) * std::size_t(layout.stride_records()) + i % cols) * InlineVectorLayout::record_bytes];
+    b[0] = std::uint8_t(std::int8_t(std::lround(std::clamp(double(f[i].displacement_px.x()), -128.0, 127.0))));
+    b[1] = std::uint8_t(std::int8_t(std::lround(std::clamp(double(f[i].displacement_px.y()), -128.0, 127.0))));
+    b[2] = 0x40;
+  }
+  return rec;
 }
 
 /// Mean velocity over (t_prev, t_cur), the chord over the interval, in the heading at the
