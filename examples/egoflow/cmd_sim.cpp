@@ -15,7 +15,7 @@ void add_sim(CLI::App& app) {
   auto* cmd = app.add_subcommand("sim", "Render a flight over textured ground into a recording (video, Pi-style vectors, sensors, truth)");
   struct Args {
     sim::SimOptions o;
-    std::string tilt = "multirotor", tile = "mirror";
+    std::string tilt = "multirotor", tile = "mirror", encoder = "x264";
     double exposure_ms = 4, jitter_ms = 0, gyro_bias_dps = 0, gyro_noise_dps = 0, range_noise_mm = 3;
     bool list = false, quiet = false, no_attitude = false;
   };
@@ -39,7 +39,8 @@ void add_sim(CLI::App& app) {
   cmd->add_option("--tile", a->tile, "How the image covers the ground: mirror or repeat")
       ->check(CLI::IsMember({"mirror", "repeat"}))->capture_default_str();
   cmd->add_option("--contrast", opt.ground.contrast, "Texture contrast around mid-grey")->capture_default_str();
-  cmd->add_option("--noise", opt.render.noise_dn, "Image noise, sigma in grey levels")->capture_default_str();
+  auto* noise = cmd->add_option("--noise", opt.render.noise_dn, "Image noise, sigma in grey levels (--encoder pi: 5 unless given)")
+                    ->capture_default_str();
   cmd->add_option("--exposure-ms", a->exposure_ms, "Exposure time (motion blur); 0 for none")->capture_default_str();
   cmd->add_option("--supersample", opt.render.supersample, "Samples per pixel along each axis (1-4)")->capture_default_str();
   cmd->add_option("--brightness", opt.brightness_amplitude, "Brightness change: relative amplitude of a slow sinusoid")->capture_default_str();
@@ -50,13 +51,22 @@ void add_sim(CLI::App& app) {
   cmd->add_option("--jitter-ms", a->jitter_ms, "Capture-time jitter, sigma in ms")->capture_default_str();
   cmd->add_option("--x264-preset", opt.x264_preset, "libx264 speed preset")->capture_default_str();
   cmd->add_option("--crf", opt.crf, "libx264 constant quality")->capture_default_str();
+  cmd->add_option("--encoder", a->encoder,
+                  "Encoder model: x264 (its vectors rounded to the Pi's 2 px) or pi (plus what the Pi's encoder does: one-step "
+                  "errors on static texture, a tail around moving objects, an I-frame every 60 frames, a cheap search; "
+                  "the figures measured on a real Pi, issue 17)")
+      ->check(CLI::IsMember({"x264", "pi"}))->capture_default_str();
+  cmd->add_option("--off-step-share", opt.pi.off_step_share, "--encoder pi: share of vector components one 2-px step off")
+      ->check(CLI::Range(0.0, 1.0))->capture_default_str();
+  cmd->add_option("--intra-period", opt.pi.intra_period, "--encoder pi: an I-frame every this many frames (0: none)")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
   cmd->add_option("--gyro-bias-dps", a->gyro_bias_dps, "Gyro bias: sigma of each axis' constant, deg/s")->capture_default_str();
   cmd->add_option("--gyro-noise-dps", a->gyro_noise_dps, "Gyro white noise per sample, deg/s")->capture_default_str();
   cmd->add_option("--range-noise-mm", a->range_noise_mm, "Range noise floor, mm (plus 0.5 % of the range)")->capture_default_str();
   cmd->add_option("--no-echo", opt.sensors.range_no_echo_probability, "Share of range readings without echo")->capture_default_str();
   cmd->add_flag("--no-attitude", a->no_attitude, "Do not write attitude.csv (no autopilot attitude)");
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
-  cmd->callback([a]() {
+  cmd->callback([a, noise]() {
     const auto* m = module_object<const SimModule>("sim", "egoflow_sim_module", "egoflow sim");
     if (a->list) {
       for (const auto& p : m->presets()) std::printf("%-8s %s\n", p.name.c_str(), p.description.c_str());
@@ -72,6 +82,8 @@ void add_sim(CLI::App& app) {
     o.sensors.gyro_noise_rps = a->gyro_noise_dps * M_PI / 180;
     o.sensors.range_noise_m = a->range_noise_mm * 1e-3;
     o.write_attitude = !a->no_attitude;
+    o.encoder = a->encoder == "pi" ? sim::EncoderModel::pi : sim::EncoderModel::x264;
+    if (noise->count() > 0) o.pi.image_noise_dn = o.render.noise_dn;
     const bool tty = !a->quiet && isatty(STDERR_FILENO);
     const sim::SimSummary s = m->simulate(o, [&](std::size_t done, std::size_t total) {
       if (!tty || (done % 8 != 0 && done != total)) return;

@@ -54,10 +54,16 @@ Eigen::Vector2d reproject(const CameraModel<double>& cam, const Pose& a, const P
 // its partitions), rounded to 2 px, clamped to ±64, and the SAD at that vector.
 class PiVectorWriter {
  public:
-  PiVectorWriter(const CameraModel<double>& cam, std::uint64_t seed)
-      : cam_(cam), layout_{cam.width_px, cam.height_px, 16}, rng_(seed ^ 0x1b7a), tie_(0, 1),
+  PiVectorWriter(const CameraModel<double>& cam, std::uint64_t seed, const PiEncoderModel* pi)
+      : cam_(cam), layout_{cam.width_px, cam.height_px, 16}, rng_(seed ^ 0x1b7a), tie_(0, 1), pi_(pi),
         sum_(std::size_t(layout_.mb_cols()) * std::size_t(layout_.mb_rows())),
-        weight_(sum_.size()), records_(layout_.bytes_per_frame()) {}
+        weight_(sum_.size()), vec_(sum_.size()), wrong_(sum_.size()), records_(layout_.bytes_per_frame()) {}
+
+  /// The Pi's I-frame: a block of all zeros, vectors and SADs (valid until the next call).
+  const std::uint8_t* intra_records() {
+    std::fill(records_.begin(), records_.end(), std::uint8_t(0));
+    return records_.data();
+  }
 
   // To the Pi's 2-px steps. x264's vectors are quarter-pel, so ~1/8 of them sit exactly on an
   // odd pixel, a tie: broken at random (seeded), the reading's mean is the vector itself. A fixed
@@ -82,25 +88,29 @@ class PiVectorWriter {
       weight_[std::size_t(r * cols + c)] += w;
     }
     std::uniform_int_distribution<int> garbage(-32, 32);
-    std::fill(records_.begin(), records_.end(), std::uint8_t(0));
     for (int r = 0; r < rows; ++r)
       for (int c = 0; c < cols; ++c) {
         const std::size_t b = std::size_t(r * cols + c);
-        int vx, vy;
         const Eigen::Vector2d centre(16.0 * c + 7.5, 16.0 * r + 7.5);
         if (weight_[b] > 0) {
           const Eigen::Vector2d d = sum_[b] / weight_[b];
           const Eigen::Vector2d truth = reproject(cam_, pose_prev, pose_cur, centre) - centre;
           const double e = (d - truth).norm();
           errors.push_back(e);
-          if (e > 4) ++outliers;
-          vx = round_to_step(d.x());
-          vy = round_to_step(d.y());
+          wrong_[b] = e > 4;
+          vec_[b] = Eigen::Vector2i(round_to_step(d.x()), round_to_step(d.y()));
         } else {
-          ++outliers;  // intra: the Pi still reports its search result, unrelated to the motion
-          vx = 2 * garbage(rng_);
-          vy = 2 * garbage(rng_);
+          wrong_[b] = 1;  // intra: the Pi still reports its search result, unrelated to the motion
+          vec_[b] = Eigen::Vector2i(2 * garbage(rng_), 2 * garbage(rng_));
         }
+      }
+    if (pi_) add_pi_errors(cols, rows);
+    std::fill(records_.begin(), records_.end(), std::uint8_t(0));
+    for (int r = 0; r < rows; ++r)
+      for (int c = 0; c < cols; ++c) {
+        const std::size_t b = std::size_t(r * cols + c);
+        if (wrong_[b]) ++outliers;
+        const int vx = vec_[b].x(), vy = vec_[b].y();
         std::uint8_t* rec = &records_[(std::size_t(r) * std::size_t(layout_.stride_records()) + std::size_t(c)) * 4];
         const unsigned sad = std::min(65535u, block_sad(prev, cur, 16 * c, 16 * r, vx, vy));
         rec[0] = std::uint8_t(std::int8_t(vx));
@@ -112,6 +122,32 @@ class PiVectorWriter {
   }
 
  private:
+  // PiEncoderModel: a tail of unrelated vectors around the blocks the encoder got wrong (decided
+  // on the x264 field, so the halo does not grow from itself), then one-step errors on the rest.
+  void add_pi_errors(int cols, int rows) {
+    std::uniform_real_distribution<double> U(0, 1);
+    std::exponential_distribution<double> tail(1.0 / pi_->halo_scale_px);
+    auto laplace = [&] { return (U(rng_) < 0.5 ? -1.0 : 1.0) * tail(rng_); };
+    for (int r = 0; r < rows; ++r)
+      for (int c = 0; c < cols; ++c) {
+        const std::size_t b = std::size_t(r * cols + c);
+        if (wrong_[b]) continue;
+        bool near = false;
+        for (int dr = -1; dr <= 1 && !near; ++dr)
+          for (int dc = -1; dc <= 1 && !near; ++dc) {
+            const int rr = r + dr, cc = c + dc;
+            near = rr >= 0 && rr < rows && cc >= 0 && cc < cols && wrong_[std::size_t(rr * cols + cc)] == 1;
+          }
+        if (near && U(rng_) < pi_->halo_share) {
+          vec_[b] = Eigen::Vector2i(round_to_step(laplace()), round_to_step(laplace()));
+          wrong_[b] = 2;  // counted as an outlier, but not a seed of the halo
+          continue;
+        }
+        for (int a = 0; a < 2; ++a)
+          if (U(rng_) < pi_->off_step_share) vec_[b][a] = std::clamp(vec_[b][a] + (U(rng_) < 0.5 ? -2 : 2), -64, 64);
+      }
+  }
+
   unsigned block_sad(const std::uint8_t* prev, const std::uint8_t* cur, int x0, int y0, int vx, int vy) const {
     const int W = cam_.width_px, H = cam_.height_px;
     unsigned s = 0;
@@ -126,8 +162,11 @@ class PiVectorWriter {
   InlineVectorLayout layout_;
   std::mt19937_64 rng_;
   std::uniform_int_distribution<int> tie_;
+  const PiEncoderModel* pi_;
   std::vector<Eigen::Vector2d> sum_;
   std::vector<double> weight_;
+  std::vector<Eigen::Vector2i> vec_;
+  std::vector<std::uint8_t> wrong_;  // 1: the encoder's vector is off by > 4 px (or intra); 2: Pi halo
   std::vector<std::uint8_t> records_;
 };
 
@@ -212,7 +251,12 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
   GroundOptions go = opt.ground;
   if (go.texture_path.empty()) go.seed = opt.seed;
   const Ground ground(go);
-  const Renderer renderer(cam, ground, opt.render);
+  const bool pi_model = opt.encoder == EncoderModel::pi;
+  if (pi_model && !(opt.pi.off_step_share >= 0 && opt.pi.off_step_share <= 1 && opt.pi.halo_share >= 0 && opt.pi.halo_share <= 1))
+    throw std::runtime_error("Pi encoder model: shares must be in [0, 1]");
+  RenderOptions render = opt.render;
+  if (pi_model) render.noise_dn = opt.pi.image_noise_dn;
+  const Renderer renderer(cam, ground, render);
   std::vector<MovingObject> objects;
   for (int i = 0; i < opt.moving_objects; ++i) {
     MovingObject o;
@@ -234,10 +278,16 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
   // As the reference stream settings (README): 16×16 partitions, one reference, no B-frames, a
   // single I-frame, a wide search so that fast flights stay inside the Pi's ±64 px.
   eo.x264_params = "partitions=none:ref=1:bframes=0:scenecut=0:me=umh:merange=64";
+  const int intra_period = pi_model ? opt.pi.intra_period : 0;
+  if (pi_model) {
+    // The Pi's encoder: its cheap search, and its intra period as keyint (picamera's default).
+    eo.x264_params = "partitions=none:ref=1:bframes=0:scenecut=0:" + opt.pi.x264_search;
+    if (intra_period > 0) eo.x264_params += ":keyint=" + std::to_string(intra_period) + ":min-keyint=" + std::to_string(intra_period);
+  }
   ffmpeg::LiveEncoder encoder(eo);
   sum.encoder = encoder.encoder();
 
-  PiVectorWriter pi(cam, opt.seed);
+  PiVectorWriter pi(cam, opt.seed, pi_model ? &opt.pi : nullptr);
   const std::size_t npx = std::size_t(cam.width_px) * std::size_t(cam.height_px);
   std::vector<std::uint8_t> prev(npx), cur(npx);
   ffmpeg::VectorFrame decoded;
@@ -251,7 +301,9 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
     if (!encoder.push(cur.data(), cam.width_px, t, decoded))
       throw std::runtime_error("libx264 held a frame back (it must not with zerolatency)");
     const Pose pose = traj.pose(t);
-    if (k > 0) {
+    if (k > 0 && intra_period > 0 && k % std::size_t(intra_period) == 0) {
+      rec.frame(t, pi.intra_records());
+    } else if (k > 0) {
       rec.frame(t, pi.records(decoded, prev.data(), cur.data(), pose_prev, pose, errors, outliers));
       blocks += std::size_t(InlineVectorLayout{cam.width_px, cam.height_px, 16}.blocks());
     } else {

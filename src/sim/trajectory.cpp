@@ -170,6 +170,12 @@ Trajectory circles(double seconds) {
       Attitude::level, seconds);
 }
 
+Trajectory still(double seconds) {
+  // A camera that does not move: level, 1.0 m high. The truth is no motion at all, so whatever is
+  // read is the encoder's and the estimator's (with --objects: a scene where only things move).
+  return Trajectory([](double) { return PathPoint{0, 0, 1.0, 0}; }, Attitude::level, seconds);
+}
+
 Trajectory hover(double seconds) {
   // Hover at 1.2 m with a slow drift, one 180° turn in place, a ±3° tilt oscillation at 1 Hz.
   const double turn_t0 = 0.25 * seconds, turn_len = 0.3 * seconds;
@@ -297,6 +303,7 @@ const std::vector<PresetInfo>& presets() {
   static const std::vector<PresetInfo> p{
       {"squares", "level camera 1.0 m high, 2 m squares at 0.5 m/s, stopping and yawing 90 deg in place at the corners (the paper's Squares)"},
       {"circles", "level camera 0.8 m high, circles of 1 m radius at 0.6 m/s, heading along the circle (the paper's Circles)"},
+      {"static", "a still camera, level, 1.0 m high: the truth is no motion (add --objects for things moving through the view)"},
       {"hover", "hover at 1.2 m with slow drift, a 180 deg turn in place, +-3 deg tilt oscillation at 1 Hz"},
       {"flight", "agile multirotor flight: height 1.0 -> 2.5 -> 1.5 m, up to ~2 m/s, yaw turns, tilt from acceleration"},
       {"agile", "fast agile flight, heading along the path: 2.5 m/s, S-turns up to 45 deg/s, height 1 -> 3 m, ~11 deg bank"},
@@ -308,6 +315,7 @@ Trajectory make_preset(const std::string& name, double seconds) {
   if (!(seconds > 0)) throw std::invalid_argument("trajectory length must be positive, got " + std::to_string(seconds) + " s");
   if (name == "squares") return squares(seconds);
   if (name == "circles") return circles(seconds);
+  if (name == "static") return still(seconds);
   if (name == "hover") return hover(seconds);
   if (name == "flight") return flight(seconds);
   if (name == "agile") return agile(seconds);

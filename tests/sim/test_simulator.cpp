@@ -271,3 +271,67 @@ TEST_CASE("the fast agile flight: the Pi vectors' final position within max(1 %,
   CHECK(sc.invalid_share() == 0);
   CHECK(sc.final_position_error_m <= std::max(0.01 * sc.path_length_m, 0.03));
 }
+
+TEST_CASE("the Pi encoder model: a still scene's vectors carry the Pi's statistics", "[sim][pi]") {
+  // Measured on a real Pi (issue 17): 3.3 % of a static scene's components one 2-px step off, a
+  // tail around a moving person, an all-zero vectors block (vectors and SADs) every 60th frame.
+  // x264 alone gives exact zeros there. The model: 2.8 % off-step plus x264's own at image noise 5.
+  sim::SimOptions o = flight_options("sim_pi_still", 10);
+  o.preset = "static";
+  o.moving_objects = 1;
+  o.object_radius_m = 0.08;  // 320×240 at f = 300 px sees 1.07 × 0.80 m: a person-sized share
+  o.seed = 5;
+  auto stats = [](const sim::SimOptions& opt, std::size_t& intra, double& off_share, double& zero_blocks) {
+    const auto bytes = slurp(opt.out_dir + "/vectors.bin");
+    const InlineVectorLayout layout{320, 240, 16};
+    REQUIRE(bytes.size() == 300 * layout.bytes_per_frame());
+    std::size_t comps = 0, off = 0, blocks = 0, zero = 0;
+    intra = 0;
+    for (std::size_t k = 0; k < 300; ++k) {
+      const auto* rec = reinterpret_cast<const std::uint8_t*>(bytes.data()) + k * layout.bytes_per_frame();
+      bool all_zero = true;
+      for (std::size_t b = 0; b < layout.bytes_per_frame(); ++b) all_zero = all_zero && rec[b] == 0;
+      if (all_zero) {
+        ++intra;
+        CHECK((k + 1) % 60 == 0);  // block k belongs to frame k + 1
+        continue;
+      }
+      for (int r = 0; r < layout.mb_rows(); ++r)
+        for (int c = 0; c < layout.mb_cols(); ++c) {
+          const std::uint8_t* p = rec + (std::size_t(r) * std::size_t(layout.stride_records()) + std::size_t(c)) * 4;
+          const int vx = std::int8_t(p[0]), vy = std::int8_t(p[1]);
+          comps += 2;
+          off += (std::abs(vx) == 2) + (std::abs(vy) == 2);
+          ++blocks;
+          zero += vx == 0 && vy == 0;
+        }
+    }
+    off_share = double(off) / double(comps);
+    zero_blocks = double(zero) / double(blocks);
+  };
+  std::size_t intra = 0;
+  double off = 0, zero = 0;
+  SECTION("x264: exact zeros on the ground, no I-frames") {
+    sim::simulate(o);
+    stats(o, intra, off, zero);
+    CHECK(intra == 0);
+    CHECK(off < 0.025);  // measured 0.018: the moving object's own blocks
+  }
+  SECTION("pi") {
+    o.encoder = sim::EncoderModel::pi;
+    const sim::SimSummary s = sim::simulate(o);
+    REQUIRE(s.frames == 301);
+    stats(o, intra, off, zero);
+    INFO("off-step share " << off << ", zero blocks " << zero);
+    CHECK(intra == 5);
+    // 2.8 % modelled + ~0.5 % x264's own + the halo: at least the model's, at most twice the Pi's.
+    CHECK(off > 0.028);
+    CHECK(off < 0.066);
+    CHECK(zero > 0.80);
+    CHECK(zero < 0.95);
+    // The vectors source bridges the all-zero blocks as intra_frame, never a measured standstill.
+    std::size_t vec_intra = 0;
+    recorded::replay(o.out_dir, recorded::ReplayOptions{}, [&](const EgoMotionEstimate& e) { vec_intra += e.status == Status::intra_frame; });
+    CHECK(vec_intra == 5);
+  }
+}

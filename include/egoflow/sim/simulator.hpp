@@ -30,6 +30,34 @@ struct SensorErrors {
   double attitude_noise_rad = 0.002;
 };
 
+/// What the Raspberry Pi's VideoCore encoder adds to an ideal encoder's vectors, as measured on a
+/// real picamera recording (640×480, 30 fps, a static camera watching a person walk through the
+/// view, issue 17): x264's vectors over a still, textured scene are exact, the
+/// Pi's are not.
+struct PiEncoderModel {
+  /// Share of vector components one 2-px step off where the scene is static (measured on the Pi: 3.3 %; the
+  /// interval model with σ = 0.25 px gives that a probability of ~6·10⁻⁵).
+  double off_step_share = 0.028;
+  /// Blocks next to one the encoder got wrong (a moving object, an occlusion) read an unrelated
+  /// vector with this probability: the long tail "on and around the person", up to ±64 px.
+  double halo_share = 0.35;
+  double halo_scale_px = 12;  ///< scale of the tail (Laplace), clamped to ±64
+  /// picamera's default intra period: every 60th frame is an I-frame, whose vectors block holds
+  /// all zeros (vectors and SADs); x264 is given the same keyint (that its stream then has IDR
+  /// frames there is not checked yet: the h264 replay reads those frames as ok).
+  int intra_period = 60;
+  /// The camera's image noise (grey levels) and the encoder's cheap search (diamond, one
+  /// sub-pel refinement) give the H.264 partitions their quarter-pel spread (measured on the Pi:
+  /// 43 % of the partitions exactly zero, inlier residual RMS 0.75 px).
+  double image_noise_dn = 5;
+  std::string x264_search = "me=dia:subme=1:merange=16";
+};
+
+enum class EncoderModel {
+  x264,  ///< x264's vectors rounded to the Pi's 2 px (an ideal encoder)
+  pi,    ///< plus what the Pi's encoder does (PiEncoderModel)
+};
+
 struct SimOptions {
   std::string out_dir;
   std::string preset = "squares";  ///< used when trajectory_path is empty
@@ -51,6 +79,8 @@ struct SimOptions {
   int crf = 20;
   SensorErrors sensors;
   bool write_attitude = true;
+  EncoderModel encoder = EncoderModel::x264;
+  PiEncoderModel pi;  ///< used with EncoderModel::pi (its image noise replaces render.noise_dn)
 };
 
 struct SimSummary {
