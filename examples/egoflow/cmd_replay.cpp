@@ -46,6 +46,7 @@ void add_replay(CLI::App& app) {
     double height = 0;
     bool no_gyro = false, no_attitude = false, single = false, quiet = false, no_dequantise = false, no_ground_tilt = false;
     double vector_sigma = -1, slope_sigma = -1, yaw_sigma_floor = -1;
+    bool fixed_sigma = false, no_guard = false, no_stationary = false;
     double range_min = RangeOptions{}.min_range_m, range_max = RangeOptions{}.max_range_m;
   };
   auto a = std::make_shared<Args>();
@@ -66,28 +67,33 @@ void add_replay(CLI::App& app) {
                 "Fit a plain similarity: no ground tilt in the level frame (attitude error, slope) fitted with the motion");
   cmd->add_option("--slope-sigma", a->slope_sigma, "Prior sigma of the ground slope, deg (default 0.29; the attitude filter adds its own tilt sigma)")
       ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--vector-sigma", a->vector_sigma, "The encoder's vector error before rounding, px (dequantisation; default 0.25)")
+  cmd->add_option("--vector-sigma", a->vector_sigma, "The encoder's vector error before rounding, px: the initial value of the one learnt from the data (default 0.25)")
       ->check(CLI::PositiveNumber);
   cmd->add_option("--range-min", a->range_min, "The range sensor's minimum, m: shorter readings are not heights (HRLV-EZ4: 0.30)")
       ->capture_default_str();
   cmd->add_option("--range-max", a->range_max, "The range sensor's maximum, m: readings at or beyond it mean no echo (HRLV-EZ4: 5.00)")
       ->capture_default_str();
   cmd->add_option("--yaw-sigma-floor", a->yaw_sigma_floor,
-                  "Floor on the per-frame sigma of the vision yaw increment, rad (default 1e-3 for vectors.bin, 1.25e-4 otherwise)");
+                  "Floor on the per-frame sigma of the vision yaw increment, rad (default none: from the residuals, clustered by tile)");
+  cmd->add_flag("--fixed-vector-sigma", a->fixed_sigma, "Keep the encoder's vector error at --vector-sigma (do not learn it from the data)");
+  cmd->add_flag("--no-plain-fit-guard", a->no_guard,
+                "Keep the interval/tilt fit even where it stays inside the plain least-squares fit's 99 % region");
+  cmd->add_flag("--no-stationary", a->no_stationary, "No stationary detection (velocity held at 0, gyro bias from the gyro)");
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
   cmd->callback([a]() {
     recorded::ReplayOptions opt;
     opt.source = a->source;
     if (a->source != "vectors") {
       opt.source_factory = load_source_module(a->source);
-      // Quarter-pel decoder vectors and sub-pixel block matching err together about alike.
-      opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
     }
     opt.estimator.dequantise.enabled = !a->no_dequantise;
     opt.estimator.ground_tilt.enabled = !a->no_ground_tilt;
     if (a->slope_sigma >= 0) opt.estimator.ground_tilt.slope_sigma_rad = a->slope_sigma * M_PI / 180;
     if (a->vector_sigma > 0) opt.estimator.dequantise.noise_sigma_px = a->vector_sigma;
     if (a->yaw_sigma_floor >= 0) opt.estimator.yaw.vision_sigma_floor_rad = a->yaw_sigma_floor;
+    opt.estimator.encoder_noise.estimate = !a->fixed_sigma;
+    opt.estimator.plain_fit_guard.enabled = !a->no_guard;
+    opt.estimator.stationary.enabled = !a->no_stationary;
     if (!(a->range_min >= 0 && a->range_max > a->range_min))
       throw CLI::ValidationError("--range-min/--range-max", "expected 0 <= min < max, got " + std::to_string(a->range_min) + " and " +
                                                               std::to_string(a->range_max));

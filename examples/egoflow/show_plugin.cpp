@@ -106,7 +106,6 @@ std::size_t show(const ShowOptions& o) {
   ro.source = o.source;
   if (o.source == "h264") ro.source_factory = ffmpeg::h264_replay_source();
   else if (o.source == "frames") ro.source_factory = opencv::frames_replay_source();
-  if (o.source != "vectors") ro.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
   // The pictures: the recording's own video where it has one, a grey canvas otherwise.
   std::unique_ptr<opencv::FrameSource> video;
   if (recorded::file_exists(o.dir + "/video.h264")) {

@@ -502,8 +502,6 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
   };
   try {
     recorded::ReplayOptions popt = cfg.pipeline;
-    // Decoder vectors (quarter-pel) err together less than the Pi's 2-px ones (see YawFusionOptions).
-    if (mscheme == "camera") popt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
     summary.pipeline = recorded::run_pipeline(cam, std::move(src), popt, sink, {}, &stop);
   } catch (...) {
     shutdown();

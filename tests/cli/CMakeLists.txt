@@ -20,7 +20,8 @@ function(egoflow_check_row name)
   add_test(NAME ${name} COMMAND ${CMAKE_COMMAND} "-DCMD=${_cmd}" -DROW=${X_ROW} -DPAIRS=${X_PAIRS} -DMAX_MEAN=${X_MAX_MEAN}
                                 -DMAX_YAW=${X_MAX_YAW} -DMAX_POS_PCT=${X_MAX_POS_PCT} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_row.cmake)
 endfunction()
-# data/sample (aero_flight), vectors: measured 0.0086 m/s, 0.071 deg/s, 0.78 % — bounds ≈ 1.3×, the
+# data/sample (aero_flight), vectors: measured 0.0086 m/s, 0.071 deg/s, 0.78 % (0.0080, 0.067, 0.56 % since
+# issue 17) — bounds ≈ 1.3×, the
 # position at the issue's 1 % target.
 egoflow_check_row(cli_score ROW sample PAIRS 599 MAX_MEAN 0.0112 MAX_YAW 0.095 MAX_POS_PCT 1.0
                   COMMAND $<TARGET_FILE:egoflow> score ${_sample} ${CMAKE_CURRENT_BINARY_DIR}/est.csv)
@@ -61,8 +62,10 @@ if(TARGET egoflow_sim_plugin)
   set_tests_properties(cli_sim_list PROPERTIES PASS_REGULAR_EXPRESSION "squares .*circles .*hover .*flight ")
   add_test(NAME cli_sim COMMAND egoflow sim --preset hover --seconds 2 --seed 5 --x264-preset fast --out ${_sim})
   set_tests_properties(cli_sim PROPERTIES FIXTURES_SETUP cli_sim PASS_REGULAR_EXPRESSION "wrote .*: 61 frames \\(0 dropped\\)")
-  # measured 0.0062 m/s, 0.191 deg/s, 0.2 mm of a 0.07-m path (0.28 %)
-  egoflow_check_row(cli_sim_replay ROW sim_hover PAIRS 60 MAX_MEAN 0.009 MAX_YAW 0.25 MAX_POS_PCT 0.5
+  # measured 0.0062 m/s, 0.191 deg/s, 0.2 mm of a 0.07-m path (0.28 %); since issue 17 0.0098 m/s, 0.191, 1.8 %:
+  # the learnt sigma (0.33 px on this 2-s hover, 0.25 fixed before) gives back part of the rounding bias
+  # (0.0066 m/s with --fixed-vector-sigma). Bound ~1.3x.
+  egoflow_check_row(cli_sim_replay ROW sim_hover PAIRS 60 MAX_MEAN 0.0125 MAX_YAW 0.25 MAX_POS_PCT 2.5
                     COMMAND $<TARGET_FILE:egoflow> replay ${_sim} -q)
   set_tests_properties(cli_sim_replay PROPERTIES FIXTURES_REQUIRED cli_sim)
   add_test(NAME cli_sim_bad_texture COMMAND egoflow sim --texture /nonexistent/ground.png --out ${CMAKE_CURRENT_BINARY_DIR}/sim_bad)

@@ -250,6 +250,5 @@ TEST_CASE("The bundled sample through the h264 source meets the agile-flight tar
   recorded::ReplayOptions opt;
   opt.source = "h264";
   opt.source_factory = ffmpeg::h264_replay_source();
-  opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
   testing::check_agile_targets(testing::replay_and_score(std::string(EGOFLOW_TEST_DATA_DIR) + "/sample", opt));
 }

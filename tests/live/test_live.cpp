@@ -423,7 +423,6 @@ TEST_CASE("live from camera frames through the H.264 encoder; the recording's vi
   ro.source = "h264";
   ro.source_factory = ffmpeg::h264_replay_source();
   ro.fixed_height_m = 1.0;
-  ro.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
   std::FILE* f = std::fopen((dir + "/replayed.csv").c_str(), "wb");
   recorded::write_estimate_header(f);
   recorded::replay(dir + "/rec", ro, [&](const EgoMotionEstimate& e) { recorded::write_estimate_row(f, e); });

@@ -88,7 +88,6 @@ TEST_CASE("A recording's video through --source frames meets the agile-flight ta
   recorded::ReplayOptions opt;
   opt.source = "frames";
   opt.source_factory = opencv::frames_replay_source();
-  opt.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
   testing::check_agile_targets(testing::replay_and_score(std::string(EGOFLOW_TEST_DATA_DIR) + "/sample", opt));
 }
 

@@ -498,7 +498,9 @@ TEST_CASE("A hovering start that rocks about x/y still gives the z bias at once"
     return p;
   };
   const Flight h = fly<double>(turning, EgoMotionOptions{}, fl);
-  CHECK(std::abs(h.est.front().gyro_bias_rps.z()) < 1e-3);  // 0.3 rad/s is not taken for a bias
+  // 0.3 rad/s is not taken for a bias: the start gives none, and the first frame's vision yaw (its
+  // variance from the clustered residuals) may already teach part of the true 0.0025.
+  CHECK(std::abs(h.est.front().gyro_bias_rps.z()) < 0.0025 + 3 * fl.gyro_noise_rps);
 }
 
 TEMPLATE_TEST_CASE("The Pi's I-frames (all vectors and SADs zero) are bridged, never a measured standstill", "[pipeline]",

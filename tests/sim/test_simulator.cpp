@@ -184,7 +184,6 @@ TEST_CASE("a simulated flight replays through all three motion sources within it
     recorded::ReplayOptions ro;
     ro.source = "h264";
     ro.source_factory = ffmpeg::h264_replay_source();
-    ro.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
     // measured 0.0043 m/s, 0.124 deg/s, 0.009 m
     check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, false), 0.2, 0.015);
   }
@@ -192,7 +191,6 @@ TEST_CASE("a simulated flight replays through all three motion sources within it
     recorded::ReplayOptions ro;
     ro.source = "frames";
     ro.source_factory = opencv::frames_replay_source();
-    ro.estimator.yaw.vision_sigma_floor_rad = YawFusionOptions::floor_for_quantum(0.25);
     // measured 0.0044 m/s, 0.137 deg/s, 0.005 m
     check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, false), 0.22, 0.009);
   }
@@ -333,5 +331,108 @@ TEST_CASE("the Pi encoder model: a still scene's vectors carry the Pi's statisti
     std::size_t vec_intra = 0;
     recorded::replay(o.out_dir, recorded::ReplayOptions{}, [&](const EgoMotionEstimate& e) { vec_intra += e.status == Status::intra_frame; });
     CHECK(vec_intra == 5);
+  }
+}
+
+namespace {
+// Mean |v|, the last valid z bias, the I-frames bridged and the share of stationary frames.
+struct StillRun {
+  double mean_speed_mps = 0, bias_z_rps = 0, stationary_share = 0;
+  std::size_t intra = 0, rows = 0;
+};
+StillRun run_still(const std::string& dir, const recorded::ReplayOptions& ro) {
+  StillRun s;
+  double sum = 0;
+  std::size_t valid = 0, still = 0;
+  recorded::replay(dir, ro, [&](const EgoMotionEstimate& e) {
+    if (e.status == Status::first_frame) return;
+    ++s.rows;
+    if (e.status == Status::intra_frame) ++s.intra;
+    if (!e.valid) return;
+    sum += e.velocity_mps.norm();
+    ++valid;
+    if (e.flags & flag_stationary) ++still;
+    s.bias_z_rps = e.gyro_bias_rps.z();
+  });
+  s.mean_speed_mps = valid ? sum / double(valid) : HUGE_VAL;
+  s.stationary_share = valid ? double(still) / double(valid) : 0;
+  return s;
+}
+}  // namespace
+
+TEST_CASE("a still camera with the Pi encoder, a person walking through: no motion read, no bias learnt", "[sim][e2e][pi]") {
+  // docs/encoder-statistics.md: the Pi's vectors are one step off in 3.3 % of a static scene's
+  // components, with a tail around moving things and an I-frame every 60 frames. The truth is no
+  // motion at all: both Pi sources must read <= 0.003 m/s at 1 m and learn no z bias beyond
+  // 0.06 deg/s from a gyro that has none. Measured (seed 5): vectors 0.0000 (stationary) and 0.0025
+  // m/s without the stationary detection, h264 0.0006.
+  // The issue's camera: 640×480 at 30 fps, f = 600 px (at 320×240, f = 300 px, the plain fit
+  // itself reads 0.005 m/s: half the blocks, half the focal length).
+  sim::SimOptions o = flight_options("sim_pi_still_estimate", 10);
+  {
+    CameraModel<double> c;
+    c.width_px = 640;
+    c.height_px = 480;
+    c.fx = c.fy = 600;
+    c.cx = 319.5;
+    c.cy = 239.5;
+    c.fps = 30;
+    recorded::write_camera_yaml(o.out_dir + ".cam.yaml", c);
+    o.camera_path = o.out_dir + ".cam.yaml";
+  }
+  o.preset = "static";
+  o.encoder = sim::EncoderModel::pi;
+  o.moving_objects = 1;
+  o.object_radius_m = 0.15;
+  o.seed = 5;
+  o.sensors.gyro_bias_sigma_rps = 0;
+  const sim::SimSummary s = sim::simulate(o);
+  REQUIRE(s.frames == 301);
+  for (const char* source : {"vectors", "h264"}) {
+    DYNAMIC_SECTION(source) {
+      recorded::ReplayOptions ro;
+      ro.source = source;
+      if (ro.source == "h264") ro.source_factory = ffmpeg::h264_replay_source();
+      const StillRun r = run_still(o.out_dir, ro);
+      INFO("mean " << r.mean_speed_mps << " m/s, bias " << r.bias_z_rps * 180 / M_PI << " deg/s, stationary " << r.stationary_share);
+      if (ro.source == "vectors") CHECK(r.intra == 5);  // the I-frames are bridged, never a measured standstill
+      CHECK(r.mean_speed_mps <= 0.003);
+      CHECK(std::abs(r.bias_z_rps) <= 0.06 * M_PI / 180);
+      CHECK(r.stationary_share > 0.5);
+      ro.estimator.stationary.enabled = false;  // the fit alone: at the plain fit's level
+      const StillRun f = run_still(o.out_dir, ro);
+      INFO("without the stationary detection: " << f.mean_speed_mps << " m/s, bias " << f.bias_z_rps * 180 / M_PI);
+      CHECK(f.mean_speed_mps <= 0.003);
+      CHECK(std::abs(f.bias_z_rps) <= 0.06 * M_PI / 180);
+    }
+  }
+}
+
+TEST_CASE("a bias-free gyro stays bias-free: heading within 1.5 deg over 30 s of agile flight", "[sim][e2e][pi]") {
+  // On a real flight a gyro without bias drifted −3.8 … −6.2° in 31 s: the yaw-bias filter learnt a
+  // bias from a vision yaw whose variance was under-stated. Measured here (Pi encoder model): max
+  // heading error 0.51 deg (vectors) / 0.88 (h264) at 480×480; bound 1.5 (the issue's).
+  sim::SimOptions o = flight_options("sim_agile_nobias", 30);
+  o.preset = "agile";
+  o.seed = 3;
+  o.encoder = sim::EncoderModel::pi;
+  o.sensors.gyro_bias_sigma_rps = 0;
+  sim::simulate(o);
+  const auto truth = recorded::read_truth(o.out_dir + "/truth.csv");
+  for (const char* source : {"vectors", "h264"}) {
+    DYNAMIC_SECTION(source) {
+      recorded::ReplayOptions ro;
+      ro.source = source;
+      if (ro.source == "h264") ro.source_factory = ffmpeg::h264_replay_source();
+      double worst = 0;
+      std::size_t k = 0;
+      recorded::replay(o.out_dir, ro, [&](const EgoMotionEstimate& e) {
+        while (k < truth.size() && truth[k].t_s < e.t_s - 1e-6) ++k;
+        if (k >= truth.size() || std::abs(truth[k].t_s - e.t_s) > 1e-6) return;
+        worst = std::max(worst, std::abs(std::remainder(e.yaw_rad - (truth[k].yaw_rad - truth.front().yaw_rad), 2 * M_PI)));
+      });
+      INFO("max heading error " << worst * 180 / M_PI << " deg");
+      CHECK(worst * 180 / M_PI <= 1.5);
+    }
   }
 }

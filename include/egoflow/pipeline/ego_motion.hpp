@@ -29,11 +29,13 @@
 // Frames without a usable field are bridged: yaw from the gyro, velocity held, flagged invalid.
 //
 // No allocation after construction; noexcept throughout.
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <utility>
 #include <vector>
@@ -43,6 +45,7 @@
 #include "egoflow/pipeline/rotation.hpp"
 #include "egoflow/pipeline/sensors.hpp"
 #include "egoflow/robust/dequantise.hpp"
+#include "egoflow/robust/encoder_noise.hpp"
 #include "egoflow/robust/estimators.hpp"
 #include "egoflow/robust/ransac.hpp"
 #include "egoflow/solvers/tilted_ground.hpp"
@@ -64,6 +67,8 @@ enum EstimateFlags : std::uint16_t {
   flag_range_held = 1u << 5,          ///< last range reading older than 2 range periods (held)
   flag_dequantised = 1u << 6,         ///< rounded vectors fitted as their intervals (DequantiseOptions)
   flag_ground_tilt = 1u << 7,         ///< yaw and translation from the fit with the ground's tilt (TiltedGroundOptions)
+  flag_plain_fit = 1u << 8,           ///< the interval/tilt fit was not supported by the data: plain least squares (PlainFitGuardOptions)
+  flag_stationary = 1u << 9,          ///< field, gyro and range agree the vehicle is still: velocity held at 0 (StationaryOptions)
 };
 
 struct AttitudeOptions {
@@ -83,12 +88,50 @@ struct YawFusionOptions {
   double initial_bias_sigma_rps = 0.01;
   double bias_walk_rps_per_sqrt_s = 2e-4;  ///< random walk of the z bias
   double min_inlier_ratio = 0.15;          ///< vision yaw used only from fits at least this good
-  /// Floor on the per-frame σ of the vision yaw increment, a property of the vector source: the
-  /// fit's covariance assumes independent residuals, but encoder vectors err together (2-px Pi
-  /// vectors: ~1e-3 rad per frame against 2e-4 from the covariance). Other sources: scale with
-  /// their quantum, floor_for_quantum(0.25) for quarter-pel decoder vectors.
-  double vision_sigma_floor_rad = 1e-3;
-  static constexpr double floor_for_quantum(double quantum_px) noexcept { return 1e-3 * quantum_px / 2.0; }
+  /// Optional floor on the per-frame σ of the vision yaw increment (0: none). The variance comes
+  /// from the residuals themselves, clustered by image tile (encoder vectors err together), see
+  /// EgoMotionEstimator::clustered_theta_variance.
+  double vision_sigma_floor_rad = 0.0;
+  /// Tile of the clustered variance (8×8 macroblocks): an object moving through the view or the
+  /// encoder's search spreading from a block to its neighbours errs together over ~100 px.
+  double cluster_tile_px = 128;
+};
+
+/// The interval fit of rounded vectors (with its tilt) refines the plain least-squares fit on
+/// RANSAC's inliers. It is kept where the data support it (EgoMotionEstimator::
+/// interval_fit_supported): where the rectified field moves anywhere by a quarter step or more
+/// (0.025 m/s at 1 m with f = 600 px at 30 fps: only a still or near-still vehicle is below), where
+/// it spans the rounding steps (enough blocks whose plain-fit
+/// prediction is near a step's edge: which of them round up says where the motion lies inside the
+/// step, a bias removed alike on every frame and too small to show in one frame's likelihood), or
+/// where the rounded values reject the plain fit (more of them off the step the plain fit predicts
+/// than the learnt encoder error explains: a uniform 8.83-px field reads 10 in 27 % of the blocks
+/// where a plain fit at 8.54 predicts 4.5 %). A still Pi scene does neither: its field sits inside
+/// the steps and its 3 % one-step errors are what σ̂ explains. Otherwise the plain fit is used
+/// (flag_plain_fit): there the interval fit only follows the encoder's off-step errors (on the Pi
+/// encoder model at 320×240: 0.027 m/s against the plain fit's 0.005). Two tests were tried first:
+/// a likelihood-ratio test under the learnt mixture read 6–22 per frame on that still scene (χ²(3)
+/// has a mean of 3: the Pi's off-step errors are not a normal error rounded); either part alone
+/// cost the reference flights (the edge share misses uniform fields: grass_squares 0.22 → 1.20 %;
+/// the count test misses spread ones: brick_hover 0.0057 → 0.0123 m/s), and both together still
+/// missed grass_squares' decelerations (0.80 %), hence the quarter-step motion.
+/// Sub-pixel fields keep their tilt fit: its gain there is a yaw bias removed on every frame alike,
+/// and a guard cost aero_flight's h264 replay 0.14 → 0.39 %.
+struct PlainFitGuardOptions {
+  bool enabled = true;
+  double z_reject = 3.09;     ///< one-sided 99.9 %
+  double design_effect = 16;  ///< a 4×4-block neighbourhood rounds alike
+};
+
+/// Still: the field's translation and rotation are zero within chi2 of their (clustered) covariance
+/// for min_frames frames in a row, the gyro's rates are flat and its mean is the bias within its
+/// noise, and the height does not change. Then the velocity is held at zero (with the
+/// fit's covariance), the vision yaw is not fused, and the gyro's z bias is learnt from the gyro.
+struct StationaryOptions {
+  bool enabled = true;
+  double chi2 = 16.27;       ///< on (t_x, t_y, θ): χ²(3) at 99.9 %
+  double max_vz_mps = 0.03;
+  int min_frames = 3;        ///< consecutive still frames before it counts
 };
 
 struct EgoMotionOptions {
@@ -114,6 +157,11 @@ struct EgoMotionOptions {
   /// The fit's last stage also estimates the ground's residual tilt in the level frame (attitude
   /// error, slope), which a plain similarity would partly take for yaw (solvers/tilted_ground.hpp).
   TiltedGroundOptions ground_tilt;
+  /// σ and outlier share of the encoder's vectors, learnt per flight (robust/encoder_noise.hpp);
+  /// dequantise.noise_sigma_px is the initial σ.
+  EncoderNoiseOptions encoder_noise;
+  PlainFitGuardOptions plain_fit_guard;
+  StationaryOptions stationary;
   std::size_t max_vectors = 16384;
   std::size_t gyro_capacity = 4096;
   std::size_t attitude_capacity = 512;
@@ -156,6 +204,8 @@ struct EgoMotionEstimate {
   /// estimate off by (Δroll, Δpitch), or the slope; only its component across the translation is
   /// fitted (zero unless flag_ground_tilt).
   Eigen::Vector2d ground_tilt_rad = Eigen::Vector2d::Zero();
+  double encoder_sigma_px = 0;  ///< the encoder's vector error as learnt so far (EncoderNoiseEstimator)
+  double outlier_share = 0;     ///< its broad component's share among RANSAC's inliers
 };
 
 namespace detail {
@@ -200,6 +250,7 @@ struct EgoMotionState {
   std::size_t noise_n_ = 0;
   Eigen::Vector2d last_velocity_ = Eigen::Vector2d::Zero();
   double x_ = 0, y_ = 0, yaw_ = 0;
+  int still_frames_ = 0;  // consecutive frames the field looked still
 };
 }  // namespace detail
 
@@ -222,12 +273,21 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         weight_(opt.max_vectors),
         ransac_ws_(opt.max_vectors) {
     if (opt.dequantise.enabled && opt.dequantise.quantum_px > 0) {
-      tn_ = TruncatedNormalMean(opt.dequantise.quantum_px, opt.dequantise.noise_sigma_px);
+      // One interval table per σ of the noise estimator's grid: σ̂ picks one per frame, no
+      // allocation after this. Without estimation, the one σ given.
+      const EncoderNoiseEstimator grid = rounded_noise();
+      const int tables = opt.encoder_noise.estimate ? EncoderNoiseEstimator::kGrid : 1;
+      for (int j = 0; j < tables; ++j)
+        tn_grid_.emplace_back(opt.dequantise.quantum_px, tables > 1 ? grid.grid(j) : opt.dequantise.noise_sigma_px);
       jac_.resize(4 * opt.max_vectors);
       pack_.resize(kPack * opt.max_vectors);
       newton_.resize(kNewton * opt.max_vectors);
-      inlier_idx_.resize(opt.max_vectors);
     }
+    tile_px_ = std::max(8.0, opt.yaw.cluster_tile_px);
+    tiles_x_ = std::max(1, int(std::ceil(std::max(1, opt.camera.width_px) / tile_px_)));
+    tiles_y_ = std::max(1, int(std::ceil(std::max(1, opt.camera.height_px) / tile_px_)));
+    cluster_sums_.resize(4 * std::size_t(tiles_x_) * std::size_t(tiles_y_));
+    round_sums_.resize(6 * std::size_t(tiles_x_) * std::size_t(tiles_y_));
   }
 
   const EgoMotionOptions& options() const noexcept { return opt_; }
@@ -307,6 +367,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     gyro_.clear();
     attitude_.clear();
     height_ = HeightFilter(opt_.range);
+    noise_rounded_ = rounded_noise();
+    noise_subpel_ = subpel_noise();
   }
 
   /// Quality 0–255: 255 · min(1, 2·inlier ratio) · exp(−σ_v / quality_sigma_mps), with σ_v the
@@ -452,13 +514,27 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       tilt_prior.sigma_rad = std::min(opt_.ground_tilt.prior_sigma_rad, std::sqrt(att + slope * slope));
     }
     double eps = 0;  // yaw the gyro missed
-    bool vision_ok = false;
+    bool vision_ok = false, still = false;
+    // Stationary detection's gyro and range parts (StationaryOptions).
+    Eigen::Vector3d gyro_mean = Eigen::Vector3d::Zero();
+    std::size_t gyro_mean_n = 0;
+    const bool gyro_still = opt_.stationary.enabled && gyro_ok && gyro_is_still(t_prev_, t, gyro_mean, gyro_mean_n);
+    const bool range_still = opt_.fixed_height_m > 0 || std::abs(e.vz_mps) < opt_.stationary.max_vz_mps;
+    if (!gyro_still || !range_still) still_frames_ = 0;
     Status status = field ? Status::ok : no_field_reason;
     if (field && !height_ok) status = range_status == Status::ok ? Status::range_out_of_bounds : range_status;
     if (field && height_ok) {
       const double scale_pre = opt_.model == MotionModel::se2 ? h_cur / h_prev : 1.0;
       std::size_t n = 0;
-      const bool quantised = is_rounded_field<Field>::value && tn_.ready();
+      const bool quantised = is_rounded_field<Field>::value && !tn_grid_.empty();
+      EncoderNoiseEstimator& noise = quantised ? noise_rounded_ : noise_subpel_;
+      // The interval fit's σ: the learnt one, but not below the initial value. Below it the fit
+      // trusts single blocks near a step's edge more than the encoder's correlated errors allow:
+      // the references' learnt 0.13–0.18 px cost grass_squares 0.34 → 0.58 % of the path and a 2-s
+      // hover 0.0066 → 0.0097 m/s. An assumed σ above the true one only gives back part of the
+      // rounding's bias (robust/dequantise.hpp); the Pi's 0.4 px is above it.
+      if (quantised)
+        tn_ = &tn_grid_[tn_grid_.size() > 1 ? std::size_t(noise.grid_index(std::max(noise.sigma_px(), opt_.dequantise.noise_sigma_px))) : 0];
       status = build_correspondences(*field, level_R_cam, prev_q_cur.toRotationMatrix(), S(scale_pre), n, quantised);
       if (status == Status::ok) {
         const Correspondences<S> corr{src_x_.data(), src_y_.data(), dst_x_.data(), dst_y_.data(),
@@ -466,6 +542,10 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         e.vectors = n;
         const S f = cam_.focal();
         double h0 = h_prev, tx = 0, ty = 0, theta = 0, cxx = 0, cxy = 0, cyy = 0, th_var = 0, th_inflation = 1;
+        GroundMotion final_m;  // the motion the estimate comes from (the variance pass uses it)
+        GroundMotion noise_m;  // the refined fit's, even where the guard takes the plain one: the
+                               // encoder's error is what the model leaves, and a plain fit's rounding
+                               // bias taken for error would hide the bias from the guard
         RansacOptions ro = opt_.ransac;
         ro.seed = opt_.ransac.seed ^ frame_index_;  // reproducible, but not the same samples every frame
         // What both models give: translation, rotation, their covariance, the inliers.
@@ -476,6 +556,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           theta = double(r.model.angle());
           cxx = double(r.covariance(0, 0)), cxy = double(r.covariance(0, 1)), cyy = double(r.covariance(1, 1));
           th_var = double(r.covariance(2, 2));
+          final_m.tx = tx, final_m.ty = ty, final_m.theta = theta;
+          noise_m = final_m;
           e.inliers = r.num_inliers;
           e.residual_rms_px = double(r.residual_rms);
           copy_mask(r.inlier_mask);
@@ -492,17 +574,34 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           const bool tilt = opt_.ground_tilt.enabled;
           GroundMotion init;
           init.tx = tx, init.ty = ty, init.theta = theta, init.log_scale = log_s;
+          final_m.log_scale = log_s;
           TiltedGroundFit fit;
           const double tn = std::hypot(tx, ty);
           tilt_prior.direction = tn > 1e-9 ? Eigen::Vector2d(-ty / tn, tx / tn) : Eigen::Vector2d(1, 0);
+          // The values as they came (rounded ones rounded): the interval fit leaves dst dequantised.
+          const AffineMoments plain_moments = affine_moments(corr, r.inlier_mask.data());
           if (quantised) {
+            std::copy(dst_x_.begin(), dst_x_.begin() + std::ptrdiff_t(n), rdst_x_.begin());
+            std::copy(dst_y_.begin(), dst_y_.begin() + std::ptrdiff_t(n), rdst_y_.begin());
             if (dequantise_inliers(corr, r.inlier_mask, init, fit_scale, tilt, tilt_prior, fit)) e.flags |= flag_dequantised;
           } else if (tilt) {
             fit = fit_ground_motion(affine_moments(corr, r.inlier_mask.data()), double(f), init, fit_scale, true,
                                     tilt_prior, opt_.ground_tilt.iterations);
           }
           if (!fit.ok) return Refined{log_s, 0.0};
+          noise_m = fit.motion;
+          if (opt_.plain_fit_guard.enabled && quantised) {
+            const TiltedGroundFit plain =
+                fit_ground_motion(plain_moments, double(f), init, fit_scale, false, TiltPrior{}, opt_.ground_tilt.iterations);
+            if (plain.ok && !interval_fit_supported(plain.motion, noise, gather_mask(r.inlier_mask))) {
+              tx = plain.motion.tx, ty = plain.motion.ty, theta = plain.motion.theta;
+              final_m = plain.motion;
+              e.flags = std::uint16_t((e.flags & ~(flag_dequantised | flag_ground_tilt)) | flag_plain_fit);
+              return Refined{plain.motion.log_scale, fit_scale ? std::sqrt(std::max(0.0, plain.covariance(5, 5))) : 0.0};
+            }
+          }
           tx = fit.motion.tx, ty = fit.motion.ty, theta = fit.motion.theta;
+          final_m = fit.motion;
           if (tilt) {
             // θ's variance grows by what separating the tilt costs it; otherwise the covariance
             // stays RANSAC's (the one of the vectors as they came).
@@ -557,10 +656,20 @@ class EgoMotionEstimator : private detail::EgoMotionState {
             }
           }
         }
+        Eigen::Matrix3d field_cov = Eigen::Matrix3d::Zero();  // (t_x, t_y, θ) from the clustered residuals
         if (status == Status::ok) {
+          // What this frame says about the encoder's error (used from the next frame on), and the
+          // fit's variance from its residuals.
+          const std::size_t m_in = gather_inliers(n);
+          observe_noise(noise, quantised, noise_m, m_in, dt);
+          e.encoder_sigma_px = noise.sigma_px();
+          e.outlier_share = noise.outlier_share();
+          field_cov = clustered_covariance(quantised, final_m, m_in);
           const double k = h0 / (double(f) * dt);
           e.velocity_mps = Eigen::Vector2d(tx, ty) * k;
           e.velocity_cov << cxx, cxy, cxy, cyy;
+          // The clustered one where it is larger (encoder errors are correlated within a tile).
+          if (field_cov.topLeftCorner<2, 2>().trace() > e.velocity_cov.trace()) e.velocity_cov = field_cov.topLeftCorner<2, 2>();
           e.velocity_cov *= k * k;
           const double rel_h = h_cur > 0 ? h_sigma / h_cur : 0;
           e.velocity_cov += e.velocity_mps * e.velocity_mps.transpose() * rel_h * rel_h;
@@ -569,8 +678,21 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           // Yaw bias (one-state Kalman filter): ε = (b̂ − b)·Δt + noise.
           const double inlier_ratio = double(e.inliers) / double(std::max<std::size_t>(1, n));
           const double g_var = gyro_increment_var(dt);
-          th_var = std::max(th_var, opt_.yaw.vision_sigma_floor_rad * opt_.yaw.vision_sigma_floor_rad) * th_inflation;
-          if (gyro_ok && opt_.yaw.estimate_bias && inlier_ratio >= opt_.yaw.min_inlier_ratio) {
+          th_var = std::max({th_var, field_cov(2, 2), opt_.yaw.vision_sigma_floor_rad * opt_.yaw.vision_sigma_floor_rad}) * th_inflation;
+          still = gyro_still && range_still && field_still(Eigen::Vector3d(tx, ty, theta + gyro_dyaw), field_cov, g_var);
+          if (still) {
+            // The vehicle is not moving: the velocity is zero (with the fit's covariance), the yaw
+            // the gyro's, and the gyro's mean over the interval is its z bias.
+            e.velocity_mps.setZero();
+            e.flags |= flag_stationary;
+            if (gyro_ok && opt_.yaw.estimate_bias) {
+              P_bz_ += opt_.yaw.bias_walk_rps_per_sqrt_s * opt_.yaw.bias_walk_rps_per_sqrt_s * dt;
+              const double r_meas = gyro_var_ / std::max(1.0, double(gyro_mean_n));
+              const double K = P_bz_ / (P_bz_ + r_meas);
+              bias_.z() += K * (gyro_mean.z() - bias_.z());
+              P_bz_ *= (1 - K);
+            }
+          } else if (gyro_ok && opt_.yaw.estimate_bias && inlier_ratio >= opt_.yaw.min_inlier_ratio) {
             P_bz_ += opt_.yaw.bias_walk_rps_per_sqrt_s * opt_.yaw.bias_walk_rps_per_sqrt_s * dt;
             // A tilt error δ makes a translation at v over height h look like a rotation of about
             // (v/h)·δ: the vision yaw says less about the bias while the tilt is uncertain (early in
@@ -586,7 +708,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           const double gvar = gyro_ok ? g_var + P_bz_ * dt * dt : 1e6;
           const double w = gvar / (gvar + th_var);
           e.vision_yaw_rate_rps = (gyro_dyaw + eps) / dt;
-          eps *= w;
+          eps *= still ? 0.0 : w;
           e.quality = quality(true, inlier_ratio, std::sqrt(e.velocity_cov.trace()), opt_.quality_sigma_mps);
         }
       }
@@ -625,6 +747,189 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     t_prev_ = t;
     ++frame_index_;
     return e;
+  }
+
+  // PlainFitGuardOptions: does the field span the rounding steps — at least σ̂/q of the components
+  // with their plain-fit prediction within 2σ̂ of a step's edge, a quarter of the 4σ̂/q of a field
+  // spread over the steps (the plain fit's: the interval fit's own wander would straddle) — or do
+  // the rounded values reject the plain fit? Under the plain fit and the
+  // learnt error, a component whose prediction sits u from its nearest step centre reads another
+  // step with p = 1 − mass(u) (plus the broad share's 2/3 of the window's other values). More
+  // components off their predicted step than that, by z > z_reject standard deviations of a
+  // binomial count inflated by the design effect of a tile of neighbours that round alike, mean the
+  // prediction is not where the data put the motion inside the step.
+  bool interval_fit_supported(const GroundMotion& plain, const EncoderNoiseEstimator& noise, std::size_t count) const noexcept {
+    Eigen::Matrix2d A;
+    Eigen::Vector2d b;
+    plain.affine(double(cam_.focal()), A, b);
+    const double q = opt_.dequantise.quantum_px, eps = noise.outlier_share();
+    double observed = 0, expected = 0, variance = 0;
+    std::size_t close = 0, comps = 0;
+    const double near = 2 * tn_->sigma();
+    double moved2 = 0;  // the largest displacement the plain fit gives an inlier (level frame)
+    for (std::size_t k = 0; k < count; ++k) {
+      const std::size_t i = inlier_idx_[k];
+      double rx, ry;
+      inlier_residual(true, A, b, i, rx, ry);
+      {
+        const double sx = double(src_x_[i]), sy = double(src_y_[i]);
+        const double mx = A(0, 0) * sx + A(0, 1) * sy + b.x() - sx, my = A(1, 0) * sx + A(1, 1) * sy + b.y() - sy;
+        moved2 = std::max(moved2, mx * mx + my * my);
+      }
+      const S* j = &jac_[4 * i];
+      const double det = double(j[0] * j[3] - j[1] * j[2]);
+      if (!(std::abs(det) > 1e-12)) continue;
+      // The prediction's offset from the rounded value in raw pixels: −J⁻¹·r.
+      const double d[2] = {-(double(j[3]) * rx - double(j[1]) * ry) / det, -(-double(j[2]) * rx + double(j[0]) * ry) / det};
+      for (const double delta : d) {
+        const double u = delta - q * std::round(delta / q);
+        const double p = (1 - eps) * (1 - double(tn_->mass(float(u)))) + eps * (2.0 / 3.0);
+        observed += std::abs(delta) > 0.5 * q;
+        close += std::abs(std::abs(u) - 0.5 * q) < near;
+        ++comps;
+        expected += p;
+        variance += p * (1 - p);
+      }
+    }
+    // A field that moves by a quarter step anywhere is not a still one: the interval fit stays.
+    if (std::sqrt(moved2) >= 0.25 * q) return true;
+    if (comps > 0 && double(close) / double(comps) >= tn_->sigma() / std::max(1e-9, q)) return true;
+    const double deff = std::max(1.0, opt_.plain_fit_guard.design_effect);
+    return variance > 0 && (observed - expected) / std::sqrt(variance * deff) > opt_.plain_fit_guard.z_reject;
+  }
+
+  // StationaryOptions' field part: (t_x, t_y, raw rotation) zero within its covariance for
+  // min_frames frames in a row.
+  bool field_still(const Eigen::Vector3d& x, const Eigen::Matrix3d& cov, double gyro_var) noexcept {
+    if (!opt_.stationary.enabled) return false;
+    Eigen::Matrix3d C = cov;
+    C(2, 2) += gyro_var;  // the raw rotation is the fit's plus the gyro's increment
+    still_frames_ = mahalanobis2(x, C) < opt_.stationary.chi2 ? still_frames_ + 1 : 0;
+    return still_frames_ >= std::max(1, opt_.stationary.min_frames);
+  }
+
+  static double mahalanobis2(const Eigen::Vector3d& d, const Eigen::Matrix3d& C) noexcept {
+    const Eigen::LDLT<Eigen::Matrix3d> ldlt(C);
+    if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0)) return HUGE_VAL;
+    return d.dot(ldlt.solve(d));
+  }
+
+  // StationaryOptions' gyro part over (t0, t1]: every axis flat (no sample further from the mean
+  // than the white noise explains) and its mean the bias within the mean's noise and the bias's σ.
+  bool gyro_is_still(double t0, double t1, Eigen::Vector3d& mean, std::size_t& n) const noexcept {
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    n = 0;
+    for (std::size_t i = 0; i < gyro_.size(); ++i)
+      if (gyro_[i].t_s > t0 && gyro_[i].t_s <= t1) sum += gyro_[i].rate_rps, ++n;
+    if (n < 2) return false;
+    mean = sum / double(n);
+    const double sd = std::sqrt(std::max(gyro_var_, 1e-10));
+    const double p_b[3] = {P_att_(2, 2), P_att_(3, 3), P_bz_};
+    for (int a = 0; a < 3; ++a)
+      if (std::abs(mean[a] - bias_[a]) > 3 * std::sqrt(gyro_var_ / double(n) + std::max(0.0, p_b[a])) + 0.002) return false;
+    for (std::size_t i = 0; i < gyro_.size(); ++i)
+      if (gyro_[i].t_s > t0 && gyro_[i].t_s <= t1 && ((gyro_[i].rate_rps - mean).cwiseAbs().maxCoeff() > 5 * sd + 0.002)) return false;
+    return true;
+  }
+
+  // The correspondences in field_inlier_ (the last fit's) into inlier_idx_; returns their count.
+  std::size_t gather_inliers(std::size_t n) noexcept {
+    std::size_t m = 0;
+    for (std::size_t i = 0; i < n; ++i)
+      if (field_inlier_[index_of_[i]]) inlier_idx_[m++] = static_cast<std::uint32_t>(i);
+    return m;
+  }
+  // The same from a mask over the correspondences (RANSAC's).
+  std::size_t gather_mask(Span<const std::uint8_t> mask) noexcept {
+    std::size_t m = 0;
+    for (std::size_t i = 0; i < mask.size(); ++i)
+      if (mask[i]) inlier_idx_[m++] = static_cast<std::uint32_t>(i);
+    return m;
+  }
+
+  // The inliers' values as they came (rounded ones rounded) and the model's prediction for them.
+  void inlier_residual(bool quantised, const Eigen::Matrix2d& A, const Eigen::Vector2d& b, std::size_t i, double& rx, double& ry) const noexcept {
+    const double sx = double(src_x_[i]), sy = double(src_y_[i]);
+    const double qx = double(quantised ? rdst_x_[i] : dst_x_[i]), qy = double(quantised ? rdst_y_[i] : dst_y_[i]);
+    rx = qx - (A(0, 0) * sx + A(0, 1) * sy + b.x());
+    ry = qy - (A(1, 0) * sx + A(1, 1) * sy + b.y());
+  }
+
+  // One frame's components for the encoder's error model: rounded ones in raw pixels, where the
+  // rounding happened (through the inverse of each block's Jacobian), sub-pixel ones as fitted.
+  void observe_noise(EncoderNoiseEstimator& noise, bool quantised, const GroundMotion& m, std::size_t count, double dt) noexcept {
+    Eigen::Matrix2d A;
+    Eigen::Vector2d b;
+    m.affine(double(cam_.focal()), A, b);
+    noise.observe(
+        [&](std::size_t k) {
+          const std::size_t i = inlier_idx_[k / 2];
+          double rx, ry;
+          inlier_residual(quantised, A, b, i, rx, ry);
+          if (!quantised) return k % 2 ? ry : rx;
+          const S* j = &jac_[4 * i];
+          const double det = double(j[0] * j[3] - j[1] * j[2]);
+          if (!(std::abs(det) > 1e-12)) return std::numeric_limits<double>::quiet_NaN();
+          return k % 2 ? (-double(j[2]) * rx + double(j[0]) * ry) / det : (double(j[3]) * rx - double(j[1]) * ry) / det;
+        },
+        2 * count, dt);
+  }
+
+  // Covariance of (t_x, t_y, θ) from the residuals, clustered by image tile: A⁻¹·B·A⁻¹ with
+  // A = Σ w·JᵀJ and B = Σ_tiles g·gᵀ, g = Σ_tile w·Jᵀr (the cluster-robust sandwich; Liang & Zeger
+  // 1986), times C/(C − 1) for C tiles. Encoder errors are correlated within a neighbourhood
+  // (the search of one block starts from its neighbours'), which a covariance from independent
+  // residuals does not see: on 2-px Pi vectors it said 2e-4 rad per frame where the yaw's scatter
+  // was 1e-3. Rounded values add what their residuals cannot show: a smooth field rounds alike, so
+  // all residuals can be zero while the motion is anywhere inside the step. That error, q²/12 + σ̂²
+  // per component, is counted as one shared error per tile and axis (B += v·vᵀ, v = Σ_tile J·sd).
+  Eigen::Matrix3d clustered_covariance(bool quantised, const GroundMotion& m, std::size_t count, bool with_rounding = true) noexcept {
+    Eigen::Matrix2d Am;
+    Eigen::Vector2d bm;
+    m.affine(double(cam_.focal()), Am, bm);
+    const double s = std::exp(m.log_scale), c = std::cos(m.theta), sn = std::sin(m.theta);
+    std::fill(cluster_sums_.begin(), cluster_sums_.end(), 0.0);
+    std::fill(round_sums_.begin(), round_sums_.end(), 0.0);
+    const double q = opt_.dequantise.quantum_px;
+    const double round_sd = quantised && with_rounding ? std::sqrt(q * q / 12 + noise_rounded_.sigma_px() * noise_rounded_.sigma_px()) : 0.0;
+    Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
+    for (std::size_t k = 0; k < count; ++k) {
+      const std::size_t i = inlier_idx_[k];
+      double rx, ry;
+      inlier_residual(quantised, Am, bm, i, rx, ry);
+      const double sx = double(src_x_[i]), sy = double(src_y_[i]), w = double(weight_[i]);
+      const double jx = -s * (sn * sx + c * sy), jy = s * (c * sx - sn * sy);  // ∂(prediction)/∂θ
+      A(0, 0) += w, A(1, 1) += w, A(0, 2) += w * jx, A(1, 2) += w * jy, A(2, 2) += w * (jx * jx + jy * jy);
+      double* g = &cluster_sums_[4 * std::size_t(cluster_[i])];
+      g[0] += w * rx, g[1] += w * ry, g[2] += w * (jx * rx + jy * ry), g[3] += 1;
+      if (quantised) {
+        // The rounding error in raw pixels, through the block's Jacobian into the level frame.
+        const S* j = &jac_[4 * i];
+        double* v = &round_sums_[6 * std::size_t(cluster_[i])];
+        const double ex_x = double(j[0]) * round_sd, ex_y = double(j[2]) * round_sd;  // raw x error → level (x, y)
+        const double ey_x = double(j[1]) * round_sd, ey_y = double(j[3]) * round_sd;  // raw y error
+        v[0] += w * ex_x, v[1] += w * ex_y, v[2] += w * (jx * ex_x + jy * ex_y);
+        v[3] += w * ey_x, v[4] += w * ey_y, v[5] += w * (jx * ey_x + jy * ey_y);
+      }
+    }
+    A(2, 0) = A(0, 2), A(2, 1) = A(1, 2);
+    Eigen::Matrix3d B = Eigen::Matrix3d::Zero();
+    std::size_t clusters = 0;
+    for (std::size_t t = 0; t + 3 < cluster_sums_.size(); t += 4) {
+      if (cluster_sums_[t + 3] == 0) continue;
+      const Eigen::Vector3d g(cluster_sums_[t], cluster_sums_[t + 1], cluster_sums_[t + 2]);
+      B += g * g.transpose();
+      if (quantised) {
+        const double* v = &round_sums_[6 * (t / 4)];
+        const Eigen::Vector3d vx(v[0], v[1], v[2]), vy(v[3], v[4], v[5]);
+        B += vx * vx.transpose() + vy * vy.transpose();
+      }
+      ++clusters;
+    }
+    const Eigen::LDLT<Eigen::Matrix3d> ldlt(A);
+    if (clusters < 4 || ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0)) return Eigen::Matrix3d::Zero();
+    const Eigen::Matrix3d Ai = ldlt.solve(Eigen::Matrix3d::Identity());
+    return Ai * B * Ai * (double(clusters) / double(clusters - 1));
   }
 
   static Eigen::Matrix2d rot2(double a) noexcept {
@@ -750,6 +1055,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       }
       weight_[n] = w;
       index_of_[n] = static_cast<std::uint32_t>(i);
+      cluster_[n] = static_cast<std::uint16_t>(std::clamp(int(double(c.y()) / tile_px_), 0, tiles_y_ - 1) * tiles_x_ +
+                                               std::clamp(int(double(c.x()) / tile_px_), 0, tiles_x_ - 1));
       ++n;
     }
     return Status::ok;
@@ -785,9 +1092,10 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     }
     if (k < 6) return false;
     const double f = double(cam_.focal());
-    const double sigma = opt_.dequantise.noise_sigma_px, sigma2 = sigma * sigma;
+    const double sigma = tn_->sigma(), sigma2 = sigma * sigma;
     const double prior = fit_tilt && tilt_prior.sigma_rad > 0 ? sigma2 / (tilt_prior.sigma_rad * tilt_prior.sigma_rad) : 0.0;
     const float kmin = float(std::clamp(opt_.dequantise.min_curvature, 1e-3, 1.0));
+    const float keep = float(1 - noise_rounded_.outlier_share()), broad = float(std::max(1e-9, noise_rounded_.outlier_share() * noise_rounded_.broad()));
     GroundMotion m = init;
     // Start from the least-squares fit to the rounded values themselves: where no block is near a
     // rounding step the likelihood is flat and Newton keeps its start, which must then not be
@@ -825,9 +1133,14 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         // rounding happened; gradient J⁻ᵀ·c and curvature J⁻ᵀ·diag(κ)·J⁻¹ back in level units.
         const float dx = q[8] * ex + q[9] * ey, dy = q[10] * ex + q[11] * ey;
         float cx, kx, cy, ky;
-        tn_.moments(dx, cx, kx);
-        tn_.moments(dy, cy, ky);
+        tn_->moments(dx, cx, kx);
+        tn_->moments(dy, cy, ky);
         kx = std::max(kx, kmin), ky = std::max(ky, kmin);
+        // The mixture's M-step: each component weighted by its posterior of being the encoder's
+        // error rather than the broad component (robust/encoder_noise.hpp).
+        const float mx = tn_->mass(dx), my = tn_->mass(dy);
+        const float wx = keep * mx / (keep * mx + broad), wy = keep * my / (keep * my + broad);
+        cx *= wx, kx *= wx, cy *= wy, ky *= wy;
         if (last) {
           // The dequantised dst (interval means) for the height-rate refit, at the model this
           // last step starts from.
@@ -882,23 +1195,38 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       if (mask[k]) field_inlier_[index_of_[k]] = 1;
   }
 
+  EncoderNoiseEstimator rounded_noise() const noexcept {
+    return EncoderNoiseEstimator(opt_.encoder_noise, opt_.dequantise.quantum_px, opt_.ransac.max_error_px, opt_.dequantise.noise_sigma_px);
+  }
+  EncoderNoiseEstimator subpel_noise() const noexcept {
+    return EncoderNoiseEstimator(opt_.encoder_noise, 0.0, opt_.ransac.max_error_px, opt_.dequantise.noise_sigma_px);
+  }
+
   EgoMotionOptions opt_;
   CameraModel<S> cam_;
   GyroBuffer gyro_;
   HeightFilter height_;
   AttitudeBuffer attitude_;
   std::vector<S> src_x_, src_y_, dst_x_, dst_y_, weight_;
+  std::vector<S> rdst_x_ = std::vector<S>(opt_.max_vectors), rdst_y_ = std::vector<S>(opt_.max_vectors);  // rounded dst, kept
   std::vector<std::uint32_t> index_of_ = std::vector<std::uint32_t>(opt_.max_vectors);
   std::vector<std::uint8_t> field_inlier_ = std::vector<std::uint8_t>(opt_.max_vectors, 0);
   RansacWorkspace ransac_ws_;
-  TruncatedNormalMean tn_;
+  std::vector<TruncatedNormalMean> tn_grid_;  // interval tables, one per σ of the noise grid
+  const TruncatedNormalMean* tn_ = nullptr;   // this frame's
+  EncoderNoiseEstimator noise_rounded_ = rounded_noise(), noise_subpel_ = subpel_noise();
+  std::vector<std::uint16_t> cluster_ = std::vector<std::uint16_t>(opt_.max_vectors);  // image tile per correspondence
+  std::vector<double> cluster_sums_;  // per tile: Σ w·Jᵀr (t_x, t_y, θ) and a count
+  std::vector<double> round_sums_;    // per tile: Σ w·Jᵀ·J_px·sd for a shared raw x and raw y rounding error
+  double tile_px_ = 64;
+  int tiles_x_ = 1, tiles_y_ = 1;
   std::vector<S> jac_;   // per correspondence: d dst / d raw px (row-major 2×2)
   // Per packed inlier: src, rounded dst, J, J⁻¹, w·(J⁻¹ products), w·J⁻¹.
   static constexpr std::size_t kPack = 22;
   detail::ScratchVector<float> pack_;
   static constexpr std::size_t kNewton = 7;  // per point of a Newton pass, SoA: x, y, m00, m01, m11, g_x, g_y
   detail::ScratchVector<float> newton_;
-  std::vector<std::uint32_t> inlier_idx_;
+  std::vector<std::uint32_t> inlier_idx_ = std::vector<std::uint32_t>(opt_.max_vectors);
 
 };
 

@@ -45,6 +45,7 @@ class TruncatedNormalMean {
     x0_ = float((-0.5 * quantum / sigma - lo_) / step_);
     dx_ = float(1.0 / (sigma * step_));
     table_.resize(4 * kSize);
+    mass_.resize(kSize);
     std::vector<float> c(kSize), kappa(kSize);
     const double s2 = std::sqrt(2.0);
     for (int i = 0; i < kSize; ++i) {
@@ -56,6 +57,7 @@ class TruncatedNormalMean {
       const double g = mass > 1e-300 ? k * (phi_a - phi_b) / mass : (a > 0 ? a : b);
       // Var = 1 + (a·φ(a) − b·φ(b))/mass − g² (standardised).
       const double var = mass > 1e-300 ? 1.0 + k * (a * phi_a - b * phi_b) / mass - g * g : 0.0;
+      mass_[std::size_t(i)] = float(mass);
       c[std::size_t(i)] = float(sigma * g);
       kappa[std::size_t(i)] = float(std::clamp(1.0 - var, 0.0, 1.0));
     }
@@ -67,6 +69,15 @@ class TruncatedNormalMean {
     }
   }
   bool ready() const noexcept { return !table_.empty(); }
+  double sigma() const noexcept { return sigma_; }
+  /// Φ(β) − Φ(α): the probability of the rounded value under N(m, σ²) (delta = m − r); 0 beyond the table.
+  float mass(float delta) const noexcept {
+    const float x = x0_ - delta * dx_;
+    if (x <= 0.0f || x >= float(kSize - 1)) return 0.0f;
+    const int i = int(x);
+    const float f = x - float(i);
+    return mass_[std::size_t(i)] + f * (mass_[std::size_t(i) + 1] - mass_[std::size_t(i)]);
+  }
   double quantum() const noexcept { return quantum_; }
   /// z − m for a value rounded to r when the prediction is m (delta = m − r).
   float correction(float delta) const noexcept {
@@ -100,6 +111,7 @@ class TruncatedNormalMean {
   double sigma_ = 0, quantum_ = 0, lo_ = 0, step_ = 1;
   float x0_ = 0, dx_ = 0;
   std::vector<float> table_;  // per entry: c, its slope, κ, its slope
+  std::vector<float> mass_;
 };
 
 }  // namespace egoflow
