@@ -23,19 +23,23 @@ std::string slurp(const std::string& path) {
   return std::string(std::istreambuf_iterator<char>(f), {});
 }
 
-// A small camera keeps the tests in seconds: 320×240, f = 300 px (a 56° field like the Pi's).
-std::string small_camera_yaml(const std::string& dir) {
+// A w×h camera at 30 fps, focal f, centred, with radial distortion k1; written as dir/cam.yaml.
+std::string camera_yaml(const std::string& dir, int w, int h, double f, double k1) {
   CameraModel<double> c;
-  c.width_px = 320;
-  c.height_px = 240;
-  c.fx = c.fy = 300;
-  c.cx = 159.5;
-  c.cy = 119.5;
-  c.k1 = -0.05;  // a little barrel distortion, undistorted by the pipeline
+  c.width_px = w;
+  c.height_px = h;
+  c.fx = c.fy = f;
+  c.cx = 0.5 * w - 0.5;
+  c.cy = 0.5 * h - 0.5;
+  c.k1 = k1;
   c.fps = 30;
   recorded::write_camera_yaml(dir + "/cam.yaml", c);
   return dir + "/cam.yaml";
 }
+
+// A small camera keeps the tests in seconds: 320×240, f = 300 px (a 56° field like the Pi's), a
+// little barrel distortion, undistorted by the pipeline.
+std::string small_camera_yaml(const std::string& dir) { return camera_yaml(dir, 320, 240, 300, -0.05); }
 
 sim::SimOptions flight_options(const std::string& name, double seconds) {
   const std::string base = testing::make_temp_dir(name);
@@ -364,22 +368,13 @@ TEST_CASE("a still camera with the Pi encoder, a person walking through: no moti
   // docs/encoder-statistics.md: the Pi's vectors are one step off in 3.3 % of a static scene's
   // components, with a tail around moving things and an I-frame every 60 frames. The truth is no
   // motion at all: both Pi sources must read <= 0.003 m/s at 1 m and learn no z bias beyond
-  // 0.06 deg/s from a gyro that has none. Measured (seed 5): vectors 0.0000 (stationary) and 0.0025
-  // m/s without the stationary detection, h264 0.0006.
+  // 0.06 deg/s from a gyro that has none. Measured (seed 5): vectors 0.0000 m/s, −0.011 deg/s
+  // (0.0022 m/s, 0.033 deg/s without the stationary detection; 0.0062, 0.099 without it and the
+  // plain-fit guard), h264 0.0007 m/s, −0.011 deg/s (0.0023, 0.042 without the detection).
   // The issue's camera: 640×480 at 30 fps, f = 600 px (at 320×240, f = 300 px, the plain fit
   // itself reads 0.005 m/s: half the blocks, half the focal length).
   sim::SimOptions o = flight_options("sim_pi_still_estimate", 10);
-  {
-    CameraModel<double> c;
-    c.width_px = 640;
-    c.height_px = 480;
-    c.fx = c.fy = 600;
-    c.cx = 319.5;
-    c.cy = 239.5;
-    c.fps = 30;
-    recorded::write_camera_yaml(o.out_dir + ".cam.yaml", c);
-    o.camera_path = o.out_dir + ".cam.yaml";
-  }
+  o.camera_path = camera_yaml(o.out_dir.substr(0, o.out_dir.rfind('/')), 640, 480, 600, 0.0);
   o.preset = "static";
   o.encoder = sim::EncoderModel::pi;
   o.moving_objects = 1;
