@@ -90,7 +90,7 @@ struct YawFusionOptions {
   double min_inlier_ratio = 0.15;          ///< vision yaw used only from fits at least this good
   /// Optional floor on the per-frame σ of the vision yaw increment (0: none). The variance comes
   /// from the residuals themselves, clustered by image tile (encoder vectors err together), see
-  /// EgoMotionEstimator::clustered_theta_variance.
+  /// EgoMotionEstimator::clustered_covariance.
   double vision_sigma_floor_rad = 0.0;
   /// Tile of the clustered variance (8×8 macroblocks): an object moving through the view or the
   /// encoder's search spreading from a block to its neighbours errs together over ~100 px.
