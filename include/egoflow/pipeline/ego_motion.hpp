@@ -872,7 +872,11 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           if (!(std::abs(det) > 1e-12)) return std::numeric_limits<double>::quiet_NaN();
           return k % 2 ? (-double(j[2]) * rx + double(j[0]) * ry) / det : (double(j[3]) * rx - double(j[1]) * ry) / det;
         },
-        2 * count, dt);
+        2 * count, dt, [&](int g, double d) {
+          // Rounded values: the interval tables, one per grid σ (built for exactly this grid).
+          if (quantised && tn_grid_.size() == std::size_t(EncoderNoiseEstimator::kGrid)) return double(tn_grid_[std::size_t(g)].mass(float(d)));
+          return noise.likelihood(d, noise.grid(g));
+        });
   }
 
   // Covariance of (t_x, t_y, θ) from the residuals, clustered by image tile: A⁻¹·B·A⁻¹ with

@@ -32,7 +32,7 @@ struct EncoderNoiseOptions {
   double max_sigma_px = 1.6;
   double forget_s = 3.0;     ///< time constant of the per-flight sums
   double initial_outlier_share = 0.02;
-  std::size_t max_samples = 512;  ///< components used per observed frame (evenly spaced over the inliers)
+  std::size_t max_samples = 256;  ///< components used per observed frame (evenly spaced over the inliers)
   /// Every this many frames one is observed (a per-flight estimate needs no more; it keeps the
   /// cost to ~kGrid·max_samples/every likelihoods per frame).
   int every_frames = 3;
@@ -79,6 +79,11 @@ class EncoderNoiseEstimator {
   /// for too few components.
   template <class Offsets>
   bool observe(const Offsets& offsets, std::size_t n, double dt_s) noexcept {
+    return observe(offsets, n, dt_s, [this](int j, double d) { return likelihood(d, grid_[std::size_t(j)]); });
+  }
+  /// The same with L at grid value j given by grid_likelihood(j, δ) (tables: no erfc per block).
+  template <class Offsets, class GridLikelihood>
+  bool observe(const Offsets& offsets, std::size_t n, double dt_s, const GridLikelihood& grid_likelihood) noexcept {
     if (!opt_.estimate || n < 16 || !(dt_s > 0)) return false;
     pending_s_ += dt_s;
     if (++skipped_ < std::max(1, opt_.every_frames)) return false;
@@ -94,7 +99,7 @@ class EncoderNoiseEstimator {
       const double d = offsets(k * n / m);
       if (!std::isfinite(d)) continue;
       for (int j = 0; j < kGrid; ++j)
-        ll[std::size_t(j)] += std::log((1 - eps_) * likelihood(d, grid_[std::size_t(j)]) + eps_ * u);
+        ll[std::size_t(j)] += std::log((1 - eps_) * grid_likelihood(j, d) + eps_ * u);
       const double a = (1 - eps_) * likelihood(d, sigma_), b = eps_ * u;
       post_broad += a + b > 0 ? b / (a + b) : 1.0;
       ++used;
