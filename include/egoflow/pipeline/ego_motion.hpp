@@ -284,6 +284,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       newton_.resize(kNewton * opt.max_vectors);
     }
     tile_px_ = std::max(8.0, opt.yaw.cluster_tile_px);
+    inv_tile_px_ = 1.0 / tile_px_;
     tiles_x_ = std::max(1, int(std::ceil(std::max(1, opt.camera.width_px) / tile_px_)));
     tiles_y_ = std::max(1, int(std::ceil(std::max(1, opt.camera.height_px) / tile_px_)));
     cluster_sums_.resize(4 * std::size_t(tiles_x_) * std::size_t(tiles_y_));
@@ -578,19 +579,21 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           TiltedGroundFit fit;
           const double tn = std::hypot(tx, ty);
           tilt_prior.direction = tn > 1e-9 ? Eigen::Vector2d(-ty / tn, tx / tn) : Eigen::Vector2d(1, 0);
-          // The values as they came (rounded ones rounded): the interval fit leaves dst dequantised.
-          const AffineMoments plain_moments = affine_moments(corr, r.inlier_mask.data());
+          // The moments of the values as they came (rounded ones rounded: the interval fit leaves
+          // dst dequantised), for the tilted fit's start and the guard's plain fit.
+          const bool guard = opt_.plain_fit_guard.enabled && quantised;
+          AffineMoments plain_moments;
+          if (tilt || guard) plain_moments = affine_moments(corr, r.inlier_mask.data());
           if (quantised) {
             std::copy(dst_x_.begin(), dst_x_.begin() + std::ptrdiff_t(n), rdst_x_.begin());
             std::copy(dst_y_.begin(), dst_y_.begin() + std::ptrdiff_t(n), rdst_y_.begin());
-            if (dequantise_inliers(corr, r.inlier_mask, init, fit_scale, tilt, tilt_prior, fit)) e.flags |= flag_dequantised;
+            if (dequantise_inliers(corr, r.inlier_mask, plain_moments, init, fit_scale, tilt, tilt_prior, fit)) e.flags |= flag_dequantised;
           } else if (tilt) {
-            fit = fit_ground_motion(affine_moments(corr, r.inlier_mask.data()), double(f), init, fit_scale, true,
-                                    tilt_prior, opt_.ground_tilt.iterations);
+            fit = fit_ground_motion(plain_moments, double(f), init, fit_scale, true, tilt_prior, opt_.ground_tilt.iterations);
           }
           if (!fit.ok) return Refined{log_s, 0.0};
           noise_m = fit.motion;
-          if (opt_.plain_fit_guard.enabled && quantised) {
+          if (guard) {
             const TiltedGroundFit plain =
                 fit_ground_motion(plain_moments, double(f), init, fit_scale, false, TiltPrior{}, opt_.ground_tilt.iterations);
             if (plain.ok && !interval_fit_supported(plain.motion, noise, gather_mask(r.inlier_mask))) {
@@ -763,19 +766,23 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     Eigen::Vector2d b;
     plain.affine(double(cam_.focal()), A, b);
     const double q = opt_.dequantise.quantum_px, eps = noise.outlier_share();
+    // A field that moves by a quarter step anywhere is not a still one: the interval fit stays.
+    // (Checked first: a moving field, most frames of a flight, costs one pass of multiplications.)
+    double moved2 = 0;  // the largest displacement the plain fit gives an inlier (level frame)
+    for (std::size_t k = 0; k < count; ++k) {
+      const std::size_t i = inlier_idx_[k];
+      const double sx = double(src_x_[i]), sy = double(src_y_[i]);
+      const double mx = A(0, 0) * sx + A(0, 1) * sy + b.x() - sx, my = A(1, 0) * sx + A(1, 1) * sy + b.y() - sy;
+      moved2 = std::max(moved2, mx * mx + my * my);
+    }
+    if (std::sqrt(moved2) >= 0.25 * q) return true;
     double observed = 0, expected = 0, variance = 0;
     std::size_t close = 0, comps = 0;
     const double near = 2 * tn_->sigma();
-    double moved2 = 0;  // the largest displacement the plain fit gives an inlier (level frame)
     for (std::size_t k = 0; k < count; ++k) {
       const std::size_t i = inlier_idx_[k];
       double rx, ry;
       inlier_residual(true, A, b, i, rx, ry);
-      {
-        const double sx = double(src_x_[i]), sy = double(src_y_[i]);
-        const double mx = A(0, 0) * sx + A(0, 1) * sy + b.x() - sx, my = A(1, 0) * sx + A(1, 1) * sy + b.y() - sy;
-        moved2 = std::max(moved2, mx * mx + my * my);
-      }
       const S* j = &jac_[4 * i];
       const double det = double(j[0] * j[3] - j[1] * j[2]);
       if (!(std::abs(det) > 1e-12)) continue;
@@ -791,8 +798,6 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         variance += p * (1 - p);
       }
     }
-    // A field that moves by a quarter step anywhere is not a still one: the interval fit stays.
-    if (std::sqrt(moved2) >= 0.25 * q) return true;
     if (comps > 0 && double(close) / double(comps) >= tn_->sigma() / std::max(1e-9, q)) return true;
     const double deff = std::max(1.0, opt_.plain_fit_guard.design_effect);
     return variance > 0 && (observed - expected) / std::sqrt(variance * deff) > opt_.plain_fit_guard.z_reject;
@@ -1059,8 +1064,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       }
       weight_[n] = w;
       index_of_[n] = static_cast<std::uint32_t>(i);
-      cluster_[n] = static_cast<std::uint16_t>(std::clamp(int(double(c.y()) / tile_px_), 0, tiles_y_ - 1) * tiles_x_ +
-                                               std::clamp(int(double(c.x()) / tile_px_), 0, tiles_x_ - 1));
+      cluster_[n] = static_cast<std::uint16_t>(std::clamp(int(double(c.y()) * inv_tile_px_), 0, tiles_y_ - 1) * tiles_x_ +
+                                               std::clamp(int(double(c.x()) * inv_tile_px_), 0, tiles_x_ - 1));
       ++n;
     }
     return Status::ok;
@@ -1073,8 +1078,10 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   // fit: with σ small against the step the interval means sit on the model's own predictions
   // wherever these are inside the interval, so a fit of them afterwards would return the model it
   // was given.
-  bool dequantise_inliers(const Correspondences<S>& corr, Span<const std::uint8_t> mask, const GroundMotion& init,
-                          bool fit_scale, bool fit_tilt, const TiltPrior& tilt_prior, TiltedGroundFit& result) noexcept {
+  // rounded: the moments of the rounded inliers (the tilted start's least-squares fit).
+  bool dequantise_inliers(const Correspondences<S>& corr, Span<const std::uint8_t> mask, const AffineMoments& rounded,
+                          const GroundMotion& init, bool fit_scale, bool fit_tilt, const TiltPrior& tilt_prior,
+                          TiltedGroundFit& result) noexcept {
     std::size_t k = 0;
     for (std::size_t i = 0; i < mask.size(); ++i) {
       if (!mask[i]) continue;
@@ -1105,8 +1112,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     // rounding step the likelihood is flat and Newton keeps its start, which must then not be
     // one without the tilt (RANSAC's).
     if (fit_tilt) {
-      const TiltedGroundFit ls =
-          fit_ground_motion(affine_moments(corr, mask.data()), f, init, fit_scale, true, tilt_prior, opt_.ground_tilt.iterations);
+      const TiltedGroundFit ls = fit_ground_motion(rounded, f, init, fit_scale, true, tilt_prior, opt_.ground_tilt.iterations);
       if (ls.ok) m = ls.motion;
     }
     Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Identity();
@@ -1136,13 +1142,12 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         // δ = J⁻¹·e: the prediction's offset from the rounded value in raw pixels, where the
         // rounding happened; gradient J⁻ᵀ·c and curvature J⁻ᵀ·diag(κ)·J⁻¹ back in level units.
         const float dx = q[8] * ex + q[9] * ey, dy = q[10] * ex + q[11] * ey;
-        float cx, kx, cy, ky;
-        tn_->moments(dx, cx, kx);
-        tn_->moments(dy, cy, ky);
+        float cx, kx, mx, cy, ky, my;
+        tn_->moments(dx, cx, kx, mx);
+        tn_->moments(dy, cy, ky, my);
         kx = std::max(kx, kmin), ky = std::max(ky, kmin);
         // The mixture's M-step: each component weighted by its posterior of being the encoder's
         // error rather than the broad component (robust/encoder_noise.hpp).
-        const float mx = tn_->mass(dx), my = tn_->mass(dy);
         const float wx = keep * mx / (keep * mx + broad), wy = keep * my / (keep * my + broad);
         cx *= wx, kx *= wx, cy *= wy, ky *= wy;
         if (last) {
@@ -1222,7 +1227,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   std::vector<std::uint16_t> cluster_ = std::vector<std::uint16_t>(opt_.max_vectors);  // image tile per correspondence
   std::vector<double> cluster_sums_;  // per tile: Σ w·Jᵀr (t_x, t_y, θ) and a count
   std::vector<double> round_sums_;    // per tile: Σ w·Jᵀ·J_px·sd for a shared raw x and raw y rounding error
-  double tile_px_ = 64;
+  double tile_px_ = 64, inv_tile_px_ = 1.0 / 64;
   int tiles_x_ = 1, tiles_y_ = 1;
   std::vector<S> jac_;   // per correspondence: d dst / d raw px (row-major 2×2)
   // Per packed inlier: src, rounded dst, J, J⁻¹, w·(J⁻¹ products), w·J⁻¹.

@@ -85,6 +85,21 @@ class TruncatedNormalMean {
     moments(delta, c, kappa);
     return c;
   }
+  /// moments() and mass() in one look-up (the same values).
+  void moments(float delta, float& c, float& kappa, float& mass) const noexcept {
+    const float x = x0_ - delta * dx_;
+    if (x <= 0.0f || x >= float(kSize - 1)) {
+      moments(delta, c, kappa);
+      mass = 0.0f;
+      return;
+    }
+    const int i = int(x);
+    const float f = x - float(i);
+    const float* e = &table_[4 * std::size_t(i)];
+    c = e[0] + f * e[1];
+    kappa = e[2] + f * e[3];
+    mass = mass_[std::size_t(i)] + f * (mass_[std::size_t(i) + 1] - mass_[std::size_t(i)]);
+  }
   /// z − m and κ (see the top) for a value rounded to r when the prediction is m (delta = m − r).
   void moments(float delta, float& c, float& kappa) const noexcept {
     // Beyond the table, the tails' asymptote: N(0,1) truncated at a has its mean at a + 1/a − 2/a³.

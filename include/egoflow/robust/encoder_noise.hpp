@@ -15,7 +15,8 @@
 // log-likelihood is evaluated on a grid of σ (geometric, kGrid values from min to max) and summed
 // over frames with exponential forgetting (time constant forget_s): σ̂ is its maximum (parabolic in
 // ln σ), a per-flight estimate that a single odd frame does not move. ε is the mixture's EM
-// update (the mean posterior of the broad component at σ̂), smoothed the same way.
+// update (the mean posterior of the broad component at the grid value nearest σ̂), smoothed the
+// same way.
 //
 // Written here: no library estimates a censored-normal mixture online without allocation.
 #include <algorithm>
@@ -41,6 +42,7 @@ struct EncoderNoiseOptions {
 class EncoderNoiseEstimator {
  public:
   static constexpr int kGrid = 16;
+  static constexpr int kRun = 16;  ///< likelihoods multiplied before one logarithm
 
   EncoderNoiseEstimator() = default;
   /// quantum_px: the values' resolution (0: continuous); window_px: the inlier window's half width;
@@ -58,22 +60,12 @@ class EncoderNoiseEstimator {
   /// u: the broad component's probability of one value (quantum > 0) or density per pixel.
   double broad() const noexcept { return (q_ > 0 ? q_ : 1.0) / (2 * window_); }
   double grid(int j) const noexcept { return grid_[std::size_t(j)]; }
-  /// The grid index nearest σ̂ in ln σ (the interval fit's tables are built per grid value).
-  int grid_index() const noexcept { return grid_index(sigma_); }
-  /// The grid index nearest σ in ln σ.
+  /// The grid index nearest σ in ln σ (the interval fit's tables are built per grid value).
   int grid_index(double sigma) const noexcept {
-    int best = 0;
-    for (int j = 1; j < kGrid; ++j)
-      if (std::abs(std::log(grid_[std::size_t(j)] / sigma)) < std::abs(std::log(grid_[std::size_t(best)] / sigma))) best = j;
-    return best;
+    // Geometric grid: the nearest in ln σ is the rounded position on it.
+    const double x = std::log(sigma / grid_[0]) / std::log(grid_[1] / grid_[0]);
+    return std::isfinite(x) ? int(std::clamp(std::round(x), 0.0, double(kGrid - 1))) : 0;
   }
-  /// Posterior probability that a component with offset δ comes from the encoder's error model
-  /// rather than the broad component, at the current σ̂ and ε.
-  double inlier_posterior(double delta) const noexcept {
-    const double a = (1 - eps_) * likelihood(delta, sigma_), b = eps_ * broad();
-    return a + b > 0 ? a / (a + b) : 0.0;
-  }
-
   /// One frame's components: offsets(i) gives δ of component i < n (the estimator picks at most
   /// max_samples of them, evenly spaced), dt_s the frame interval. Returns false (nothing learnt)
   /// for too few components.
@@ -92,19 +84,34 @@ class EncoderNoiseEstimator {
     pending_s_ = 0;
     const std::size_t m = std::min(n, std::max<std::size_t>(16, opt_.max_samples));
     std::array<double, kGrid> ll{};
+    // The likelihoods are multiplied in runs of kRun and the run's product's logarithm added: each
+    // is ≥ ε·u ≥ 1e-4·u, so a run cannot underflow, and it takes kRun times fewer logarithms.
+    std::array<double, kGrid> run;
+    run.fill(1.0);
+    int in_run = 0;
     double post_broad = 0;
     const double u = broad();
     std::size_t used = 0;
+    // The E-step's posteriors at the grid value nearest σ̂ (its likelihoods are computed anyway).
+    const int at = grid_index(sigma_);
     for (std::size_t k = 0; k < m; ++k) {
       const double d = offsets(k * n / m);
       if (!std::isfinite(d)) continue;
-      for (int j = 0; j < kGrid; ++j)
-        ll[std::size_t(j)] += std::log((1 - eps_) * grid_likelihood(j, d) + eps_ * u);
-      const double a = (1 - eps_) * likelihood(d, sigma_), b = eps_ * u;
-      post_broad += a + b > 0 ? b / (a + b) : 1.0;
+      for (int j = 0; j < kGrid; ++j) {
+        const double a = (1 - eps_) * grid_likelihood(j, d), b = eps_ * u;
+        run[std::size_t(j)] *= a + b;
+        if (j == at) post_broad += a + b > 0 ? b / (a + b) : 1.0;
+      }
+      if (++in_run == kRun) {
+        for (int j = 0; j < kGrid; ++j) ll[std::size_t(j)] += std::log(run[std::size_t(j)]);
+        run.fill(1.0);
+        in_run = 0;
+      }
       ++used;
     }
     if (used < 16) return false;
+    if (in_run > 0)
+      for (int j = 0; j < kGrid; ++j) ll[std::size_t(j)] += std::log(run[std::size_t(j)]);
     const double lambda = std::exp(-dt_s / std::max(1e-3, opt_.forget_s));
     const double w = 1 - lambda;
     for (int j = 0; j < kGrid; ++j) sum_[std::size_t(j)] = lambda * sum_[std::size_t(j)] + w * ll[std::size_t(j)] / double(used);
