@@ -14,7 +14,7 @@ function(egoflow_test name)
   catch_discover_tests(${name} TEST_PREFIX "${name}: " PROPERTIES TIMEOUT 600)
 endfunction()
 
-egoflow_test(test_core SOURCES test_geometry.cpp test_ransac.cpp test_tilted_ground.cpp test_encoder_noise.cpp)
+egoflow_test(test_core SOURCES test_geometry.cpp test_ransac.cpp test_tilted_ground.cpp test_encoder_noise.cpp test_interval_fit.cpp)
 egoflow_test(test_allocation SOURCES test_allocation.cpp)
 
 # The umbrella header compiles on its own.

@@ -40,6 +40,7 @@
 #include <utility>
 #include <vector>
 
+#include "egoflow/detail/scratch.hpp"
 #include "egoflow/field/motion_field.hpp"
 #include "egoflow/pipeline/camera.hpp"
 #include "egoflow/pipeline/rotation.hpp"
@@ -208,30 +209,6 @@ struct EgoMotionEstimate {
   double outlier_share = 0;     ///< its broad component's share among RANSAC's inliers
 };
 
-namespace detail {
-// An allocator whose value-less construct leaves the memory alone: resize() of a scratch buffer
-// then does not write (and so does not make resident) pages a small field never uses.
-template <class T>
-struct UninitialisedAllocator : std::allocator<T> {
-  template <class U>
-  struct rebind {
-    using other = UninitialisedAllocator<U>;
-  };
-  UninitialisedAllocator() = default;
-  template <class U>
-  UninitialisedAllocator(const UninitialisedAllocator<U>&) noexcept {}
-  template <class U>
-  void construct(U* p) noexcept {
-    ::new (static_cast<void*>(p)) U;
-  }
-  template <class U, class... Args>
-  void construct(U* p, Args&&... args) {
-    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
-  }
-};
-template <class T>
-using ScratchVector = std::vector<T, UninitialisedAllocator<T>>;
-}  // namespace detail
 
 namespace detail {
 // Everything an EgoMotionEstimator learns during a flight (no buffers): reset() assigns a fresh one.
@@ -280,8 +257,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       for (int j = 0; j < tables; ++j)
         tn_grid_.emplace_back(opt.dequantise.quantum_px, tables > 1 ? grid.grid(j) : opt.dequantise.noise_sigma_px);
       jac_.resize(4 * opt.max_vectors);
-      pack_.resize(kPack * opt.max_vectors);
-      newton_.resize(kNewton * opt.max_vectors);
+      interval_fit_ = IntervalFit<S>(opt.max_vectors);
     }
     tile_px_ = std::max(8.0, opt.yaw.cluster_tile_px);
     inv_tile_px_ = 1.0 / tile_px_;
@@ -587,7 +563,19 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           if (quantised) {
             std::copy(dst_x_.begin(), dst_x_.begin() + std::ptrdiff_t(n), rdst_x_.begin());
             std::copy(dst_y_.begin(), dst_y_.begin() + std::ptrdiff_t(n), rdst_y_.begin());
-            if (dequantise_inliers(corr, r.inlier_mask, plain_moments, init, fit_scale, tilt, tilt_prior, fit)) e.flags |= flag_dequantised;
+            IntervalFitSettings set;
+            set.table = tn_;
+            set.focal_px = double(f);
+            set.outlier_share = noise.outlier_share();
+            set.broad = noise.broad();
+            set.iterations = opt_.dequantise.iterations;
+            set.min_curvature = opt_.dequantise.min_curvature;
+            set.tilt_iterations = opt_.ground_tilt.iterations;
+            // dst becomes the interval means (the height-rate refit reads them; the rounded
+            // values stay in rdst).
+            if (interval_fit_.fit(corr, jac_.data(), r.inlier_mask, plain_moments, init, fit_scale, tilt, tilt_prior, set,
+                                  dst_x_.data(), dst_y_.data(), fit))
+              e.flags |= flag_dequantised;
           } else if (tilt) {
             fit = fit_ground_motion(plain_moments, double(f), init, fit_scale, true, tilt_prior, opt_.ground_tilt.iterations);
           }
@@ -1071,134 +1059,6 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     return Status::ok;
   }
 
-  // The maximum-likelihood fit of GroundMotion to the rounded inliers' intervals by Newton's
-  // method (robust/dequantise.hpp), from RANSAC's model, in raw pixels through each block's
-  // Jacobian; the inliers are first packed contiguously (no gathers in the steps), and the dst
-  // arrays are left dequantised (the height-rate refit reads them). The tilt has to be inside this
-  // fit: with σ small against the step the interval means sit on the model's own predictions
-  // wherever these are inside the interval, so a fit of them afterwards would return the model it
-  // was given.
-  // rounded: the moments of the rounded inliers (the tilted start's least-squares fit).
-  bool dequantise_inliers(const Correspondences<S>& corr, Span<const std::uint8_t> mask, const AffineMoments& rounded,
-                          const GroundMotion& init, bool fit_scale, bool fit_tilt, const TiltPrior& tilt_prior,
-                          TiltedGroundFit& result) noexcept {
-    std::size_t k = 0;
-    for (std::size_t i = 0; i < mask.size(); ++i) {
-      if (!mask[i]) continue;
-      const S* j = &jac_[4 * i];
-      const S det = j[0] * j[3] - j[1] * j[2];
-      if (!(std::abs(det) > S(1e-12))) continue;  // keeps its rounded value
-      inlier_idx_[k] = static_cast<std::uint32_t>(i);
-      float* q = &pack_[kPack * k];
-      const float w = float(corr.w(i));
-      const float i00 = float(j[3] / det), i01 = float(-j[1] / det), i10 = float(-j[2] / det), i11 = float(j[0] / det);
-      q[0] = float(src_x_[i]), q[1] = float(src_y_[i]), q[2] = float(dst_x_[i]), q[3] = float(dst_y_[i]);
-      q[4] = float(j[0]), q[5] = float(j[1]), q[6] = float(j[2]), q[7] = float(j[3]);
-      q[8] = i00, q[9] = i01, q[10] = i10, q[11] = i11;
-      // Weighted products of J⁻¹ for the curvature J⁻ᵀ·diag(κ)·J⁻¹ and the gradient J⁻ᵀ·c.
-      q[12] = w * i00 * i00, q[13] = w * i00 * i01, q[14] = w * i01 * i01;
-      q[15] = w * i10 * i10, q[16] = w * i10 * i11, q[17] = w * i11 * i11;
-      q[18] = w * i00, q[19] = w * i01, q[20] = w * i10, q[21] = w * i11;
-      ++k;
-    }
-    if (k < 6) return false;
-    const double f = double(cam_.focal());
-    const double sigma = tn_->sigma(), sigma2 = sigma * sigma;
-    const double prior = fit_tilt && tilt_prior.sigma_rad > 0 ? sigma2 / (tilt_prior.sigma_rad * tilt_prior.sigma_rad) : 0.0;
-    const float kmin = float(std::clamp(opt_.dequantise.min_curvature, 1e-3, 1.0));
-    const float keep = float(1 - noise_rounded_.outlier_share()), broad = float(std::max(1e-9, noise_rounded_.outlier_share() * noise_rounded_.broad()));
-    GroundMotion m = init;
-    // Start from the least-squares fit to the rounded values themselves: where no block is near a
-    // rounding step the likelihood is flat and Newton keeps its start, which must then not be
-    // one without the tilt (RANSAC's).
-    if (fit_tilt) {
-      const TiltedGroundFit ls = fit_ground_motion(rounded, f, init, fit_scale, true, tilt_prior, opt_.ground_tilt.iterations);
-      if (ls.ok) m = ls.motion;
-    }
-    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Identity();
-    const int iterations = std::max(1, opt_.dequantise.iterations);
-    for (int it = 0; it < iterations; ++it) {
-      Eigen::Matrix2d A;
-      Eigen::Vector2d b;
-      m.affine(f, A, b);
-      const Affine2f af(A, b);
-      // The steps before the last use every other inlier: where the rounding steps fall is
-      // as clear in half of them, at half the cost.
-      const bool last = it + 1 == iterations;
-      const std::size_t stride = !last && k >= 64 ? 2 : 1;
-      // In float whatever S is: coordinates centred on the optical axis (|p| < ~10³ px), sums
-      // over thousands of points keep ~1e-6 relative, far below what the step needs.
-      // Two loops: the per-point terms (table look-ups, not vectorisable) into structure-of-
-      // arrays scratch, then their 24 moments with lane-wise partial sums (vectorisable without
-      // reassociating float additions).
-      const std::size_t cap = newton_.size() / kNewton;
-      float* const px = newton_.data();
-      float *const py = px + cap, *const p00 = py + cap, *const p01 = p00 + cap, *const p11 = p01 + cap;
-      float *const pgx = p11 + cap, *const pgy = pgx + cap;
-      std::size_t cnt = 0;
-      for (std::size_t t = 0; t < k; t += stride, ++cnt) {
-        const float* q = &pack_[kPack * t];
-        const float ex = af.a00 * q[0] + af.a01 * q[1] + af.bx - q[2], ey = af.a10 * q[0] + af.a11 * q[1] + af.by - q[3];
-        // δ = J⁻¹·e: the prediction's offset from the rounded value in raw pixels, where the
-        // rounding happened; gradient J⁻ᵀ·c and curvature J⁻ᵀ·diag(κ)·J⁻¹ back in level units.
-        const float dx = q[8] * ex + q[9] * ey, dy = q[10] * ex + q[11] * ey;
-        float cx, kx, mx, cy, ky, my;
-        tn_->moments(dx, cx, kx, mx);
-        tn_->moments(dy, cy, ky, my);
-        kx = std::max(kx, kmin), ky = std::max(ky, kmin);
-        // The mixture's M-step: each component weighted by its posterior of being the encoder's
-        // error rather than the broad component (robust/encoder_noise.hpp).
-        const float wx = keep * mx / (keep * mx + broad), wy = keep * my / (keep * my + broad);
-        cx *= wx, kx *= wx, cy *= wy, ky *= wy;
-        if (last) {
-          // The dequantised dst (interval means) for the height-rate refit, at the model this
-          // last step starts from.
-          const float zx = dx + cx, zy = dy + cy;
-          dst_x_[inlier_idx_[t]] = S(q[2] + q[4] * zx + q[5] * zy);
-          dst_y_[inlier_idx_[t]] = S(q[3] + q[6] * zx + q[7] * zy);
-        }
-        px[cnt] = q[0], py[cnt] = q[1];
-        pgx[cnt] = cx * q[18] + cy * q[20], pgy[cnt] = cx * q[19] + cy * q[21];
-        p00[cnt] = kx * q[12] + ky * q[15];
-        p01[cnt] = kx * q[13] + ky * q[16];
-        p11[cnt] = kx * q[14] + ky * q[17];
-      }
-      constexpr std::size_t L = 8;
-      float part[24][L] = {};
-      auto add = [&](std::size_t i, std::size_t j) {
-        const float sx = px[i], sy = py[i], xx = sx * sx, xy = sx * sy, yy = sy * sy;
-        const float m0 = p00[i], m1 = p01[i], m2 = p11[i], g0 = pgx[i], g1 = pgy[i];
-        part[0][j] += m0 * xx, part[1][j] += m0 * xy, part[2][j] += m0 * sx, part[3][j] += m0 * yy, part[4][j] += m0 * sy, part[5][j] += m0;
-        part[6][j] += m1 * xx, part[7][j] += m1 * xy, part[8][j] += m1 * sx, part[9][j] += m1 * yy, part[10][j] += m1 * sy, part[11][j] += m1;
-        part[12][j] += m2 * xx, part[13][j] += m2 * xy, part[14][j] += m2 * sx, part[15][j] += m2 * yy, part[16][j] += m2 * sy, part[17][j] += m2;
-        part[18][j] += g0 * sx, part[19][j] += g0 * sy, part[20][j] += g0, part[21][j] += g1 * sx, part[22][j] += g1 * sy, part[23][j] += g1;
-      };
-      std::size_t i = 0;
-      for (; i + L <= cnt; i += L)
-        for (std::size_t j = 0; j < L; ++j) add(i + j, j);
-      for (std::size_t j = 0; i < cnt; ++i, ++j) add(i, j);
-      float acc[24];
-      for (int r = 0; r < 24; ++r) {
-        acc[r] = 0;
-        for (std::size_t j = 0; j < L; ++j) acc[r] += part[r][j];
-      }
-      CurvatureMoments cm;
-      for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 6; ++c) cm.m[r][c] = double(acc[6 * r + c]);
-      for (int r = 0; r < 2; ++r)
-        for (int c = 0; c < 3; ++c) cm.g[r][c] = double(acc[18 + 3 * r + c]);
-      if (!ground_motion_newton_step(cm, f, fit_scale, fit_tilt, prior / double(stride), tilt_prior, m, H)) return false;
-    }
-    result = ground_motion_result(m, H, fit_scale, fit_tilt, sigma2, tilt_prior.direction);
-    return result.ok;
-  }
-
-  struct Affine2f {
-    float a00, a01, a10, a11, bx, by;
-    Affine2f(const Eigen::Matrix2d& A, const Eigen::Vector2d& b) noexcept
-        : a00(float(A(0, 0))), a01(float(A(0, 1))), a10(float(A(1, 0))), a11(float(A(1, 1))), bx(float(b.x())), by(float(b.y())) {}
-  };
-
   void copy_mask(Span<const std::uint8_t> mask) noexcept {
     for (std::size_t k = 0; k < mask.size(); ++k)
       if (mask[k]) field_inlier_[index_of_[k]] = 1;
@@ -1230,11 +1090,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   double tile_px_ = 64, inv_tile_px_ = 1.0 / 64;
   int tiles_x_ = 1, tiles_y_ = 1;
   std::vector<S> jac_;   // per correspondence: d dst / d raw px (row-major 2×2)
-  // Per packed inlier: src, rounded dst, J, J⁻¹, w·(J⁻¹ products), w·J⁻¹.
-  static constexpr std::size_t kPack = 22;
-  detail::ScratchVector<float> pack_;
-  static constexpr std::size_t kNewton = 7;  // per point of a Newton pass, SoA: x, y, m00, m01, m11, g_x, g_y
-  detail::ScratchVector<float> newton_;
+  IntervalFit<S> interval_fit_;  // the rounded vectors' fit (robust/dequantise.hpp)
   std::vector<std::uint32_t> inlier_idx_ = std::vector<std::uint32_t>(opt_.max_vectors);
 
 };

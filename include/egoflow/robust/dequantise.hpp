@@ -16,9 +16,17 @@
 // large against q this is the plain fit; with σ small it uses the step the blocks straddle. σ is
 // the encoder's vector error before rounding (quarter-pel encoders ~0.1–0.3 px); an assumed σ
 // above the true one only gives back part of the bias, never adds one.
+#include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
+#include <cstdint>
 #include <vector>
+
+#include "egoflow/detail/scratch.hpp"
+#include "egoflow/solvers/procrustes.hpp"
+#include "egoflow/solvers/tilted_ground.hpp"
+#include "egoflow/span.hpp"
 
 namespace egoflow {
 
@@ -127,6 +135,161 @@ class TruncatedNormalMean {
   float x0_ = 0, dx_ = 0;
   std::vector<float> table_;  // per entry: c, its slope, κ, its slope
   std::vector<float> mass_;
+};
+
+/// What the interval fit takes besides the data.
+struct IntervalFitSettings {
+  const TruncatedNormalMean* table = nullptr;  ///< the intervals at this frame's σ
+  double focal_px = 1;                         ///< of the level frame the correspondences are in
+  double outlier_share = 0;  ///< ε of the encoder's error mixture (robust/encoder_noise.hpp)
+  double broad = 0;          ///< u: the broad component's probability of one value
+  int iterations = 3;        ///< Newton steps (DequantiseOptions)
+  double min_curvature = 0.05;
+  int tilt_iterations = 3;   ///< of the least-squares start with the tilt (TiltedGroundOptions)
+};
+
+/// The maximum-likelihood fit of GroundMotion to rounded values' intervals by Newton's method (see
+/// the top), in raw pixels through each correspondence's Jacobian J = d dst / d raw px (the
+/// rounding happened in the raw image, the fit runs in the level frame). The inliers are first
+/// packed contiguously (no gathers in the steps). A ground tilt has to be fitted inside this fit:
+/// with σ small against the step the interval means sit on the model's own predictions wherever
+/// these are inside the interval, so a fit of them afterwards would return the model it was given.
+/// Sized once; fit() does not allocate.
+template <class S>
+class IntervalFit {
+ public:
+  IntervalFit() = default;
+  explicit IntervalFit(std::size_t capacity) : pack_(kPack * capacity), newton_(kNewton * capacity), index_(capacity) {}
+  std::size_t capacity() const noexcept { return index_.size(); }
+
+  /// corr: the correspondences, dst rounded; jac: 4 per correspondence (row-major 2×2); mask: the
+  /// inliers; rounded: their moments (the tilted fit's least-squares start); init: the start
+  /// without the tilt (RANSAC's). On success `result` is the fit and dequantised_x/y[i] hold each
+  /// packed inlier's interval mean at the model the last step starts from (the height-rate refit
+  /// reads them; they may be corr's own dst arrays: each is read once, before it is written).
+  /// Inliers whose Jacobian is singular keep their rounded values. Fails for fewer than 6.
+  bool fit(const Correspondences<S>& corr, const S* jac, Span<const std::uint8_t> mask, const AffineMoments& rounded,
+           const GroundMotion& init, bool fit_scale, bool fit_tilt, const TiltPrior& tilt_prior,
+           const IntervalFitSettings& set, S* dequantised_x, S* dequantised_y, TiltedGroundFit& result) noexcept {
+    const TruncatedNormalMean* const tn = set.table;
+    if (!tn || !tn->ready() || mask.size() > capacity()) return false;
+    std::size_t k = 0;
+    for (std::size_t i = 0; i < mask.size(); ++i) {
+      if (!mask[i]) continue;
+      const S* j = &jac[4 * i];
+      const S det = j[0] * j[3] - j[1] * j[2];
+      if (!(std::abs(det) > S(1e-12))) continue;  // keeps its rounded value
+      index_[k] = static_cast<std::uint32_t>(i);
+      float* q = &pack_[kPack * k];
+      const float w = float(corr.w(i));
+      const float i00 = float(j[3] / det), i01 = float(-j[1] / det), i10 = float(-j[2] / det), i11 = float(j[0] / det);
+      q[0] = float(corr.src_x[i]), q[1] = float(corr.src_y[i]), q[2] = float(corr.dst_x[i]), q[3] = float(corr.dst_y[i]);
+      q[4] = float(j[0]), q[5] = float(j[1]), q[6] = float(j[2]), q[7] = float(j[3]);
+      q[8] = i00, q[9] = i01, q[10] = i10, q[11] = i11;
+      // Weighted products of J⁻¹ for the curvature J⁻ᵀ·diag(κ)·J⁻¹ and the gradient J⁻ᵀ·c.
+      q[12] = w * i00 * i00, q[13] = w * i00 * i01, q[14] = w * i01 * i01;
+      q[15] = w * i10 * i10, q[16] = w * i10 * i11, q[17] = w * i11 * i11;
+      q[18] = w * i00, q[19] = w * i01, q[20] = w * i10, q[21] = w * i11;
+      ++k;
+    }
+    if (k < 6) return false;
+    const double f = set.focal_px;
+    const double sigma = tn->sigma(), sigma2 = sigma * sigma;
+    const double prior = fit_tilt && tilt_prior.sigma_rad > 0 ? sigma2 / (tilt_prior.sigma_rad * tilt_prior.sigma_rad) : 0.0;
+    const float kmin = float(std::clamp(set.min_curvature, 1e-3, 1.0));
+    const float keep = float(1 - set.outlier_share), broad = float(std::max(1e-9, set.outlier_share * set.broad));
+    GroundMotion m = init;
+    // Start from the least-squares fit to the rounded values themselves: where no block is near a
+    // rounding step the likelihood is flat and Newton keeps its start, which must then not be
+    // one without the tilt (RANSAC's).
+    if (fit_tilt) {
+      const TiltedGroundFit ls = fit_ground_motion(rounded, f, init, fit_scale, true, tilt_prior, set.tilt_iterations);
+      if (ls.ok) m = ls.motion;
+    }
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Identity();
+    const int iterations = std::max(1, set.iterations);
+    for (int it = 0; it < iterations; ++it) {
+      Eigen::Matrix2d A;
+      Eigen::Vector2d b;
+      m.affine(f, A, b);
+      const float a00 = float(A(0, 0)), a01 = float(A(0, 1)), a10 = float(A(1, 0)), a11 = float(A(1, 1));
+      const float bx = float(b.x()), by = float(b.y());
+      // The steps before the last use every other inlier: where the rounding steps fall is
+      // as clear in half of them, at half the cost.
+      const bool last = it + 1 == iterations;
+      const std::size_t stride = !last && k >= 64 ? 2 : 1;
+      // In float whatever S is: coordinates centred on the optical axis (|p| < ~10³ px), sums
+      // over thousands of points keep ~1e-6 relative, far below what the step needs.
+      // Two loops: the per-point terms (table look-ups, not vectorisable) into structure-of-
+      // arrays scratch, then their 24 moments with lane-wise partial sums (vectorisable without
+      // reassociating float additions).
+      const std::size_t cap = newton_.size() / kNewton;
+      float* const px = newton_.data();
+      float *const py = px + cap, *const p00 = py + cap, *const p01 = p00 + cap, *const p11 = p01 + cap;
+      float *const pgx = p11 + cap, *const pgy = pgx + cap;
+      std::size_t cnt = 0;
+      for (std::size_t t = 0; t < k; t += stride, ++cnt) {
+        const float* q = &pack_[kPack * t];
+        const float ex = a00 * q[0] + a01 * q[1] + bx - q[2], ey = a10 * q[0] + a11 * q[1] + by - q[3];
+        // δ = J⁻¹·e: the prediction's offset from the rounded value in raw pixels, where the
+        // rounding happened; gradient J⁻ᵀ·c and curvature J⁻ᵀ·diag(κ)·J⁻¹ back in level units.
+        const float dx = q[8] * ex + q[9] * ey, dy = q[10] * ex + q[11] * ey;
+        float cx, kx, mx, cy, ky, my;
+        tn->moments(dx, cx, kx, mx);
+        tn->moments(dy, cy, ky, my);
+        kx = std::max(kx, kmin), ky = std::max(ky, kmin);
+        // The mixture's M-step: each component weighted by its posterior of being the encoder's
+        // error rather than the broad component (robust/encoder_noise.hpp).
+        const float wx = keep * mx / (keep * mx + broad), wy = keep * my / (keep * my + broad);
+        cx *= wx, kx *= wx, cy *= wy, ky *= wy;
+        if (last) {
+          const float zx = dx + cx, zy = dy + cy;
+          dequantised_x[index_[t]] = S(q[2] + q[4] * zx + q[5] * zy);
+          dequantised_y[index_[t]] = S(q[3] + q[6] * zx + q[7] * zy);
+        }
+        px[cnt] = q[0], py[cnt] = q[1];
+        pgx[cnt] = cx * q[18] + cy * q[20], pgy[cnt] = cx * q[19] + cy * q[21];
+        p00[cnt] = kx * q[12] + ky * q[15];
+        p01[cnt] = kx * q[13] + ky * q[16];
+        p11[cnt] = kx * q[14] + ky * q[17];
+      }
+      constexpr std::size_t L = 8;
+      float part[24][L] = {};
+      auto add = [&](std::size_t i, std::size_t j) {
+        const float sx = px[i], sy = py[i], xx = sx * sx, xy = sx * sy, yy = sy * sy;
+        const float m0 = p00[i], m1 = p01[i], m2 = p11[i], g0 = pgx[i], g1 = pgy[i];
+        part[0][j] += m0 * xx, part[1][j] += m0 * xy, part[2][j] += m0 * sx, part[3][j] += m0 * yy, part[4][j] += m0 * sy, part[5][j] += m0;
+        part[6][j] += m1 * xx, part[7][j] += m1 * xy, part[8][j] += m1 * sx, part[9][j] += m1 * yy, part[10][j] += m1 * sy, part[11][j] += m1;
+        part[12][j] += m2 * xx, part[13][j] += m2 * xy, part[14][j] += m2 * sx, part[15][j] += m2 * yy, part[16][j] += m2 * sy, part[17][j] += m2;
+        part[18][j] += g0 * sx, part[19][j] += g0 * sy, part[20][j] += g0, part[21][j] += g1 * sx, part[22][j] += g1 * sy, part[23][j] += g1;
+      };
+      std::size_t i = 0;
+      for (; i + L <= cnt; i += L)
+        for (std::size_t j = 0; j < L; ++j) add(i + j, j);
+      for (std::size_t j = 0; i < cnt; ++i, ++j) add(i, j);
+      float acc[24];
+      for (int r = 0; r < 24; ++r) {
+        acc[r] = 0;
+        for (std::size_t j = 0; j < L; ++j) acc[r] += part[r][j];
+      }
+      CurvatureMoments cm;
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 6; ++c) cm.m[r][c] = double(acc[6 * r + c]);
+      for (int r = 0; r < 2; ++r)
+        for (int c = 0; c < 3; ++c) cm.g[r][c] = double(acc[18 + 3 * r + c]);
+      if (!ground_motion_newton_step(cm, f, fit_scale, fit_tilt, prior / double(stride), tilt_prior, m, H)) return false;
+    }
+    result = ground_motion_result(m, H, fit_scale, fit_tilt, sigma2, tilt_prior.direction);
+    return result.ok;
+  }
+
+ private:
+  // Per packed inlier: src, rounded dst, J, J⁻¹, w·(J⁻¹ products), w·J⁻¹.
+  static constexpr std::size_t kPack = 22;
+  static constexpr std::size_t kNewton = 7;  // per point of a Newton pass, SoA: x, y, m00, m01, m11, g_x, g_y
+  detail::ScratchVector<float> pack_;
+  detail::ScratchVector<float> newton_;
+  std::vector<std::uint32_t> index_;  // packed inlier → correspondence
 };
 
 }  // namespace egoflow
