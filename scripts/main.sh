@@ -7,4 +7,4 @@ cd "$(dirname "$0")/.."
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j"$(nproc)" --target egoflow
 mkdir -p out
-./build/examples/egoflow replay data/sample --output out/sample_estimates.csv --plot out/sample.png
+./build/bin/egoflow replay data/sample --output out/sample_estimates.csv --plot out/sample.png

@@ -64,6 +64,38 @@ if(EGOFLOW_INSTALL)
                    --build-options -DCMAKE_PREFIX_PATH=${_prefix} -DCMAKE_BUILD_TYPE=Release
                    --test-command consumer)
   set_tests_properties(packaging_find_package PROPERTIES FIXTURES_REQUIRED egoflow_installed)
+  # The installed tool finds its modules and plot scripts relative to itself.
+  if(TARGET egoflow_h264_plugin)
+    add_test(NAME packaging_installed_tool
+             COMMAND ${_prefix}/${CMAKE_INSTALL_BINDIR}/egoflow replay ${PROJECT_SOURCE_DIR}/data/sample --source h264 -q)
+    set_tests_properties(packaging_installed_tool PROPERTIES FIXTURES_REQUIRED egoflow_installed
+                         PASS_REGULAR_EXPRESSION "\\| sample \\| 599 \\| 599 \\|")
+  endif()
+  # The examples, each built as a user builds it (examples/CMakeLists.txt against the install), then run.
+  if(EGOFLOW_BUILD_EXAMPLES)
+    set(_ex ${CMAKE_CURRENT_BINARY_DIR}/examples)
+    add_test(NAME examples_build
+             COMMAND ${CMAKE_CTEST_COMMAND} --build-and-test ${PROJECT_SOURCE_DIR}/examples ${_ex}
+                     --build-generator ${CMAKE_GENERATOR} --build-options -DCMAKE_PREFIX_PATH=${_prefix} -DCMAKE_BUILD_TYPE=Release)
+    set_tests_properties(examples_build PROPERTIES FIXTURES_REQUIRED egoflow_installed FIXTURES_SETUP egoflow_examples)
+    set(_sample ${PROJECT_SOURCE_DIR}/data/sample)
+    add_test(NAME example_fit_field COMMAND ${_ex}/fit_field)
+    add_test(NAME example_own_sensors COMMAND ${_ex}/own_sensors)
+    set(_example_tests example_fit_field example_own_sensors)
+    if(TARGET egoflow_recorded)
+      add_test(NAME example_replay_vectors COMMAND ${_ex}/replay_vectors ${_sample})
+      list(APPEND _example_tests example_replay_vectors)
+    endif()
+    if(TARGET egoflow_opencv)
+      add_test(NAME example_block_match COMMAND ${_ex}/block_match)
+      list(APPEND _example_tests example_block_match)
+    endif()
+    if(TARGET egoflow_pi)
+      add_test(NAME example_pi_pipe COMMAND sh -c "\"$0\" 480 480 < \"$1\"" ${_ex}/pi_pipe ${_sample}/vectors.bin)
+      list(APPEND _example_tests example_pi_pipe)
+    endif()
+    set_tests_properties(${_example_tests} PROPERTIES FIXTURES_REQUIRED egoflow_examples)
+  endif()
 endif()
 add_test(NAME packaging_add_subdirectory
          COMMAND ${CMAKE_CTEST_COMMAND} --build-and-test ${CMAKE_CURRENT_SOURCE_DIR}/cmake_add_subdirectory

@@ -234,7 +234,7 @@ TEST_CASE("live with the sonar on a serial port (pty), which goes away mid-run",
 }
 
 TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][config]") {
-  const live::LiveConfig ex = live::read_config(std::string(EGOFLOW_SOURCE_DIR) + "/examples/config/egoflow.yaml");
+  const live::LiveConfig ex = live::read_config(std::string(EGOFLOW_SOURCE_DIR) + "/config/egoflow.yaml");
   CHECK(ex.gyro.source == "i2c:/dev/i2c-1:0x6b");
   CHECK(ex.range == "serial:/dev/ttyAMA0");
   CHECK(ex.motion.rfind("raspivid:", 0) == 0);

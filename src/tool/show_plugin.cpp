@@ -153,7 +153,7 @@ std::size_t show(const ShowOptions& o) {
 
 }  // namespace egoflow::tool
 
-extern "C" __attribute__((visibility("default"))) void* egoflow_show_module() {
-  static egoflow::tool::ShowModule m{&egoflow::tool::show};
+extern "C" __attribute__((visibility("default"))) const void* egoflow_show_module() {
+  static const egoflow::tool::ShowModule m{&egoflow::tool::show};
   return &m;
 }

@@ -1,7 +1,7 @@
 // `egoflow sim` as a module: the simulator links libx264/libavcodec and OpenCV (see modules.hpp).
 #include "sim_module.hpp"
 
-extern "C" __attribute__((visibility("default"))) void* egoflow_sim_module() {
+extern "C" __attribute__((visibility("default"))) const void* egoflow_sim_module() {
   static const egoflow::tool::SimModule m{&egoflow::sim::simulate, &egoflow::sim::presets};
-  return const_cast<egoflow::tool::SimModule*>(&m);
+  return &m;
 }

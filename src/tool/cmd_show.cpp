@@ -23,7 +23,7 @@ void add_show(CLI::App& app) {
     if (o->frame < 0 && o->video.empty()) throw CLI::ValidationError("show", "give --frame N or --video OUT");
     ShowOptions opt = *o;
     if (opt.frame >= 0 && opt.png.empty()) opt.png = "show_" + std::to_string(opt.frame) + ".png";
-    const std::size_t n = module_object<const ShowModule>("show", "egoflow_show_module", "egoflow show")->show(opt);
+    const std::size_t n = module<ShowModule>("show", "egoflow show")->show(opt);
     if (opt.frame >= 0) std::printf("frame %ld drawn to %s\n", opt.frame, opt.png.c_str());
     else std::printf("%zu frame pairs drawn to %s\n", n, opt.video.c_str());
   });

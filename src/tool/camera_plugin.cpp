@@ -50,7 +50,7 @@ std::unique_ptr<recorded::MotionSource> open_camera(const std::string& device, c
 
 }  // namespace egoflow::tool
 
-extern "C" __attribute__((visibility("default"))) void* egoflow_camera_module() {
-  static egoflow::tool::CameraModule m{&egoflow::tool::open_camera};
+extern "C" __attribute__((visibility("default"))) const void* egoflow_camera_module() {
+  static const egoflow::tool::CameraModule m{&egoflow::tool::open_camera};
   return &m;
 }

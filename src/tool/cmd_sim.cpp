@@ -67,7 +67,7 @@ void add_sim(CLI::App& app) {
   cmd->add_flag("--no-attitude", a->no_attitude, "Do not write attitude.csv (no autopilot attitude)");
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
   cmd->callback([a, noise]() {
-    const auto* m = module_object<const SimModule>("sim", "egoflow_sim_module", "egoflow sim");
+    const auto* m = module<SimModule>("sim", "egoflow sim");
     if (a->list) {
       for (const auto& p : m->presets()) std::printf("%-8s %s\n", p.name.c_str(), p.description.c_str());
       return;

@@ -11,15 +11,14 @@
 #include "egoflow/recorded/replay.hpp"
 #include "modules.hpp"
 #include "plotting.hpp"
+#include "source_module.hpp"
 
 namespace egoflow::tool {
 
 namespace {
 
 recorded::MotionSourceFactory load_source_module(const std::string& name) {
-  std::unique_ptr<recorded::MotionSourceFactory> f(
-      module_object<recorded::MotionSourceFactory>(name, "egoflow_" + name + "_source_factory", "--source " + name));
-  return *f;
+  return module<SourceModule>(name, "--source " + name)->factory();
 }
 
 void print_score(const std::string& name, const recorded::Score& s) {

@@ -33,7 +33,7 @@ void install_signal_handlers() {
 // `camera:` sources come from the camera module, loaded only when one is configured.
 void add_camera_factory(live::LiveConfig& cfg) {
   if (cfg.motion.rfind("camera:", 0) != 0) return;
-  const auto* m = module_object<const CameraModule>("camera", "egoflow_camera_module", "motion source camera:");
+  const auto* m = module<CameraModule>("camera", "motion source camera:");
   cfg.camera_factory = [m](const std::string& dev, const CameraModel<double>& cam, double origin, const std::string& video) {
     return m->open(dev, cam, origin, video, &g_stop);
   };
@@ -56,7 +56,7 @@ void add_live(CLI::App& app) {
   };
   auto a = std::make_shared<Args>();
   auto* cmd = app.add_subcommand("live", "Run the sensor: motion source + gyro + range through the pipeline at frame rate");
-  cmd->add_option("--config,-c", a->config, "egoflow.yaml (see examples/config/egoflow.yaml)")->required();
+  cmd->add_option("--config,-c", a->config, "egoflow.yaml (see config/egoflow.yaml; installed in share/egoflow/config)")->required();
   cmd->add_option("--record", a->record, "Also write a recording of the run into this directory");
   cmd->add_option("--csv", a->csv, "Estimate CSV: stdout, none or a file (overrides output.csv)");
   cmd->add_option("--udp", a->udp, "Send each row to host:port (overrides output.udp)");
