@@ -33,8 +33,11 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 add_library(egoflow_core INTERFACE)
 add_library(egoflow::core ALIAS egoflow_core)
 set_target_properties(egoflow_core PROPERTIES EXPORT_NAME core)
+# egoflow/version.hpp from project(VERSION).
+configure_file(cmake/version.hpp.in ${PROJECT_BINARY_DIR}/include/egoflow/version.hpp @ONLY)
 target_include_directories(egoflow_core INTERFACE
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+  $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(egoflow_core INTERFACE Eigen3::Eigen)
 target_compile_features(egoflow_core INTERFACE cxx_std_17)
@@ -42,12 +45,20 @@ set(EGOFLOW_COMPONENTS core)
 
 # Warnings for our own targets only; never pushed onto consumers.
 add_library(egoflow_warnings INTERFACE)
-target_compile_options(egoflow_warnings INTERFACE
-  $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion>)
+target_compile_options(egoflow_warnings INTERFACE ${EGOFLOW_WARNING_FLAGS})
 if(EGOFLOW_SANITIZE)
-  target_compile_options(egoflow_warnings INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
-                         -fno-sanitize-recover=undefined)
+  target_compile_options(egoflow_warnings INTERFACE ${EGOFLOW_SANITIZER_FLAGS})
   target_link_options(egoflow_warnings INTERFACE -fsanitize=address,undefined)
+endif()
+
+if(EGOFLOW_BUILD_FUZZERS)
+  # The fuzzers link the components they parse with: build every component with libFuzzer's
+  # coverage instrumentation and the sanitizers.
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "EGOFLOW_BUILD_FUZZERS needs clang (cmake -DCMAKE_CXX_COMPILER=clang++)")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -g -O1)
+  add_link_options(-fsanitize=address,undefined)
 endif()
 
 # ---------------------------------------------------------------- backends (one option each)
@@ -91,7 +102,19 @@ export(TARGETS ${EGOFLOW_EXPORT_TARGETS} egoflow_core NAMESPACE egoflow::
        FILE ${PROJECT_BINARY_DIR}/egoflowTargets.cmake)
 if(EGOFLOW_INSTALL)
   include(CMakePackageConfigHelpers)
-  install(DIRECTORY include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  # The core's headers, and each built component's own: a header of a component that was not
+  # built is not installed.
+  file(GLOB _core_headers ${PROJECT_SOURCE_DIR}/include/egoflow/*.hpp)
+  install(FILES ${_core_headers} ${PROJECT_BINARY_DIR}/include/egoflow/version.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow)
+  foreach(_dir detail field geometry pipeline robust solvers sonar)
+    install(DIRECTORY include/egoflow/${_dir} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow)
+  endforeach()
+  foreach(_target IN LISTS EGOFLOW_EXPORT_TARGETS)
+    string(REGEX REPLACE "^egoflow_" "" _component ${_target})
+    if(IS_DIRECTORY ${PROJECT_SOURCE_DIR}/include/egoflow/${_component})
+      install(DIRECTORY include/egoflow/${_component} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow)
+    endif()
+  endforeach()
   install(TARGETS egoflow_core ${EGOFLOW_EXPORT_TARGETS} EXPORT egoflowTargets
           ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
           LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}

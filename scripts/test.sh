@@ -10,7 +10,8 @@ cmake --build build -j"$jobs"
 ctest --test-dir build --output-on-failure --no-tests=error -j"$jobs"
 # The parsers' fuzz target (libFuzzer, Debian's clang): a bounded smoke run over the seed corpus.
 cmake -S . -B build-fuzz -DCMAKE_CXX_COMPILER=clang++ -DEGOFLOW_BUILD_FUZZERS=ON -DEGOFLOW_BUILD_TESTS=OFF \
-      -DEGOFLOW_BUILD_TOOL=OFF -DEGOFLOW_BUILD_EXAMPLES=OFF -DEGOFLOW_BUILD_BENCHMARKS=OFF -DEGOFLOW_INSTALL=OFF
+      -DEGOFLOW_BUILD_TOOL=OFF -DEGOFLOW_BUILD_EXAMPLES=OFF -DEGOFLOW_BUILD_BENCHMARKS=OFF -DEGOFLOW_INSTALL=OFF \
+      -DEGOFLOW_WITH_V4L2=OFF -DEGOFLOW_WITH_GPIO=OFF -DEGOFLOW_WITH_SERIAL=OFF
 cmake --build build-fuzz -j"$jobs"
 ctest --test-dir build-fuzz --output-on-failure --no-tests=error
 if [ "${EGOFLOW_SANITIZE_TESTS:-1}" != 0 ]; then

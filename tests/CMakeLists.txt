@@ -15,11 +15,42 @@ function(egoflow_test name)
 endfunction()
 
 egoflow_test(test_core SOURCES test_geometry.cpp test_ransac.cpp test_tilted_ground.cpp test_encoder_noise.cpp test_interval_fit.cpp)
+# The RANSAC tests again on the scalar fallback of the vector-extension loops.
+egoflow_test(test_ransac_scalar SOURCES test_ransac.cpp)
+target_compile_definitions(test_ransac_scalar PRIVATE EGOFLOW_NO_VECTOR_EXTENSIONS)
 egoflow_test(test_allocation SOURCES test_allocation.cpp)
+
+# The tree is formatted (.clang-format; Debian 12's clang-format 14).
+find_program(EGOFLOW_CLANG_FORMAT NAMES clang-format-14 clang-format)
+if(EGOFLOW_CLANG_FORMAT)
+  file(GLOB_RECURSE _formatted CONFIGURE_DEPENDS
+       ${PROJECT_SOURCE_DIR}/include/*.hpp ${PROJECT_SOURCE_DIR}/src/*.cpp ${PROJECT_SOURCE_DIR}/src/*.hpp
+       ${PROJECT_SOURCE_DIR}/tests/*.cpp ${PROJECT_SOURCE_DIR}/tests/*.hpp ${PROJECT_SOURCE_DIR}/examples/*.cpp
+       ${PROJECT_SOURCE_DIR}/benchmarks/*.cpp ${PROJECT_SOURCE_DIR}/fuzz/*.cpp)
+  add_test(NAME format_check COMMAND ${EGOFLOW_CLANG_FORMAT} --dry-run --Werror ${_formatted})
+endif()
 
 # The umbrella header compiles on its own.
 add_library(egoflow_umbrella_check OBJECT umbrella_check.cpp)
 target_link_libraries(egoflow_umbrella_check PRIVATE egoflow::core egoflow_warnings)
+# ... and the whole core is strict C++17 for g++ and clang++, with and without the vector extensions.
+find_program(EGOFLOW_CLANGXX NAMES clang++)
+find_program(EGOFLOW_GXX NAMES g++)
+get_target_property(_eigen_inc Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
+foreach(_cxx GXX CLANGXX)
+  if(EGOFLOW_${_cxx})
+    foreach(_simd vector scalar)
+      set(_def "")
+      if(_simd STREQUAL scalar)
+        set(_def -DEGOFLOW_NO_VECTOR_EXTENSIONS)
+      endif()
+      string(TOLOWER ${_cxx} _name)
+      add_test(NAME core_strict_${_name}_${_simd}
+               COMMAND ${EGOFLOW_${_cxx}} -std=c++17 -Wall -Wextra -Wpedantic -Werror ${_def} -I${PROJECT_SOURCE_DIR}/include
+                       -I${PROJECT_BINARY_DIR}/include -isystem ${_eigen_inc} -fsyntax-only ${CMAKE_CURRENT_SOURCE_DIR}/umbrella_check.cpp)
+    endforeach()
+  endif()
+endforeach()
 
 if(TARGET egoflow_recorded)
   add_subdirectory(pipeline)
@@ -62,7 +93,7 @@ if(EGOFLOW_INSTALL)
            COMMAND ${CMAKE_CTEST_COMMAND} --build-and-test ${CMAKE_CURRENT_SOURCE_DIR}/cmake_import
                    ${CMAKE_CURRENT_BINARY_DIR}/cmake_import --build-generator ${CMAKE_GENERATOR}
                    --build-options -DCMAKE_PREFIX_PATH=${_prefix} -DCMAKE_BUILD_TYPE=Release
-                   --test-command consumer)
+                   --test-command ${CMAKE_CTEST_COMMAND} --output-on-failure --no-tests=error)
   set_tests_properties(packaging_find_package PROPERTIES FIXTURES_REQUIRED egoflow_installed)
   # The installed tool finds its modules and plot scripts relative to itself.
   if(TARGET egoflow_h264_plugin)
@@ -101,4 +132,4 @@ add_test(NAME packaging_add_subdirectory
          COMMAND ${CMAKE_CTEST_COMMAND} --build-and-test ${CMAKE_CURRENT_SOURCE_DIR}/cmake_add_subdirectory
                  ${CMAKE_CURRENT_BINARY_DIR}/cmake_add_subdirectory --build-generator ${CMAKE_GENERATOR}
                  --build-options -DEGOFLOW_SOURCE_DIR=${PROJECT_SOURCE_DIR} -DCMAKE_BUILD_TYPE=Release
-                 --test-command consumer)
+                 --test-command ${CMAKE_CTEST_COMMAND} --output-on-failure --no-tests=error)

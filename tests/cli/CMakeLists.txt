@@ -127,3 +127,7 @@ if(TARGET egoflow_live AND TARGET egoflow_camera_plugin)
   add_test(NAME cli_live_camera_missing COMMAND egoflow live -c ${_cam_cfg})
   set_tests_properties(cli_live_camera_missing PROPERTIES PASS_REGULAR_EXPRESSION "/dev/video-nonexistent")
 endif()
+
+# The version comes from project(VERSION) (cmake/version.hpp.in).
+add_test(NAME cli_version COMMAND egoflow --version)
+set_tests_properties(cli_version PROPERTIES PASS_REGULAR_EXPRESSION "^${PROJECT_VERSION}")

@@ -32,6 +32,18 @@ struct MotionVector {
   bool valid = true;  ///< false: intra block, flat texture, or otherwise not a measurement
 
   Vec2 previous_px() const noexcept { return centre_px + displacement_px; }
+  /// The same vector in another scalar type.
+  template <class T>
+  MotionVector<T> cast() const noexcept {
+    MotionVector<T> v;
+    v.centre_px = centre_px.template cast<T>();
+    v.displacement_px = displacement_px.template cast<T>();
+    v.weight = T(weight);
+    v.sad = sad;
+    v.width_px = width_px, v.height_px = height_px;
+    v.valid = valid;
+    return v;
+  }
 };
 
 /// Irregular partition list over caller memory.

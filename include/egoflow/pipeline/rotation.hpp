@@ -5,6 +5,8 @@
 #include <Eigen/Geometry>
 #include <cmath>
 
+#include "egoflow/constants.hpp"
+
 namespace egoflow {
 
 inline Eigen::Matrix3d rot_x(double a) noexcept { return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitX()).toRotationMatrix(); }
@@ -40,9 +42,9 @@ inline Eigen::Vector3d so3_log(const Eigen::Quaterniond& q_in) noexcept {
 }
 
 inline double wrap_angle(double a) noexcept {
-  a = std::fmod(a + M_PI, 2.0 * M_PI);
-  if (a < 0) a += 2.0 * M_PI;
-  return a - M_PI;
+  a = std::fmod(a + kPi, 2.0 * kPi);
+  if (a < 0) a += 2.0 * kPi;
+  return a - kPi;
 }
 
 }  // namespace egoflow

@@ -1,7 +1,7 @@
 #pragma once
-// Sensor samples and the per-sensor estimators of the pipeline: gyro integration between frame
-// times, range filtering and interpolation, attitude interpolation. No allocation after
-// construction (every buffer is a fixed-capacity ring).
+// The per-sensor estimators of the pipeline: gyro integration between frame times, range
+// filtering and interpolation, attitude interpolation. No allocation after construction (every
+// buffer is a fixed-capacity ring). The samples they take are in pipeline/samples.hpp.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -9,54 +9,20 @@
 #include <cstdint>
 
 #include "egoflow/pipeline/ring_buffer.hpp"
+#include "egoflow/pipeline/samples.hpp"
 #include "egoflow/pipeline/rotation.hpp"
 #include "egoflow/status.hpp"
 
 namespace egoflow {
 
-struct GyroSample {
-  double t_s = 0;
-  Eigen::Vector3d rate_rps = Eigen::Vector3d::Zero();  ///< in the gyro's frame
-};
-
-/// Range reading status (ArduPilot style: a reading is never just a number).
-enum class RangeStatus : std::uint8_t { good, no_echo, below_minimum, timeout, garbled, not_finite };
-
-constexpr const char* to_string(RangeStatus s) noexcept {
-  switch (s) {
-    case RangeStatus::good: return "good";
-    case RangeStatus::no_echo: return "no_echo";
-    case RangeStatus::below_minimum: return "below_minimum";
-    case RangeStatus::timeout: return "timeout";
-    case RangeStatus::garbled: return "garbled";
-    case RangeStatus::not_finite: return "not_finite";
-  }
-  return "unknown";
-}
-
-struct RangeSample {
-  double t_s = 0;
-  double range_m = 0;  ///< along the optical axis
-  RangeStatus status = RangeStatus::good;
-};
-
-struct AttitudeSample {
-  double t_s = 0;
-  double roll_rad = 0;
-  double pitch_rad = 0;
-};
-
-// ------------------------------------------------------------------------------------- gyro
-
-/// Time-ordered gyro samples (already rotated into the camera frame and shifted to the camera
-/// clock) and their integration over a frame interval.
-class GyroBuffer {
+// Samples in time order in a fixed-capacity ring: what the gyro and attitude buffers share.
+template <class Sample>
+class SampleSeries {
  public:
-  explicit GyroBuffer(std::size_t capacity = 4096) : buf_(capacity) {}
-
-  /// Samples must arrive in time order; an older or duplicate sample is refused (returns false).
-  bool push(const GyroSample& s) noexcept {
-    if (!s.rate_rps.allFinite() || !std::isfinite(s.t_s)) return false;
+  explicit SampleSeries(std::size_t capacity) : buf_(capacity) {}
+  /// Samples must arrive in time order; a non-finite, older or duplicate one is refused (false).
+  bool push(const Sample& s) noexcept {
+    if (!is_finite(s)) return false;
     if (!buf_.empty() && !(s.t_s > buf_.back().t_s)) return false;
     buf_.push(s);
     return true;
@@ -64,14 +30,35 @@ class GyroBuffer {
   bool empty() const noexcept { return buf_.empty(); }
   void clear() noexcept { buf_.clear(); }
   std::size_t size() const noexcept { return buf_.size(); }
-  const GyroSample& operator[](std::size_t i) const noexcept { return buf_[i]; }
+  const Sample& operator[](std::size_t i) const noexcept { return buf_[i]; }
   double newest_s() const noexcept { return buf_.empty() ? -HUGE_VAL : buf_.back().t_s; }
   double oldest_s() const noexcept { return buf_.empty() ? HUGE_VAL : buf_.front().t_s; }
-
   /// Drop samples older than t_s (keeping one before it for interpolation).
   void discard_before(double t_s) noexcept {
     while (buf_.size() > 2 && buf_[1].t_s < t_s) buf_.pop_front();
   }
+
+ protected:
+  // First index with a time after t (binary search over the ring).
+  std::size_t upper(double t) const noexcept {
+    std::size_t lo = 0, hi = buf_.size();
+    while (lo < hi) {
+      const std::size_t mid = (lo + hi) / 2;
+      if (buf_[mid].t_s <= t) lo = mid + 1;
+      else hi = mid;
+    }
+    return lo;
+  }
+  RingBuffer<Sample> buf_;
+};
+
+// ------------------------------------------------------------------------------------- gyro
+
+/// Time-ordered gyro samples (already rotated into the camera frame and shifted to the camera
+/// clock) and their integration over a frame interval.
+class GyroBuffer : public SampleSeries<GyroSample> {
+ public:
+  explicit GyroBuffer(std::size_t capacity = 4096) : SampleSeries(capacity) {}
 
   /// Linear interpolation of the rate at t (clamped to the ends).
   Eigen::Vector3d rate_at(double t) const noexcept {
@@ -116,19 +103,6 @@ class GyroBuffer {
     if (mean_rate) *mean_rate = sum / (t1 - t0);
     return largest_gap > max_gap_s ? Status::stale_gyro : Status::ok;
   }
-
- private:
-  // First index with t > t (binary search over the ring).
-  std::size_t upper(double t) const noexcept {
-    std::size_t lo = 0, hi = buf_.size();
-    while (lo < hi) {
-      const std::size_t mid = (lo + hi) / 2;
-      if (buf_[mid].t_s <= t) lo = mid + 1;
-      else hi = mid;
-    }
-    return lo;
-  }
-  RingBuffer<GyroSample> buf_;
 };
 
 // ------------------------------------------------------------------------------------ range
@@ -270,22 +244,13 @@ class HeightFilter {
 // --------------------------------------------------------------------------------- attitude
 
 /// Time-ordered roll/pitch estimates with interpolation.
-class AttitudeBuffer {
+class AttitudeBuffer : public SampleSeries<AttitudeSample> {
  public:
-  explicit AttitudeBuffer(std::size_t capacity = 1024) : buf_(capacity) {}
-  bool push(const AttitudeSample& s) noexcept {
-    if (!std::isfinite(s.t_s) || !std::isfinite(s.roll_rad) || !std::isfinite(s.pitch_rad)) return false;
-    if (!buf_.empty() && !(s.t_s > buf_.back().t_s)) return false;
-    buf_.push(s);
-    return true;
-  }
-  bool empty() const noexcept { return buf_.empty(); }
-  void clear() noexcept { buf_.clear(); }
+  explicit AttitudeBuffer(std::size_t capacity = 1024) : SampleSeries(capacity) {}
   /// Interpolated (roll, pitch) at t if a sample lies within max_gap_s of t.
   bool at(double t, double max_gap_s, double& roll, double& pitch) const noexcept {
     if (buf_.empty()) return false;
-    std::size_t i = 0;
-    while (i < buf_.size() && buf_[i].t_s <= t) ++i;  // small buffer, linear scan from the old end
+    const std::size_t i = upper(t);
     if (i == 0) {
       if (buf_.front().t_s - t > max_gap_s) return false;
       roll = buf_.front().roll_rad, pitch = buf_.front().pitch_rad;
@@ -303,9 +268,6 @@ class AttitudeBuffer {
     pitch = (1 - u) * a.pitch_rad + u * b.pitch_rad;
     return true;
   }
-  void discard_before(double t_s) noexcept {
-    while (buf_.size() > 2 && buf_[1].t_s < t_s) buf_.pop_front();
-  }
   /// The source's attitude for time t without inventing any: interpolated when samples bracket
   /// t, else the newest sample at or before t (its own time returned in t_used). False if none
   /// lies within max_gap_s.
@@ -320,9 +282,6 @@ class AttitudeBuffer {
     out = buf_.back();
     return t - out.t_s <= max_gap_s;
   }
-
- private:
-  RingBuffer<AttitudeSample> buf_;
 };
 
 }  // namespace egoflow

@@ -23,6 +23,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "egoflow/constants.hpp"
 #include "egoflow/detail/scratch.hpp"
 #include "egoflow/solvers/procrustes.hpp"
 #include "egoflow/solvers/tilted_ground.hpp"
@@ -61,7 +62,7 @@ class TruncatedNormalMean {
       const double phi_a = std::exp(-0.5 * a * a), phi_b = std::exp(-0.5 * b * b);
       // Φ(b) − Φ(a) through erfc on the side that keeps its digits.
       const double mass = a > 0 ? 0.5 * (std::erfc(a / s2) - std::erfc(b / s2)) : 0.5 * (std::erfc(-b / s2) - std::erfc(-a / s2));
-      const double k = 1.0 / std::sqrt(2 * M_PI);
+      const double k = 1.0 / std::sqrt(2 * kPi);
       const double g = mass > 1e-300 ? k * (phi_a - phi_b) / mass : (a > 0 ? a : b);
       // Var = 1 + (a·φ(a) − b·φ(b))/mass − g² (standardised).
       const double var = mass > 1e-300 ? 1.0 + k * (a * phi_a - b * phi_b) / mass - g * g : 0.0;

@@ -25,6 +25,8 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "egoflow/constants.hpp"
+
 namespace egoflow {
 
 struct EncoderNoiseOptions {
@@ -144,7 +146,7 @@ class EncoderNoiseEstimator {
       return a > 0 ? 0.5 * (std::erfc(a) - std::erfc(b)) : 0.5 * (std::erfc(-b) - std::erfc(-a));
     }
     const double z = delta / sigma;
-    return std::exp(-0.5 * z * z) / (sigma * std::sqrt(2 * M_PI));
+    return std::exp(-0.5 * z * z) / (sigma * std::sqrt(2 * kPi));
   }
 
  private:

@@ -16,8 +16,18 @@
 
 namespace egoflow {
 
+// GCC and Clang vector extensions make the two hot loops below SIMD (SSE2 on x86, NEON on the Pi)
+// without -ffast-math; elsewhere (or with EGOFLOW_NO_VECTOR_EXTENSIONS) the loops' scalar tails
+// do all the work: the same sums in another order.
+#if (defined(__GNUC__) || defined(__clang__)) && !defined(EGOFLOW_NO_VECTOR_EXTENSIONS)
+#define EGOFLOW_VECTOR_EXTENSIONS 1
+#else
+#define EGOFLOW_VECTOR_EXTENSIONS 0
+#endif
+
 namespace detail {
-// 16-byte vectors of the scalar and the matching lane mask (GCC/Clang vector extensions).
+#if EGOFLOW_VECTOR_EXTENSIONS
+// 16-byte vectors of the scalar and the matching lane mask.
 template <class S>
 struct Simd;
 template <>
@@ -38,6 +48,7 @@ V load(const S* p) noexcept {
   std::memcpy(&v, p, sizeof(V));  // unaligned load (movups / vld1q)
   return v;
 }
+#endif
 
 template <class S>
 std::complex<S> linear_part(const SE2<S>& m) noexcept {
@@ -86,18 +97,22 @@ struct PointEstimatorBase {
   }
   template <bool Weighted>
   double cost_impl(const Model& m, S tau2, double bail) const noexcept {
-    using V = typename detail::Simd<S>::v;
-    using M = typename detail::Simd<S>::m;
-    constexpr std::size_t lanes = detail::Simd<S>::lanes;
     const std::complex<S> a = linear_part(m);
     const S ar = a.real(), ai = a.imag(), tx = m.translation().x(), ty = m.translation().y();
     const S *SX = data.src_x, *SY = data.src_y, *DX = data.dst_x, *DY = data.dst_y, *W = data.weight;
+#if EGOFLOW_VECTOR_EXTENSIONS
+    using V = typename detail::Simd<S>::v;
+    using M = typename detail::Simd<S>::m;
+    constexpr std::size_t lanes = detail::Simd<S>::lanes;
     const V vtau2 = V{} + tau2;
+#endif
     double total = 0.0;
     for (std::size_t b = 0; b < data.size; b += chunk) {
       const std::size_t end = std::min(b + chunk, data.size);
-      V acc{};
       std::size_t i = b;
+      S part = S(0);
+#if EGOFLOW_VECTOR_EXTENSIONS
+      V acc{};
       for (; i + lanes <= end; i += lanes) {
         const V x = detail::load<V>(SX + i), y = detail::load<V>(SY + i);
         const V rx = ar * x - ai * y + tx - detail::load<V>(DX + i);
@@ -107,8 +122,8 @@ struct PointEstimatorBase {
         const V t = V((M(e2) & in) | (M(vtau2) & ~in));
         acc += Weighted ? detail::load<V>(W + i) * t : t;
       }
-      S part = S(0);
       for (std::size_t l = 0; l < lanes; ++l) part += acc[l];
+#endif
       for (; i < end; ++i) {  // tail
         const S rx = ar * SX[i] - ai * SY[i] + tx - DX[i], ry = ai * SX[i] + ar * SY[i] + ty - DY[i];
         const S e2 = rx * rx + ry * ry;
@@ -149,7 +164,7 @@ struct PointEstimatorBase {
   /// `chunk` points, so float keeps ~1e-7 relative accuracy on raw pixel coordinates.
   /// Also returns, in `cost`, the MSAC cost of m (Σ wᵢ·min(eᵢ², τ²)).
   /// with_qq: also Σw|q|² (only the residual sum of squares needs it).
-  detail::Moments inlier_moments(const Model& m, S tau2, std::size_t& count, double& cost,
+  SimilarityMoments inlier_moments(const Model& m, S tau2, std::size_t& count, double& cost,
                                  bool with_qq = false) const noexcept {
     if (with_qq)
       return data.weight ? inlier_moments_impl<true, true>(m, tau2, count, cost)
@@ -162,22 +177,25 @@ struct PointEstimatorBase {
   // (each lane is its own accumulator). The lane sums are folded into double every block of
   // `chunk` points, so float keeps ~1e-7 relative accuracy on raw pixel coordinates.
   template <bool Weighted, bool WithQQ>
-  detail::Moments inlier_moments_impl(const Model& m, S tau2, std::size_t& count, double& cost) const noexcept {
-    using V = typename detail::Simd<S>::v;
-    using M = typename detail::Simd<S>::m;
-    constexpr std::size_t lanes = detail::Simd<S>::lanes;
+  SimilarityMoments inlier_moments_impl(const Model& m, S tau2, std::size_t& count, double& cost) const noexcept {
     const std::complex<S> a = linear_part(m);
     const S ar = a.real(), ai = a.imag(), tx = m.translation().x(), ty = m.translation().y();
     const S *SX = data.src_x, *SY = data.src_y, *DX = data.dst_x, *DY = data.dst_y, *W = data.weight;
-    detail::Moments mo;
+    SimilarityMoments mo;
     count = 0;
     cost = 0;
+#if EGOFLOW_VECTOR_EXTENSIONS
+    using V = typename detail::Simd<S>::v;
+    using M = typename detail::Simd<S>::m;
+    constexpr std::size_t lanes = detail::Simd<S>::lanes;
     const V vtau2 = V{} + tau2;
+#endif
     for (std::size_t b = 0; b < data.size; b += chunk) {
       const std::size_t end = std::min(b + chunk, data.size);
+      std::size_t i = b;
+#if EGOFLOW_VECTOR_EXTENSIONS
       V aw{}, apx{}, apy{}, aqx{}, aqy{}, app{}, aqq{}, acr{}, aci{}, acost{};
       M acnt{};
-      std::size_t i = b;
       for (; i + lanes <= end; i += lanes) {
         const V x = detail::load<V>(SX + i), y = detail::load<V>(SY + i);
         const V u = detail::load<V>(DX + i), v = detail::load<V>(DY + i);
@@ -200,6 +218,7 @@ struct PointEstimatorBase {
         mo.cr += double(acr[l]), mo.ci += double(aci[l]);
         cost += double(acost[l]);
       }
+#endif
       for (; i < end; ++i) {  // tail
         const S x = SX[i], y = SY[i], u = DX[i], v = DY[i];
         const S rx = ar * x - ai * y + tx - u, ry = ai * x + ar * y + ty - v;
@@ -263,7 +282,7 @@ struct SE2Estimator : detail::PointEstimatorBase<S, SE2<S>> {
   void inlier_information(const Model& m, S tau2, Eigen::Matrix<double, dof, dof>& H, double& wrss,
                           std::size_t& count) const noexcept {
     double cost;
-    const detail::Moments mo = this->inlier_moments(m, tau2, count, cost, true);
+    const SimilarityMoments mo = this->inlier_moments(m, tau2, count, cost, true);
     const double c = double(m.unit_complex().real()), sn = double(m.unit_complex().imag());
     const double rpx = c * mo.px - sn * mo.py, rpy = sn * mo.px + c * mo.py;
     H << mo.w, 0, -rpy, 0, mo.w, rpx, -rpy, rpx, mo.pp;
@@ -301,7 +320,7 @@ struct Sim2Estimator : detail::PointEstimatorBase<S, Sim2<S>> {
   void inlier_information(const Model& m, S tau2, Eigen::Matrix<double, dof, dof>& H, double& wrss,
                           std::size_t& count) const noexcept {
     double cost;
-    const detail::Moments mo = this->inlier_moments(m, tau2, count, cost, true);
+    const SimilarityMoments mo = this->inlier_moments(m, tau2, count, cost, true);
     const double ar = double(m.complex().real()), ai = double(m.complex().imag());
     const double apx = ar * mo.px - ai * mo.py, apy = ai * mo.px + ar * mo.py, s2pp = (ar * ar + ai * ai) * mo.pp;
     H << mo.w, 0, -apy, apx, 0, mo.w, apx, apy, -apy, apx, s2pp, 0, apx, apy, 0, s2pp;

@@ -32,20 +32,10 @@ struct Correspondences {
   Vec2 dst(std::size_t i) const noexcept { return {dst_x[i], dst_y[i]}; }
 };
 
-namespace detail {
-template <class S>
-std::complex<S> as_complex(const Eigen::Matrix<S, 2, 1>& v) noexcept {
-  return {v.x(), v.y()};
-}
-template <class S>
-Eigen::Matrix<S, 2, 1> as_vec(std::complex<S> c) noexcept {
-  return {c.real(), c.imag()};
-}
-
-// Raw weighted moments of a correspondence set, accumulated in double: Σw, Σw·p, Σw·q, Σw|p|²,
-// Σw|q|² and Σw·q·conj(p). Both least-squares solutions, their residual sum of squares and their
-// information matrices follow from these in closed form.
-struct Moments {
+/// Raw weighted moments of a correspondence set, accumulated in double: Σw, Σw·p, Σw·q, Σw|p|²,
+/// Σw|q|² and Σw·q·conj(p). Both least-squares solutions, their residual sum of squares and their
+/// information matrices follow from these in closed form.
+struct SimilarityMoments {
   double w = 0, px = 0, py = 0, qx = 0, qy = 0, pp = 0, qq = 0, cr = 0, ci = 0;
   void add(double wi, double sx, double sy, double tx, double ty) noexcept {
     w += wi;
@@ -76,9 +66,19 @@ struct Moments {
   }
 };
 
+namespace detail {
 template <class S>
-Moments moments_of(const Correspondences<S>& d, const std::uint32_t* idx, std::size_t n) noexcept {
-  Moments m;
+std::complex<S> as_complex(const Eigen::Matrix<S, 2, 1>& v) noexcept {
+  return {v.x(), v.y()};
+}
+template <class S>
+Eigen::Matrix<S, 2, 1> as_vec(std::complex<S> c) noexcept {
+  return {c.real(), c.imag()};
+}
+
+template <class S>
+SimilarityMoments moments_of(const Correspondences<S>& d, const std::uint32_t* idx, std::size_t n) noexcept {
+  SimilarityMoments m;
   for (std::size_t k = 0; k < n; ++k) {
     const std::size_t i = idx ? idx[k] : k;
     m.add(double(d.w(i)), double(d.src_x[i]), double(d.src_y[i]), double(d.dst_x[i]), double(d.dst_y[i]));
@@ -119,7 +119,7 @@ bool solve_sim2_minimal(const Eigen::Matrix<S, 2, 1>& p0, const Eigen::Matrix<S,
 
 /// Least-squares SE(2) from accumulated moments. False if degenerate.
 template <class S>
-bool se2_from_moments(const detail::Moments& mo, SE2<S>& out) noexcept {
+bool se2_from_moments(const SimilarityMoments& mo, SE2<S>& out) noexcept {
   std::complex<S> pb, qb, c;
   S spread;
   if (!mo.centred(pb, qb, c, spread)) return false;
@@ -132,7 +132,7 @@ bool se2_from_moments(const detail::Moments& mo, SE2<S>& out) noexcept {
 
 /// Least-squares Sim(2) from accumulated moments. False if degenerate.
 template <class S>
-bool sim2_from_moments(const detail::Moments& mo, Sim2<S>& out) noexcept {
+bool sim2_from_moments(const SimilarityMoments& mo, Sim2<S>& out) noexcept {
   std::complex<S> pb, qb, c;
   S spread;
   if (!mo.centred(pb, qb, c, spread)) return false;

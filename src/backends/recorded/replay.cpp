@@ -131,16 +131,7 @@ ReplaySummary run(const CameraModel<double>& cam, PipelineSources& src, const Re
         e = est.update(MotionFieldView<float>(frame.vectors, frame.count, frame.t_s));
       } else {
         const std::size_t n = std::min(frame.count, converted.size());
-        for (std::size_t i = 0; i < n; ++i) {
-          const MotionVector<float>& v = frame.vectors[i];
-          MotionVector<S>& c = converted[i];
-          c.centre_px = v.centre_px.template cast<S>();
-          c.displacement_px = v.displacement_px.template cast<S>();
-          c.weight = S(v.weight);
-          c.sad = v.sad;
-          c.width_px = v.width_px, c.height_px = v.height_px;
-          c.valid = v.valid;
-        }
+        for (std::size_t i = 0; i < n; ++i) converted[i] = frame.vectors[i].template cast<S>();
         e = est.update(MotionFieldView<S>(converted.data(), n, frame.t_s));
       }
       ++summary.pairs;
