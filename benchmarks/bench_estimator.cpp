@@ -118,8 +118,10 @@ void run(benchmark::State& state, Method method, int width, int height, double o
       }
     }
     benchmark::DoNotOptimize(M);
-    if (ok) models[k] = M, fitted[k] = 1;
-    else ++failures;
+    if (ok)
+      models[k] = M, fitted[k] = 1;
+    else
+      ++failures;
     k = (k + 1) % c.fields.size();
   }
   double err_sum = 0;
@@ -127,8 +129,8 @@ void run(benchmark::State& state, Method method, int width, int height, double o
   for (std::size_t j = 0; j < c.fields.size(); ++j) {
     if (!fitted[j]) continue;
     const Affine& M = models[j];
-    err_sum += endpoint_rms([&](const Eigen::Vector2d& p) { return Eigen::Vector2d(M * p.homogeneous()); },
-                            c.truth[j], c.fields[j]);
+    err_sum +=
+        endpoint_rms([&](const Eigen::Vector2d& p) { return Eigen::Vector2d(M * p.homogeneous()); }, c.truth[j], c.fields[j]);
     ++fits;
   }
   state.counters["err_px"] = fits ? err_sum / double(fits) : -1.0;
@@ -161,11 +163,16 @@ class CollectingReporter : public benchmark::ConsoleReporter {
 
 const char* name_of(Method m) {
   switch (m) {
-    case Method::egoflow_se2: return "egoflow_se2_adaptive";
-    case Method::egoflow_sim2: return "egoflow_sim2_adaptive";
-    case Method::egoflow_paper: return "egoflow_paper_210";
-    case Method::cv_partial_ransac: return "cv_estimateAffinePartial2D_RANSAC";
-    case Method::cv_affine_usac: return "cv_estimateAffine2D_USAC_DEFAULT";
+    case Method::egoflow_se2:
+      return "egoflow_se2_adaptive";
+    case Method::egoflow_sim2:
+      return "egoflow_sim2_adaptive";
+    case Method::egoflow_paper:
+      return "egoflow_paper_210";
+    case Method::cv_partial_ransac:
+      return "cv_estimateAffinePartial2D_RANSAC";
+    case Method::cv_affine_usac:
+      return "cv_estimateAffine2D_USAC_DEFAULT";
   }
   return "?";
 }
@@ -182,8 +189,8 @@ int main(int argc, char** argv) {
   if (!has_reps) args.push_back(reps), args.push_back(aggr);
   argc = int(args.size());
   argv = args.data();
-  const Method methods[] = {Method::egoflow_se2, Method::egoflow_sim2, Method::egoflow_paper,
-                            Method::cv_partial_ransac, Method::cv_affine_usac};
+  const Method methods[] = {Method::egoflow_se2, Method::egoflow_sim2, Method::egoflow_paper, Method::cv_partial_ransac,
+                            Method::cv_affine_usac};
   struct Size {
     int w, h;
   };
@@ -191,8 +198,8 @@ int main(int argc, char** argv) {
   for (const Size s : sizes)
     for (const double out : {0.5, 0.85})
       for (const Method m : methods) {
-        const std::string name = std::string(name_of(m)) + "/" + std::to_string(s.w) + "x" + std::to_string(s.h) +
-                                 "/outliers_" + std::to_string(int(out * 100));
+        const std::string name = std::string(name_of(m)) + "/" + std::to_string(s.w) + "x" + std::to_string(s.h) + "/outliers_" +
+                                 std::to_string(int(out * 100));
         benchmark::RegisterBenchmark(name.c_str(), run, m, s.w, s.h, out)->Unit(benchmark::kMicrosecond);
       }
   benchmark::Initialize(&argc, argv);
@@ -202,8 +209,8 @@ int main(int argc, char** argv) {
   std::printf("\n| case | method | time per fit (us) | error (px RMS) |\n|---|---|---:|---:|\n");
   for (const auto& [name, row] : g_rows) {
     const auto slash = name.find('/');
-    std::printf("| %s | %s | %.1f | %.4f |\n", name.substr(slash + 1).c_str(), name.substr(0, slash).c_str(),
-                row.us_per_fit, row.err_px);
+    std::printf("| %s | %s | %.1f | %.4f |\n", name.substr(slash + 1).c_str(), name.substr(0, slash).c_str(), row.us_per_fit,
+                row.err_px);
   }
   const auto a = g_rows.find("cv_estimateAffinePartial2D_RANSAC/480x480/outliers_50");
   const auto b = g_rows.find("egoflow_se2_adaptive/480x480/outliers_50");

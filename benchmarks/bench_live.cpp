@@ -53,7 +53,14 @@ void BM_live_vs_replay(benchmark::State& state) {
   state.counters["overhead_us_per_frame"] = 1e6 * (live_s - replay_s) / n;
   state.counters["live_over_replay"] = live_s / replay_s;
 }
-BENCHMARK(BM_live_vs_replay)->Arg(0)->Arg(1)->Arg(2)->ArgName("outputs")->UseManualTime()->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_live_vs_replay)
+    ->Arg(0)
+    ->Arg(1)
+    ->Arg(2)
+    ->ArgName("outputs")
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0);
 }  // namespace
 
 int main(int argc, char** argv) {

@@ -12,13 +12,12 @@
 #include <chrono>
 #include <cstdio>
 #include <functional>
-#include <random>
-#include <string>
-#include <vector>
-
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 #include <opencv2/videoio.hpp>
+#include <random>
+#include <string>
+#include <vector>
 
 #include "egoflow/opencv/block_matcher.hpp"
 #include "support/render.hpp"
@@ -58,8 +57,7 @@ std::vector<Pair> make_pairs(const std::function<cv::Mat(const Sim2d&)>& render,
     const Sim2d about = Sim2d::from_complex(std::polar(1.0 + s(rng), r(rng)), Eigen::Vector2d::Zero());
     const Eigen::Vector2d shift(t(rng), t(rng));
     const Sim2d prev_T_curr = Sim2d::from_complex(about.complex(), c - about * c + shift);
-    pairs.push_back({add_noise(render(world_T_prev), rng), add_noise(render(world_T_prev * prev_T_curr), rng),
-                     prev_T_curr});
+    pairs.push_back({add_noise(render(world_T_prev), rng), add_noise(render(world_T_prev * prev_T_curr), rng), prev_T_curr});
   }
   return pairs;
 }
@@ -140,18 +138,18 @@ int main() {
   }
   if (!photo.empty()) {
     // The frame shows a 240×240 part of the photo magnified 2× (inside it for every motion used).
-    sets.emplace_back("sample photo", make_pairs(
-                                          [&](const Sim2d& T) {
-                                            const Sim2d photo_T_frame =
-                                                Sim2d::from_complex(std::polar(0.5, 0.0), Eigen::Vector2d(120, 120)) * T;
-                                            const auto M = photo_T_frame.matrix();
-                                            cv::Mat A = (cv::Mat_<double>(2, 3) << M(0, 0), M(0, 1), M(0, 2), M(1, 0), M(1, 1), M(1, 2));
-                                            cv::Mat out;
-                                            cv::warpAffine(photo, out, A, cv::Size(kSize, kSize),
-                                                           cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REFLECT101);
-                                            return out;
-                                          },
-                                          2, true));
+    sets.emplace_back("sample photo",
+                      make_pairs(
+                          [&](const Sim2d& T) {
+                            const Sim2d photo_T_frame = Sim2d::from_complex(std::polar(0.5, 0.0), Eigen::Vector2d(120, 120)) * T;
+                            const auto M = photo_T_frame.matrix();
+                            cv::Mat A = (cv::Mat_<double>(2, 3) << M(0, 0), M(0, 1), M(0, 2), M(1, 0), M(1, 1), M(1, 2));
+                            cv::Mat out;
+                            cv::warpAffine(photo, out, A, cv::Size(kSize, kSize), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                                           cv::BORDER_REFLECT101);
+                            return out;
+                          },
+                          2, true));
   }
 
   opencv::BlockMatcher matcher;
@@ -188,7 +186,9 @@ int main() {
   };
 
   std::printf("480x480, 30x30 blocks, %d pairs per texture, noise sigma 2, one thread\n\n", kPairs);
-  std::printf("| texture | method | time per pair (ms) | mean end-point error (px) | on egoflow's valid blocks (px) | blocks reported |\n");
+  std::printf(
+      "| texture | method | time per pair (ms) | mean end-point error (px) | on egoflow's valid blocks (px) | blocks reported "
+      "|\n");
   std::printf("|---|---|---:|---:|---:|---:|\n");
   double ego_ms = 0, dis_ms = 0;
   for (const auto& [name, pairs] : sets) {
@@ -218,8 +218,8 @@ int main() {
       return std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t0).count() / 200000;
     };
     const double simd = time_it(opencv::sad_simd), scalar = time_it(opencv::sad_scalar);
-    std::printf("\nSAD 16x16: explicit SIMD %.1f ns, plain loop %.1f ns as the compiler vectorised it (x%.2f)\n", simd,
-                scalar, scalar / simd);
+    std::printf("\nSAD 16x16: explicit SIMD %.1f ns, plain loop %.1f ns as the compiler vectorised it (x%.2f)\n", simd, scalar,
+                scalar / simd);
   }
   {
     // For reference: DIS with OpenCV's default thread pool (egoflow stays on one thread).

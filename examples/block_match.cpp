@@ -4,10 +4,9 @@
 // vector per 16×16 block, each with a status (flat texture and repetitive patterns are reported,
 // never matched to noise). The field then goes to fit_field_se2 like an encoder's. Here two
 // images of a random texture, the second shifted by (5.25, −3.5) px. Usage: block_match [A.png B.png]
+#include <cstdio>
 #include <egoflow/egoflow.hpp>
 #include <egoflow/opencv/block_matcher.hpp>
-
-#include <cstdio>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <vector>
@@ -34,8 +33,8 @@ int main(int argc, char** argv) {
   const egoflow::Status s = matcher.match(egoflow::opencv::view(prev), egoflow::opencv::view(curr), {field.data(), field.size()},
                                           {status.data(), status.size()});
   if (s != egoflow::Status::ok) return std::fprintf(stderr, "match: %s\n", egoflow::to_string(s)), 1;
-  std::printf("%zu blocks: %zu matched, %zu flat, %zu ambiguous; image noise %.2f grey levels\n", field.size(), matcher.stats().ok,
-              matcher.stats().flat, matcher.stats().ambiguous, matcher.stats().noise_sigma);
+  std::printf("%zu blocks: %zu matched, %zu flat, %zu ambiguous; image noise %.2f grey levels\n", field.size(),
+              matcher.stats().ok, matcher.stats().flat, matcher.stats().ambiguous, matcher.stats().noise_sigma);
 
   egoflow::FieldFitWorkspace<float> ws(field.size());
   const auto fit = egoflow::fit_field_se2(egoflow::MotionFieldView<float>(field.data(), field.size(), 0.0), {}, ws);

@@ -5,10 +5,9 @@
 // motion prev_T_curr (rotation + translation, in pixels) that most vectors agree on (RANSAC), and
 // tells you which vectors those were. Here: a camera that turned by 1° and moved (4, −2) px, with
 // every seventh vector an outlier (a moving object, a wrong match).
-#include <egoflow/egoflow.hpp>
-
 #include <cmath>
 #include <cstdio>
+#include <egoflow/egoflow.hpp>
 #include <vector>
 
 int main() {

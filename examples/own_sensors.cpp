@@ -7,10 +7,9 @@
 // a camera at 1.2 m over flat ground moving at 0.6 m/s along its image x while yawing at
 // 0.2 rad/s, a 200-Hz gyro and a 20-Hz rangefinder. (The velocity reads a lateral 0.002 m/s: it is
 // expressed in the heading at the interval's middle, the field's translation in the frame's.)
-#include <egoflow/pipeline/ego_motion.hpp>
-
 #include <cmath>
 #include <cstdio>
+#include <egoflow/pipeline/ego_motion.hpp>
 #include <functional>
 #include <vector>
 
@@ -53,7 +52,9 @@ int main() {
     if (!e.valid) continue;  // the first frame, and until the range filter has a height
     ++valid;
     speed = e.velocity_mps.norm();
-    if (k % 30 == 0) std::printf("t %.2f s: v (%+.3f, %+.3f) m/s, yaw rate %+.3f rad/s\n", t, e.velocity_mps.x(), e.velocity_mps.y(), e.yaw_rate_rps);
+    if (k % 30 == 0)
+      std::printf("t %.2f s: v (%+.3f, %+.3f) m/s, yaw rate %+.3f rad/s\n", t, e.velocity_mps.x(), e.velocity_mps.y(),
+                  e.yaw_rate_rps);
   }
   std::printf("%d valid frames, last speed %.3f m/s (true %.3f)\n", valid, speed, kSpeed);
   return valid > 80 && std::abs(speed - kSpeed) < 0.01 ? 0 : 1;

@@ -7,10 +7,9 @@
 //   pi_pipe 480 480 < data/sample/vectors.bin   # a recorded stream works the same
 //
 // Without a gyro and a range sensor this is image motion in px per frame; example 2 adds both.
+#include <cstdio>
 #include <egoflow/egoflow.hpp>
 #include <egoflow/pi/raspivid.hpp>
-
-#include <cstdio>
 #include <string>
 
 int main(int argc, char** argv) {

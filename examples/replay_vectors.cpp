@@ -5,10 +5,9 @@
 // (range.csv). The estimator takes sensor samples in time order and one field per frame; each
 // update gives the velocity over the last frame interval, in m/s, in the heading at the
 // interval's middle, and the integrated pose. Usage: replay_vectors RECORDING_DIR
+#include <cstdio>
 #include <egoflow/pipeline/ego_motion.hpp>
 #include <egoflow/recorded/recording.hpp>
-
-#include <cstdio>
 #include <string>
 #include <vector>
 

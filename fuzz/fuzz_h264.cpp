@@ -24,8 +24,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     egoflow::ffmpeg::VectorFrame f;
     for (int n = 0; n < 64 && src.next(f); ++n)
       for (const auto& v : f.vectors)
-        if (!v.centre_px.allFinite() || !v.displacement_px.allFinite() || v.width_px > 16 || v.height_px > 16)
-          __builtin_trap();
+        if (!v.centre_px.allFinite() || !v.displacement_px.allFinite() || v.width_px > 16 || v.height_px > 16) __builtin_trap();
   } catch (const egoflow::ffmpeg::Error&) {
   }
   close(fd);

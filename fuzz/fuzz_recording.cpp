@@ -5,24 +5,23 @@
 // run unchanged.
 // Only FormatError may escape a reader; anything else (a crash, a sanitizer report, another
 // exception) is a finding.
+#include <linux/i2c-dev.h>
+#include <linux/i2c.h>
 #include <sys/mman.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <cstdint>
 #include <cstdio>
 #include <string>
 #include <vector>
 
 #include "egoflow/egoflow.hpp"
+#include "egoflow/i2c/l3gd20h.hpp"
+#include "egoflow/live/live.hpp"
 #include "egoflow/recorded/recording.hpp"
 #include "egoflow/sim/trajectory.hpp"
-#include "egoflow/live/live.hpp"
 #include "egoflow/sonar/hrlv.hpp"
-#include "egoflow/i2c/l3gd20h.hpp"
-
-#include <linux/i2c-dev.h>
-#include <linux/i2c.h>
-#include <cerrno>
 
 namespace {
 // An I²C device whose every read returns the fuzzer's bytes (WHO_AM_I first, then whatever it
@@ -81,8 +80,12 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (f.fd < 0) return 0;
   try {
     switch (which) {
-      case 0: (void)egoflow::recorded::read_camera_yaml(f.path); break;
-      case 1: (void)egoflow::recorded::read_frames_pts(f.path); break;
+      case 0:
+        (void)egoflow::recorded::read_camera_yaml(f.path);
+        break;
+      case 1:
+        (void)egoflow::recorded::read_frames_pts(f.path);
+        break;
       case 2: {
         egoflow::recorded::CsvReader r(f.path, egoflow::recorded::gyro_header());
         std::vector<double> v;
@@ -90,8 +93,12 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         }
         break;
       }
-      case 3: (void)egoflow::recorded::read_truth(f.path); break;
-      case 6: (void)egoflow::live::read_config(f.path); break;
+      case 3:
+        (void)egoflow::recorded::read_truth(f.path);
+        break;
+      case 6:
+        (void)egoflow::live::read_config(f.path);
+        break;
       case 7: {
         // HRLV serial lines: every CR-terminated piece.
         const char* p = reinterpret_cast<const char*>(data + 1);

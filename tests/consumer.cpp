@@ -1,7 +1,7 @@
 // The smallest real use of the installed core: fit a field and check the answer.
-#include <egoflow/egoflow.hpp>
 #include <cmath>
 #include <cstdio>
+#include <egoflow/egoflow.hpp>
 #include <vector>
 
 int main() {
@@ -14,8 +14,8 @@ int main() {
       field.push_back(mv);
     }
   egoflow::FieldFitWorkspace<float> ws(field.size());
-  const auto res = egoflow::fit_field_se2(egoflow::MotionFieldView<float>(field.data(), field.size(), 0.0),
-                                          egoflow::RansacOptions{}, ws);
+  const auto res =
+      egoflow::fit_field_se2(egoflow::MotionFieldView<float>(field.data(), field.size(), 0.0), egoflow::RansacOptions{}, ws);
   std::printf("status %s t = (%.3f, %.3f)\n", egoflow::to_string(res.status), double(res.model.translation().x()),
               double(res.model.translation().y()));
   const bool good = res.ok() && std::abs(res.model.translation().x() - 3.0f) < 1e-3f;

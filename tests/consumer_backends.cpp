@@ -1,9 +1,8 @@
 // A consumer of two compiled components (recorded, opencv) through the package's targets: their
 // libraries, include paths and dependencies come with the targets.
+#include <cstdio>
 #include <egoflow/opencv/block_matcher.hpp>
 #include <egoflow/recorded/recording.hpp>
-
-#include <cstdio>
 
 int main() {
   egoflow::opencv::BlockMatcher matcher;

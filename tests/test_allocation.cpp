@@ -3,9 +3,8 @@
 #include <catch2/catch.hpp>
 
 #include "egoflow/egoflow.hpp"
-#include "support/synthetic.hpp"
-
 #include "support/count_allocations.hpp"
+#include "support/synthetic.hpp"
 
 using egoflow::testing::g_allocations;
 

@@ -1,7 +1,6 @@
 // The encoder's error learnt from the data (robust/encoder_noise.hpp): rounded and continuous
 // values with a known σ and a known share of unrelated ones; the estimate must find both.
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <random>
 #include <vector>

@@ -72,8 +72,7 @@ IntervalFitSettings settings(const TruncatedNormalMean& tn) {
 }
 }  // namespace
 
-TEMPLATE_TEST_CASE("The interval fit recovers the motion that rounding hides from least squares", "[dequantise]", float,
-                   double) {
+TEMPLATE_TEST_CASE("The interval fit recovers the motion that rounding hides from least squares", "[dequantise]", float, double) {
   using S = TestType;
   GroundMotion truth;
   truth.tx = 0.7, truth.ty = -0.45, truth.theta = 0.0015;
@@ -88,14 +87,14 @@ TEMPLATE_TEST_CASE("The interval fit recovers the motion that rounding hides fro
   std::vector<S> qx(r.dx), qy(r.dy);
   TiltedGroundFit fit;
   IntervalFit<S> interval(r.sx.size());
-  REQUIRE(interval.fit(c, r.jac.data(), Span<const std::uint8_t>(r.mask.data(), r.mask.size()), rounded, ls.motion, false,
-                       false, TiltPrior{}, settings(tn), qx.data(), qy.data(), fit));
+  REQUIRE(interval.fit(c, r.jac.data(), Span<const std::uint8_t>(r.mask.data(), r.mask.size()), rounded, ls.motion, false, false,
+                       TiltPrior{}, settings(tn), qx.data(), qy.data(), fit));
   // 4 σ of the Cramér–Rao bound of these rounded values (the tables' float precision adds ~1e-3 px).
   std::vector<double> sx(r.sx.begin(), r.sx.end()), sy(r.sy.begin(), r.sy.end());
   const double sd_tx = 1 / std::sqrt(information_tx(truth, sx, sy));
   const double tol = 4 * sd_tx + 2e-3;
   INFO("sd(t_x) bound " << sd_tx << " px; least squares off by " << ls.motion.tx - truth.tx << ", the interval fit by "
-                                 << fit.motion.tx - truth.tx << ", " << fit.motion.ty - truth.ty);
+                        << fit.motion.tx - truth.tx << ", " << fit.motion.ty - truth.ty);
   CHECK(std::abs(fit.motion.tx - truth.tx) < tol);
   CHECK(std::abs(fit.motion.ty - truth.ty) < tol);
   CHECK(std::abs(fit.motion.theta - truth.theta) < tol / 200);  // the grid's half width ~ 200 px
@@ -125,8 +124,8 @@ TEMPLATE_TEST_CASE("The interval fit refuses what it cannot fit and leaves outli
   // Every tenth block an outlier: its value is not an interval of this model and stays as it came.
   for (std::size_t i = 0; i < r.mask.size(); i += 10) r.mask[i] = 0;
   AffineMoments rounded = affine_moments(r.corr(), r.mask.data());
-  REQUIRE(interval.fit(r.corr(), r.jac.data(), span(), rounded, GroundMotion{}, false, false, TiltPrior{}, settings(tn), qx.data(),
-                       qy.data(), fit));
+  REQUIRE(interval.fit(r.corr(), r.jac.data(), span(), rounded, GroundMotion{}, false, false, TiltPrior{}, settings(tn),
+                       qx.data(), qy.data(), fit));
   for (std::size_t i = 0; i < r.mask.size(); i += 10) CHECK(qx[i] == r.dx[i]);
   // No table, too few inliers, more data than capacity: refused, nothing written.
   IntervalFitSettings none = settings(tn);

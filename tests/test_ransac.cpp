@@ -1,9 +1,9 @@
 // Robust estimator against synthetic fields with known truth. Tolerances come from the noise
 // model: for k inliers with per-coordinate noise σ, least squares gives σ_θ = σ / sqrt(Σ|p̃|²) and
 // σ_t = sqrt(σ²/k + σ_θ²·|p̄|²) at the image origin; we accept 5 standard deviations.
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
-#include <algorithm>
 #include <limits>
 #include <random>
 #include <vector>
@@ -23,8 +23,7 @@ struct Bounds {
 };
 
 // Analytic 1-σ bounds of the least-squares SE(2) on the inliers of a 480×480 grid.
-Bounds analytic_sigma(const std::vector<MotionVector<double>>& f, const std::vector<std::uint8_t>& inl,
-                      double sigma) {
+Bounds analytic_sigma(const std::vector<MotionVector<double>>& f, const std::vector<std::uint8_t>& inl, double sigma) {
   Eigen::Vector2d mean = Eigen::Vector2d::Zero();
   double k = 0;
   for (std::size_t i = 0; i < f.size(); ++i)
@@ -207,9 +206,7 @@ TEMPLATE_TEST_CASE("Degenerate fields give a status, never a NaN", "[ransac]", f
   using MV = MotionVector<S>;
   FieldFitWorkspace<S> ws(64);
   RansacOptions opt;
-  auto fit = [&](const std::vector<MV>& f) {
-    return fit_field_se2(MotionFieldView<S>(f.data(), f.size(), 0.0), opt, ws);
-  };
+  auto fit = [&](const std::vector<MV>& f) { return fit_field_se2(MotionFieldView<S>(f.data(), f.size(), 0.0), opt, ws); };
   std::vector<MV> f;
   CHECK(fit(f).status == Status::too_few_vectors);  // empty
   f.resize(1);

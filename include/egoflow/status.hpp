@@ -25,28 +25,45 @@ enum class Status : std::uint8_t {
   intra_frame,          ///< the frame was coded intra: no motion vectors
   refused_reference,    ///< vectors refer to a frame other than the previous one (B-frames)
   // frame sources
-  bad_frame,            ///< image empty, not 8-bit grey or not the configured size; or decoded with errors (concealed)
+  bad_frame,  ///< image empty, not 8-bit grey or not the configured size; or decoded with errors (concealed)
 };
 
 constexpr const char* to_string(Status s) noexcept {
   switch (s) {
-    case Status::ok: return "ok";
-    case Status::too_few_vectors: return "too_few_vectors";
-    case Status::degenerate: return "degenerate";
-    case Status::no_consensus: return "no_consensus";
-    case Status::non_finite_input: return "non_finite_input";
-    case Status::workspace_too_small: return "workspace_too_small";
-    case Status::first_frame: return "first_frame";
-    case Status::dropped_frame: return "dropped_frame";
-    case Status::bad_time: return "bad_time";
-    case Status::no_gyro: return "no_gyro";
-    case Status::stale_gyro: return "stale_gyro";
-    case Status::no_range: return "no_range";
-    case Status::range_stale: return "range_stale";
-    case Status::range_out_of_bounds: return "range_out_of_bounds";
-    case Status::intra_frame: return "intra_frame";
-    case Status::refused_reference: return "refused_reference";
-    case Status::bad_frame: return "bad_frame";
+    case Status::ok:
+      return "ok";
+    case Status::too_few_vectors:
+      return "too_few_vectors";
+    case Status::degenerate:
+      return "degenerate";
+    case Status::no_consensus:
+      return "no_consensus";
+    case Status::non_finite_input:
+      return "non_finite_input";
+    case Status::workspace_too_small:
+      return "workspace_too_small";
+    case Status::first_frame:
+      return "first_frame";
+    case Status::dropped_frame:
+      return "dropped_frame";
+    case Status::bad_time:
+      return "bad_time";
+    case Status::no_gyro:
+      return "no_gyro";
+    case Status::stale_gyro:
+      return "stale_gyro";
+    case Status::no_range:
+      return "no_range";
+    case Status::range_stale:
+      return "range_stale";
+    case Status::range_out_of_bounds:
+      return "range_out_of_bounds";
+    case Status::intra_frame:
+      return "intra_frame";
+    case Status::refused_reference:
+      return "refused_reference";
+    case Status::bad_frame:
+      return "bad_frame";
   }
   return "unknown";
 }

@@ -51,7 +51,8 @@ class Reader {
   std::vector<double> numbers(const std::string& key, std::size_t n) const {
     const Value& v = v_.at(key);
     std::string body = v.text;
-    if (body.size() < 2 || body.front() != '[' || body.back() != ']') throw error(v, key + ": expected [" + std::to_string(n) + " numbers]");
+    if (body.size() < 2 || body.front() != '[' || body.back() != ']')
+      throw error(v, key + ": expected [" + std::to_string(n) + " numbers]");
     std::stringstream ss(body.substr(1, body.size() - 2));
     std::vector<double> out;
     std::string tok;
@@ -62,7 +63,8 @@ class Reader {
       if (tok.empty() || *end || !std::isfinite(d)) throw error(v, key + ": expected a number, found '" + tok + "'");
       out.push_back(d);
     }
-    if (out.size() != n) throw error(v, key + ": expected " + std::to_string(n) + " numbers, found " + std::to_string(out.size()));
+    if (out.size() != n)
+      throw error(v, key + ": expected " + std::to_string(n) + " numbers, found " + std::to_string(out.size()));
     return out;
   }
   FormatError error(const Value& v, const std::string& what) const {
@@ -111,21 +113,26 @@ LiveConfig read_config(const std::string& path) {
       const std::string t = trim(body);
       if (t.empty() || t == "---") continue;
       const auto colon = t.find(':');
-      if (colon == std::string::npos) throw FormatError(path + ":" + std::to_string(n) + ": expected 'key: value' or 'section:', found '" + t + "'");
+      if (colon == std::string::npos)
+        throw FormatError(path + ":" + std::to_string(n) + ": expected 'key: value' or 'section:', found '" + t + "'");
       const std::string key = trim(t.substr(0, colon)), value = trim(t.substr(colon + 1));
       const bool indented = body[0] == ' ' || body[0] == '\t';
       if (!indented) {
-        if (!value.empty()) throw FormatError(path + ":" + std::to_string(n) + ": '" + key + "' must be a section (its keys indented below it)");
+        if (!value.empty())
+          throw FormatError(path + ":" + std::to_string(n) + ": '" + key + "' must be a section (its keys indented below it)");
         std::vector<std::string> sections;
         for (const auto& [s, keys] : known_keys()) sections.push_back(s);
-        if (!known_keys().count(key)) throw FormatError(path + ":" + std::to_string(n) + ": unknown section '" + key + "' (sections: " + join(sections) + ")");
+        if (!known_keys().count(key))
+          throw FormatError(path + ":" + std::to_string(n) + ": unknown section '" + key + "' (sections: " + join(sections) +
+                            ")");
         section = key;
         continue;
       }
       if (section.empty()) throw FormatError(path + ":" + std::to_string(n) + ": '" + key + "' outside a section");
       const auto& keys = known_keys().at(section);
       if (std::find(keys.begin(), keys.end(), key) == keys.end())
-        throw FormatError(path + ":" + std::to_string(n) + ": unknown key '" + key + "' in section " + section + " (keys: " + join(keys) + ")");
+        throw FormatError(path + ":" + std::to_string(n) + ": unknown key '" + key + "' in section " + section +
+                          " (keys: " + join(keys) + ")");
       std::string v = value;
       if (v.size() >= 2 && (v.front() == '"' || v.front() == '\'') && v.back() == v.front()) v = v.substr(1, v.size() - 2);
       values[section + "." + key] = Value{v, n};
@@ -141,7 +148,8 @@ LiveConfig read_config(const std::string& path) {
   c.motion = r.str("motion.source", c.motion);
   c.realtime = r.flag("motion.realtime", false);
   const std::string pc = r.str("motion.pts_clock", "arrival");
-  if (pc != "arrival" && pc != "sensors") throw r.error(r.at("motion.pts_clock"), "pts_clock: expected arrival or sensors, found '" + pc + "'");
+  if (pc != "arrival" && pc != "sensors")
+    throw r.error(r.at("motion.pts_clock"), "pts_clock: expected arrival or sensors, found '" + pc + "'");
   c.pts_on_arrival = pc == "arrival";
   c.gyro.source = r.str("gyro.source", c.gyro.source);
   c.gyro.rate_hz = r.num("gyro.rate_hz", c.gyro.rate_hz);
@@ -164,7 +172,8 @@ LiveConfig read_config(const std::string& path) {
   ro.max_range_m = r.num("range.max_m", ro.max_range_m);
   if (!(ro.min_range_m >= 0 && ro.max_range_m > ro.min_range_m))
     throw r.error(r.has("range.max_m") ? r.at("range.max_m") : r.at("range.min_m"),
-                  "range limits: expected 0 <= min_m < max_m, found " + std::to_string(ro.min_range_m) + " and " + std::to_string(ro.max_range_m));
+                  "range limits: expected 0 <= min_m < max_m, found " + std::to_string(ro.min_range_m) + " and " +
+                      std::to_string(ro.max_range_m));
   c.attitude = r.str("attitude.source", c.attitude);
   c.csv = r.str("output.csv", c.csv);
   c.udp = r.str("output.udp", c.udp);
@@ -174,7 +183,8 @@ LiveConfig read_config(const std::string& path) {
   c.record_dir = r.str("record.dir", "");
   if (c.record_dir == "none") c.record_dir.clear();
   const std::string model = r.str("estimator.model", "se2");
-  if (model != "se2" && model != "similarity") throw r.error(r.at("estimator.model"), "model: expected se2 or similarity, found '" + model + "'");
+  if (model != "se2" && model != "similarity")
+    throw r.error(r.at("estimator.model"), "model: expected se2 or similarity, found '" + model + "'");
   c.pipeline.estimator.model = model == "similarity" ? MotionModel::similarity : MotionModel::se2;
   c.pipeline.fixed_height_m = r.num("estimator.fixed_height_m", 0);
   c.pipeline.single_precision = r.flag("estimator.float", false);

@@ -11,9 +11,9 @@
 #include <cmath>
 #include <condition_variable>
 #include <cstring>
-#include <sstream>
 #include <deque>
 #include <mutex>
+#include <sstream>
 #include <thread>
 
 #ifdef EGOFLOW_LIVE_HAVE_I2C
@@ -58,7 +58,8 @@ class Queue {
   Queue(bool device, double wait_s) : device_(device), wait_s_(wait_s) {}
   void push(std::vector<double> row, const std::atomic<bool>& stop) {
     std::unique_lock<std::mutex> l(m_);
-    if (!device_) full_.wait(l, [&] { return q_.size() < kCapacity || stop || closed_; });
+    if (!device_)
+      full_.wait(l, [&] { return q_.size() < kCapacity || stop || closed_; });
     else if (q_.size() >= kCapacity) {
       q_.pop_front();
       ++dropped_;
@@ -79,8 +80,10 @@ class Queue {
   Pull next(std::vector<double>& row) {
     std::unique_lock<std::mutex> l(m_);
     auto have = [&] { return !q_.empty() || ended_; };
-    if (!device_) ready_.wait(l, have);
-    else ready_.wait_for(l, std::chrono::duration<double>(wait_s_), have);
+    if (!device_)
+      ready_.wait(l, have);
+    else
+      ready_.wait_for(l, std::chrono::duration<double>(wait_s_), have);
     if (q_.empty()) return ended_ ? Pull::end : Pull::later;
     row = std::move(q_.front());
     q_.pop_front();
@@ -167,7 +170,8 @@ i2c::L3gd20hOptions gyro_options(const std::string& rest, const GyroConfig& g, d
 #ifdef EGOFLOW_LIVE_HAVE_GPIO
 // pwm:CHIP:LINE[:TRIGGER_LINE]: the pulse-width reader and, if given, the trigger.
 std::pair<std::shared_ptr<gpio::HrlvPulseWidth>, std::shared_ptr<gpio::HrlvTrigger>> pwm_range(const std::string& uri,
-                                                                                                const std::string& rest, double origin) {
+                                                                                               const std::string& rest,
+                                                                                               double origin) {
   std::vector<std::string> parts;
   std::stringstream ss(rest);
   for (std::string p; std::getline(ss, p, ':');) parts.push_back(p);
@@ -213,8 +217,13 @@ class PassThrough final : public recorded::MotionSource {
  public:
   PassThrough(recorded::MotionSource& inner, recorded::RecordingWriter* rec, const CameraModel<double>& cam,
               std::function<double(double)> wall_of, bool realtime, const std::atomic<bool>& stop)
-      : inner_(inner), rec_(rec), layout_{cam.width_px, cam.height_px, 16}, wall_of_(std::move(wall_of)), realtime_(realtime),
-        stop_(stop), records_(layout_.bytes_per_frame()) {}
+      : inner_(inner),
+        rec_(rec),
+        layout_{cam.width_px, cam.height_px, 16},
+        wall_of_(std::move(wall_of)),
+        realtime_(realtime),
+        stop_(stop),
+        records_(layout_.bytes_per_frame()) {}
   bool next(recorded::MotionFrame& out) override {
     if (!inner_.next(out)) return false;
     if (realtime_) sleep_until(wall_of_(out.t_s), stop_);
@@ -274,7 +283,8 @@ std::string fmt(const char* f, double v) {
 
 }  // namespace
 
-LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std::function<void(const EgoMotionEstimate&)>& on_estimate) {
+LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
+                const std::function<void(const EgoMotionEstimate&)>& on_estimate) {
   const double origin = monotonic_s();  // the run's clock: CLOCK_MONOTONIC − origin (devices)
   LiveSummary summary;
   const auto [mscheme, mrest] = split_uri(cfg.motion);
@@ -299,7 +309,8 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
     ro.align_pts_to_arrival = cfg.pts_on_arrival;
     motion = pi::open_raspivid(ro, cam);
   } else if (mscheme == "camera") {
-    if (!cfg.camera_factory) throw FormatError("motion source '" + cfg.motion + "': this build has no camera module (v4l2 + ffmpeg)");
+    if (!cfg.camera_factory)
+      throw FormatError("motion source '" + cfg.motion + "': this build has no camera module (v4l2 + ffmpeg)");
     motion = cfg.camera_factory(mrest, cam, origin, cfg.record_dir.empty() ? std::string() : cfg.record_dir + "/video.h264");
   } else {
     throw FormatError("motion source '" + cfg.motion + "': expected raspivid:VECTORS[:PTS], camera:DEVICE or recording:DIR");
@@ -341,13 +352,15 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
   // Gyro.
   const auto [gscheme, grest] = split_uri(cfg.gyro.source);
   if (gscheme == "file") {
-    gyro_q = file_source(grest, recorded::gyro_header(), 0.05, gyro_st, [&](const std::vector<double>& v) { rec->gyro(v[0], v[1], v[2], v[3]); });
+    gyro_q = file_source(grest, recorded::gyro_header(), 0.05, gyro_st,
+                         [&](const std::vector<double>& v) { rec->gyro(v[0], v[1], v[2], v[3]); });
   } else if (gscheme == "i2c") {
 #ifdef EGOFLOW_LIVE_HAVE_I2C
     auto dev = std::make_shared<i2c::L3gd20h>(gyro_options(grest, cfg.gyro, origin));
     const i2c::GyroStatus s = dev->open();
     if (s != i2c::GyroStatus::ok) throw std::runtime_error("gyro: " + dev->message());
-    if (cfg.gyro.calibrate_s > 0 && !dev->calibrate_bias(cfg.gyro.calibrate_s)) throw std::runtime_error("gyro: " + dev->message());
+    if (cfg.gyro.calibrate_s > 0 && !dev->calibrate_bias(cfg.gyro.calibrate_s))
+      throw std::runtime_error("gyro: " + dev->message());
     gyro_q = std::make_unique<Queue>(true, 0.05);
     threads.emplace_back([dev, &q = *gyro_q, &st = gyro_st, &halt, r = rec.get()]() {
       std::vector<i2c::GyroReading> buf;
@@ -390,7 +403,8 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
         const RangeSample s = read_one();
         // Good, no-echo and below-minimum readings are values the pipeline classifies itself
         // (as from range.csv); timeouts and garbled lines are not readings.
-        const bool value = s.status == RangeStatus::good || s.status == RangeStatus::no_echo || s.status == RangeStatus::below_minimum;
+        const bool value =
+            s.status == RangeStatus::good || s.status == RangeStatus::no_echo || s.status == RangeStatus::below_minimum;
         std::lock_guard<std::mutex> l(st.m);
         // No reading: the backend reopens the port or keeps listening, and the status says so.
         st.status = s.status == RangeStatus::timeout ? std::string("timeout (reconnecting)") : std::string(to_string(s.status));
@@ -407,7 +421,8 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
     });
   };
   if (rscheme == "file") {
-    range_q = file_source(rrest, recorded::range_header(), 0.0, range_st, [&](const std::vector<double>& v) { rec->range(v[0], v[1]); });
+    range_q = file_source(rrest, recorded::range_header(), 0.0, range_st,
+                          [&](const std::vector<double>& v) { rec->range(v[0], v[1]); });
   } else if (rscheme == "serial") {
 #ifdef EGOFLOW_LIVE_HAVE_SERIAL
     serial::HrlvSerialOptions so;
@@ -436,7 +451,8 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
   // Attitude (an autopilot's estimate; a file stand-in here).
   const auto [ascheme, arest] = split_uri(cfg.attitude);
   if (ascheme == "file") {
-    att_q = file_source(arest, recorded::attitude_header(), 0.0, att_st, [&](const std::vector<double>& v) { rec->attitude(v[0], v[1], v[2]); });
+    att_q = file_source(arest, recorded::attitude_header(), 0.0, att_st,
+                        [&](const std::vector<double>& v) { rec->attitude(v[0], v[1], v[2]); });
     src.attitude = std::make_unique<QueueStream>(*att_q);
   } else if (ascheme != "none") {
     throw FormatError("attitude source '" + cfg.attitude + "': expected file:PATH or none");
@@ -447,7 +463,8 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
   // Outputs.
   std::FILE* csv = nullptr;
   std::unique_ptr<std::FILE, int (*)(std::FILE*)> csv_guard(nullptr, &std::fclose);
-  if (cfg.csv == "stdout") csv = stdout;
+  if (cfg.csv == "stdout")
+    csv = stdout;
   else if (cfg.csv != "none" && !cfg.csv.empty()) {
     csv = std::fopen(cfg.csv.c_str(), "wb");
     if (!csv) throw FormatError(cfg.csv + ": cannot create");
@@ -488,9 +505,9 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop, const std:
         std::lock_guard<std::mutex> l(range_st.m);
         r = range_q ? range_st.status + fmt(" %.3f m", range_st.last_value) : "none";
       }
-      std::fprintf(stderr, "\r%7.1f s  %zu frames  valid %5.1f %%  gyro %s  range %s  v %+.2f %+.2f m/s  yaw %+6.1f deg/s   ", e.t_s, frames,
-                   100.0 * double(valid) / double(frames), g.c_str(), r.c_str(), e.velocity_mps.x(), e.velocity_mps.y(),
-                   e.yaw_rate_rps * 180 / M_PI);
+      std::fprintf(stderr, "\r%7.1f s  %zu frames  valid %5.1f %%  gyro %s  range %s  v %+.2f %+.2f m/s  yaw %+6.1f deg/s   ",
+                   e.t_s, frames, 100.0 * double(valid) / double(frames), g.c_str(), r.c_str(), e.velocity_mps.x(),
+                   e.velocity_mps.y(), e.yaw_rate_rps * 180 / M_PI);
     }
   };
   auto shutdown = [&]() {
@@ -534,7 +551,8 @@ std::size_t print_sensor(const std::string& kind, const std::string& uri, std::s
     if (scheme == "file") {
       recorded::CsvReader r(rest, recorded::gyro_header());
       std::vector<double> v;
-      while (printed < count && !stop && r.next(v)) printed += std::fprintf(out, "%.6f,%.7f,%.7f,%.7f\n", v[0], v[1], v[2], v[3]) > 0;
+      while (printed < count && !stop && r.next(v))
+        printed += std::fprintf(out, "%.6f,%.7f,%.7f,%.7f\n", v[0], v[1], v[2], v[3]) > 0;
       return printed;
     }
 #ifdef EGOFLOW_LIVE_HAVE_I2C
@@ -554,8 +572,11 @@ std::size_t print_sensor(const std::string& kind, const std::string& uri, std::s
           last = g.message();
           std::fprintf(stderr, "gyro: %s: %s\n", i2c::to_string(s), last.c_str());
         }
-        if (!buf.empty()) last_reading_s = monotonic_s();
-        else give_up_if_silent(s == i2c::GyroStatus::no_data ? std::string("no samples from the FIFO") : std::string(i2c::to_string(s)) + ": " + g.message());
+        if (!buf.empty())
+          last_reading_s = monotonic_s();
+        else
+          give_up_if_silent(s == i2c::GyroStatus::no_data ? std::string("no samples from the FIFO")
+                                                          : std::string(i2c::to_string(s)) + ": " + g.message());
         for (const auto& r : buf) {
           if (printed >= count) break;
           printed += std::fprintf(out, "%.6f,%.7f,%.7f,%.7f\n", r.t_s, r.rate_rps.x(), r.rate_rps.y(), r.rate_rps.z()) > 0;

@@ -1,10 +1,9 @@
 #include "egoflow/sim/render.hpp"
 
-#include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
-
 #include <algorithm>
 #include <cmath>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <random>
 #include <stdexcept>
 
@@ -37,7 +36,8 @@ std::vector<float> procedural_texture(int n, std::uint64_t seed) {
         const float su = fu * fu * (3 - 2 * fu), sv = fv * fv * (3 - 2 * fv);
         const int i1 = (i + 1) % cells, j1 = (j + 1) % cells;
         const float a = hash(i, j, o), b = hash(i1, j, o), c = hash(i, j1, o), d = hash(i1, j1, o);
-        img[std::size_t(y) * std::size_t(n) + std::size_t(x)] += amp * ((a * (1 - su) + b * su) * (1 - sv) + (c * (1 - su) + d * su) * sv);
+        img[std::size_t(y) * std::size_t(n) + std::size_t(x)] +=
+            amp * ((a * (1 - su) + b * su) * (1 - sv) + (c * (1 - su) + d * su) * sv);
       }
     total += amp;
   }
@@ -96,7 +96,8 @@ Ground::Ground(const GroundOptions& opt) : opt_(opt) {
   } else {
     if (!recorded::file_exists(opt.texture_path)) throw std::runtime_error(opt.texture_path + ": cannot open the texture image");
     const cv::Mat img = cv::imread(opt.texture_path, cv::IMREAD_GRAYSCALE);
-    if (img.empty()) throw std::runtime_error(opt.texture_path + ": cannot read the texture image (expected a PNG, JPEG, PGM, ... file)");
+    if (img.empty())
+      throw std::runtime_error(opt.texture_path + ": cannot read the texture image (expected a PNG, JPEG, PGM, ... file)");
     if (img.cols < 16 || img.rows < 16)
       throw std::runtime_error(opt.texture_path + ": texture is " + std::to_string(img.cols) + "x" + std::to_string(img.rows) +
                                " pixels, expected at least 16x16");
@@ -104,7 +105,8 @@ Ground::Ground(const GroundOptions& opt) : opt_(opt) {
     base.h = img.rows;
     base.v.resize(std::size_t(base.w) * std::size_t(base.h));
     for (int y = 0; y < base.h; ++y)
-      for (int x = 0; x < base.w; ++x) base.v[std::size_t(y) * std::size_t(base.w) + std::size_t(x)] = float(img.at<std::uint8_t>(y, x)) / 255.0f;
+      for (int x = 0; x < base.w; ++x)
+        base.v[std::size_t(y) * std::size_t(base.w) + std::size_t(x)] = float(img.at<std::uint8_t>(y, x)) / 255.0f;
   }
   if (opt.contrast != 1.0)
     for (float& p : base.v) p = std::clamp(0.5f + float(opt.contrast) * (p - 0.5f), 0.0f, 1.0f);

@@ -1,5 +1,3 @@
-#include "egoflow/sim/simulator.hpp"
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -11,6 +9,7 @@
 #include "egoflow/ffmpeg/live_encoder.hpp"
 #include "egoflow/pipeline/rotation.hpp"
 #include "egoflow/recorded/recording.hpp"
+#include "egoflow/sim/simulator.hpp"
 
 namespace egoflow::sim {
 
@@ -55,9 +54,16 @@ Eigen::Vector2d reproject(const CameraModel<double>& cam, const Pose& a, const P
 class PiVectorWriter {
  public:
   PiVectorWriter(const CameraModel<double>& cam, std::uint64_t seed, const PiEncoderModel* pi)
-      : cam_(cam), layout_{cam.width_px, cam.height_px, 16}, rng_(seed ^ 0x1b7a), tie_(0, 1), pi_(pi),
+      : cam_(cam),
+        layout_{cam.width_px, cam.height_px, 16},
+        rng_(seed ^ 0x1b7a),
+        tie_(0, 1),
+        pi_(pi),
         sum_(std::size_t(layout_.mb_cols()) * std::size_t(layout_.mb_rows())),
-        weight_(sum_.size()), vec_(sum_.size()), wrong_(sum_.size()), records_(layout_.bytes_per_frame()) {}
+        weight_(sum_.size()),
+        vec_(sum_.size()),
+        wrong_(sum_.size()),
+        records_(layout_.bytes_per_frame()) {}
 
   /// The Pi's I-frame: a block of all zeros, vectors and SADs (valid until the next call).
   const std::uint8_t* intra_records() {
@@ -76,8 +82,8 @@ class PiVectorWriter {
   }
 
   /// The frame's records (valid until the next call).
-  const std::uint8_t* records(const ffmpeg::VectorFrame& vf, const std::uint8_t* prev, const std::uint8_t* cur, const Pose& pose_prev,
-             const Pose& pose_cur, std::vector<double>& errors, std::size_t& outliers) {
+  const std::uint8_t* records(const ffmpeg::VectorFrame& vf, const std::uint8_t* prev, const std::uint8_t* cur,
+                              const Pose& pose_prev, const Pose& pose_cur, std::vector<double>& errors, std::size_t& outliers) {
     const int cols = layout_.mb_cols(), rows = layout_.mb_rows();
     std::fill(sum_.begin(), sum_.end(), Eigen::Vector2d::Zero());
     std::fill(weight_.begin(), weight_.end(), 0.0);
@@ -154,7 +160,8 @@ class PiVectorWriter {
     for (int y = y0; y < std::min(y0 + 16, H); ++y)
       for (int x = x0; x < std::min(x0 + 16, W); ++x) {
         const int px = std::clamp(x + vx, 0, W - 1), py = std::clamp(y + vy, 0, H - 1);
-        s += unsigned(std::abs(int(cur[std::size_t(y) * std::size_t(W) + std::size_t(x)]) - int(prev[std::size_t(py) * std::size_t(W) + std::size_t(px)])));
+        s += unsigned(std::abs(int(cur[std::size_t(y) * std::size_t(W) + std::size_t(x)]) -
+                               int(prev[std::size_t(py) * std::size_t(W) + std::size_t(px)])));
       }
     return s;
   }
@@ -282,7 +289,8 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
   if (pi_model) {
     // The Pi's encoder: its cheap search, and its intra period as keyint (picamera's default).
     eo.x264_params = "partitions=none:ref=1:bframes=0:scenecut=0:" + opt.pi.x264_search;
-    if (intra_period > 0) eo.x264_params += ":keyint=" + std::to_string(intra_period) + ":min-keyint=" + std::to_string(intra_period);
+    if (intra_period > 0)
+      eo.x264_params += ":keyint=" + std::to_string(intra_period) + ":min-keyint=" + std::to_string(intra_period);
   }
   ffmpeg::LiveEncoder encoder(eo);
   sum.encoder = encoder.encoder();

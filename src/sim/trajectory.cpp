@@ -48,7 +48,8 @@ class HermiteTrack {
       }
   }
   /// Knots with their exact velocities and accelerations (an analytic pattern).
-  HermiteTrack(std::vector<double> t, std::vector<Eigen::VectorXd> q, std::vector<Eigen::VectorXd> v, std::vector<Eigen::VectorXd> a)
+  HermiteTrack(std::vector<double> t, std::vector<Eigen::VectorXd> q, std::vector<Eigen::VectorXd> v,
+               std::vector<Eigen::VectorXd> a)
       : t_(std::move(t)), q_(std::move(q)), v_(std::move(v)), a_(std::move(a)) {}
 
   Eigen::VectorXd operator()(double t) const {
@@ -182,7 +183,8 @@ Trajectory hover(double seconds) {
   return Trajectory(
       [=](double t) {
         return PathPoint{0.12 * (1 - std::cos(2 * M_PI * t / 13)), 0.08 * std::pow(std::sin(M_PI * t / 7), 2),
-                         1.2 + 0.08 * std::pow(std::sin(M_PI * t / 9), 2), M_PI * move_profile(t - turn_t0, turn_len, 0.4 * turn_len)};
+                         1.2 + 0.08 * std::pow(std::sin(M_PI * t / 9), 2),
+                         M_PI * move_profile(t - turn_t0, turn_len, 0.4 * turn_len)};
       },
       Attitude::multirotor, seconds,
       [](double t) { return Eigen::Vector2d(3 * kDeg * std::sin(2 * M_PI * t), 2.5 * kDeg * std::sin(2 * M_PI * t + 1.3)); });
@@ -201,7 +203,9 @@ Trajectory flight(double seconds) {
                          1.75 - 0.75 * std::cos(w * tau / 14), 1.2 * std::sin(w * tau / 12) + 0.35 * std::sin(w * tau / 4.1)};
       },
       Attitude::multirotor, seconds,
-      [](double t) { return Eigen::Vector2d(1 * kDeg * std::sin(2 * M_PI * 0.8 * t), 0.8 * kDeg * std::cos(2 * M_PI * 0.65 * t)); });
+      [](double t) {
+        return Eigen::Vector2d(1 * kDeg * std::sin(2 * M_PI * 0.8 * t), 0.8 * kDeg * std::cos(2 * M_PI * 0.65 * t));
+      });
 }
 
 Trajectory agile(double seconds) {
@@ -238,7 +242,9 @@ Trajectory agile(double seconds) {
         return PathPoint{xy[0], xy[1], 2.0 - 1.0 * std::cos(2 * M_PI * tau / 12), psi(tau)};
       },
       Attitude::multirotor, seconds,
-      [](double t) { return Eigen::Vector2d(1 * kDeg * std::sin(2 * M_PI * 0.8 * t), 0.8 * kDeg * std::cos(2 * M_PI * 0.65 * t)); });
+      [](double t) {
+        return Eigen::Vector2d(1 * kDeg * std::sin(2 * M_PI * 0.8 * t), 0.8 * kDeg * std::cos(2 * M_PI * 0.65 * t));
+      });
 }
 
 }  // namespace
@@ -252,9 +258,12 @@ double move_profile(double t, double duration, double ramp) {
   const double total = duration - ramp;
   if (ramp <= 0) return t / duration;
   double d;
-  if (t < ramp) d = ramp_distance(t, ramp);
-  else if (t <= duration - ramp) d = 0.5 * ramp + (t - ramp);
-  else d = total - ramp_distance(duration - t, ramp);
+  if (t < ramp)
+    d = ramp_distance(t, ramp);
+  else if (t <= duration - ramp)
+    d = 0.5 * ramp + (t - ramp);
+  else
+    d = total - ramp_distance(duration - t, ramp);
   return d / total;
 }
 
@@ -301,7 +310,9 @@ Eigen::Vector3d Trajectory::body_rate_rps(double t) const {
 
 const std::vector<PresetInfo>& presets() {
   static const std::vector<PresetInfo> p{
-      {"squares", "level camera 1.0 m high, 2 m squares at 0.5 m/s, stopping and yawing 90 deg in place at the corners (the paper's Squares)"},
+      {"squares",
+       "level camera 1.0 m high, 2 m squares at 0.5 m/s, stopping and yawing 90 deg in place at the corners (the paper's "
+       "Squares)"},
       {"circles", "level camera 0.8 m high, circles of 1 m radius at 0.6 m/s, heading along the circle (the paper's Circles)"},
       {"static", "a still camera, level, 1.0 m high: the truth is no motion (add --objects for things moving through the view)"},
       {"hover", "hover at 1.2 m with slow drift, a 180 deg turn in place, +-3 deg tilt oscillation at 1 Hz"},
@@ -327,7 +338,8 @@ Trajectory make_preset(const std::string& name, double seconds) {
 Trajectory load_trajectory(const std::string& path, Attitude attitude) {
   const recorded::NamedCsv csv =
       recorded::read_csv_by_name(path, {"t_s", "x_m", "y_m", "height_m", "yaw_rad"}, {"roll_rad", "pitch_rad"});
-  if (csv.rows.size() < 2) throw recorded::FormatError(path + ": needs at least two waypoints, found " + std::to_string(csv.rows.size()));
+  if (csv.rows.size() < 2)
+    throw recorded::FormatError(path + ": needs at least two waypoints, found " + std::to_string(csv.rows.size()));
   const bool given = csv.optional_present[0] && csv.optional_present[1];
   if (csv.optional_present[0] != csv.optional_present[1])
     throw recorded::FormatError(path + ":1: roll_rad and pitch_rad come together (found only one)");
@@ -337,7 +349,8 @@ Trajectory load_trajectory(const std::string& path, Attitude attitude) {
   for (std::size_t i = 0; i < csv.rows.size(); ++i) {
     const auto& r = csv.rows[i];
     const std::string where = path + ":" + std::to_string(csv.lines[i]) + ": ";
-    if (!t.empty() && !(r[0] > t.back())) throw recorded::FormatError(where + "t_s must increase (after " + std::to_string(t.back()) + ")");
+    if (!t.empty() && !(r[0] > t.back()))
+      throw recorded::FormatError(where + "t_s must increase (after " + std::to_string(t.back()) + ")");
     if (!(r[3] > 0)) throw recorded::FormatError(where + "height_m must be positive, found " + std::to_string(r[3]));
     yaw_unwrapped = i == 0 ? r[4] : yaw_unwrapped + wrap_angle(r[4] - yaw_prev);
     yaw_prev = r[4];

@@ -9,8 +9,8 @@
 #include <vector>
 
 #include "commands.hpp"
-#include "plotting.hpp"
 #include "egoflow/recorded/recording.hpp"
+#include "plotting.hpp"
 
 namespace egoflow::tool {
 
@@ -37,8 +37,7 @@ void add_limits(CLI::App& app) {
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--fps", a->fps, "Frame rate (Hz)")->check(CLI::PositiveNumber);
-  cmd->add_option("--height", a->heights, "Height(s) in metres (default 0.3 0.5 1 1.5 2 3 4 5)")
-      ->check(CLI::PositiveNumber);
+  cmd->add_option("--height", a->heights, "Height(s) in metres (default 0.3 0.5 1 1.5 2 3 4 5)")->check(CLI::PositiveNumber);
   cmd->add_option("--focal-px", a->focal, "Focal length in pixels (default: from --camera, else 530)")
       ->check(CLI::PositiveNumber);
   cmd->add_option("--camera", a->camera, "camera.yaml to take the focal length (and fps) from");
@@ -61,8 +60,7 @@ void add_limits(CLI::App& app) {
     std::printf("\n");
     for (double h : hs) {
       std::printf("| %.2f |", h);
-      for (const auto& s : kSources)
-        std::printf(" %.4f / %.2f |", 0.5 * s.quantum_px * h * fps / f, s.max_px * h * fps / f);
+      for (const auto& s : kSources) std::printf(" %.4f / %.2f |", 0.5 * s.quantum_px * h * fps / f, s.max_px * h * fps / f);
       std::printf("\n");
     }
     if (a->plot.empty()) return;
@@ -75,7 +73,8 @@ void add_limits(CLI::App& app) {
     for (int i = 0; i <= 94; ++i) {
       const double h = 0.3 + 0.05 * i;
       std::fprintf(out.get(), "%.3f", h);
-      for (const auto& s : kSources) std::fprintf(out.get(), ",%.6f,%.6f", 0.5 * s.quantum_px * h * fps / f, s.max_px * h * fps / f);
+      for (const auto& s : kSources)
+        std::fprintf(out.get(), ",%.6f,%.6f", 0.5 * s.quantum_px * h * fps / f, s.max_px * h * fps / f);
       std::fprintf(out.get(), "\n");
     }
     out.reset();

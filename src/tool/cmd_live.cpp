@@ -40,7 +40,8 @@ void add_camera_factory(live::LiveConfig& cfg) {
 }
 
 void report(const live::LiveSummary& s, const std::string& record_dir) {
-  std::fprintf(stderr, "egoflow live: %zu frames, %zu pairs, %zu valid; gyro %zu samples (%s); range %zu readings, %zu rejected (%s)%s\n",
+  std::fprintf(stderr,
+               "egoflow live: %zu frames, %zu pairs, %zu valid; gyro %zu samples (%s); range %zu readings, %zu rejected (%s)%s\n",
                s.pipeline.frames, s.pipeline.pairs, s.pipeline.valid, s.gyro_samples, s.gyro_status.c_str(), s.range_readings,
                s.range_rejected, s.range_status.c_str(), g_stop ? "; stopped by signal" : "");
   for (const auto& w : s.pipeline.warnings) std::fprintf(stderr, "egoflow: warning: %s\n", w.c_str());
@@ -56,7 +57,8 @@ void add_live(CLI::App& app) {
   };
   auto a = std::make_shared<Args>();
   auto* cmd = app.add_subcommand("live", "Run the sensor: motion source + gyro + range through the pipeline at frame rate");
-  cmd->add_option("--config,-c", a->config, "egoflow.yaml (see config/egoflow.yaml; installed in share/egoflow/config)")->required();
+  cmd->add_option("--config,-c", a->config, "egoflow.yaml (see config/egoflow.yaml; installed in share/egoflow/config)")
+      ->required();
   cmd->add_option("--record", a->record, "Also write a recording of the run into this directory");
   cmd->add_option("--csv", a->csv, "Estimate CSV: stdout, none or a file (overrides output.csv)");
   cmd->add_option("--udp", a->udp, "Send each row to host:port (overrides output.udp)");
@@ -103,7 +105,8 @@ void add_live(CLI::App& app) {
     if (s->gyro.empty() && s->range.empty()) throw CLI::ValidationError("sensors", "give --gyro URI or --range URI");
     install_signal_handlers();
     const bool gyro = !s->gyro.empty();
-    const std::size_t n = live::print_sensor(gyro ? "gyro" : "range", gyro ? s->gyro : s->range, s->count, stdout, g_stop, s->opt);
+    const std::size_t n =
+        live::print_sensor(gyro ? "gyro" : "range", gyro ? s->gyro : s->range, s->count, stdout, g_stop, s->opt);
     if (n < s->count) std::fprintf(stderr, "egoflow sensors: %zu of %zu readings%s\n", n, s->count, g_stop ? " (stopped)" : "");
   });
 }

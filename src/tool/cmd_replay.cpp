@@ -22,7 +22,9 @@ recorded::MotionSourceFactory load_source_module(const std::string& name) {
 }
 
 void print_score(const std::string& name, const recorded::Score& s) {
-  std::printf("\n| recording | pairs | valid | mean velocity error (m/s) | std (m/s) | yaw-rate RMS (deg/s) | final position error | path |\n");
+  std::printf(
+      "\n| recording | pairs | valid | mean velocity error (m/s) | std (m/s) | yaw-rate RMS (deg/s) | final position error | "
+      "path |\n");
   std::printf("|---|---:|---:|---:|---:|---:|---:|---:|\n");
   std::printf("| %s | %zu | %zu | %.4f | %.4f | %.3f | %.3f m (%.2f %%) | %.2f m |\n", name.c_str(), s.pairs, s.valid,
               s.mean_velocity_error_mps, s.std_velocity_error_mps, s.yaw_rate_rms_dps, s.final_position_error_m,
@@ -52,7 +54,8 @@ void add_replay(CLI::App& app) {
   cmd->add_option("dir", a->dir, "Recording directory")->required();
   cmd->add_option("--output,-o", a->output, "Estimate CSV (one row per frame pair)");
   cmd->add_option("--plot", a->plot, "Draw trajectory and velocities to this PNG (needs python3-matplotlib)");
-  cmd->add_option("--source", a->source, "Motion source: vectors (vectors.bin), h264 (video.h264's own vectors through FFmpeg), "
+  cmd->add_option("--source", a->source,
+                  "Motion source: vectors (vectors.bin), h264 (video.h264's own vectors through FFmpeg), "
                   "frames (video.h264 decoded, egoflow's block matching)")
       ->check(CLI::IsMember({"vectors", "h264", "frames"}));
   cmd->add_option("--model", a->model, "Motion model: se2 (scale from range) or similarity")
@@ -61,20 +64,27 @@ void add_replay(CLI::App& app) {
   cmd->add_flag("--no-gyro", a->no_gyro, "Ignore gyro.csv (uncompensated)");
   cmd->add_flag("--no-attitude", a->no_attitude, "Ignore attitude.csv (gyro-integrated tilt)");
   cmd->add_flag("--float", a->single, "Run the core in single precision (as on the Pi)");
-  cmd->add_flag("--no-dequantise", a->no_dequantise, "Fit vectors.bin's rounded vectors as plain values (not as their 2-px intervals)");
+  cmd->add_flag("--no-dequantise", a->no_dequantise,
+                "Fit vectors.bin's rounded vectors as plain values (not as their 2-px intervals)");
   cmd->add_flag("--no-ground-tilt", a->no_ground_tilt,
                 "Fit a plain similarity: no ground tilt in the level frame (attitude error, slope) fitted with the motion");
-  cmd->add_option("--slope-sigma", a->slope_sigma, "Prior sigma of the ground slope, deg (default 0.29; the attitude filter adds its own tilt sigma)")
+  cmd->add_option("--slope-sigma", a->slope_sigma,
+                  "Prior sigma of the ground slope, deg (default 0.29; the attitude filter adds its own tilt sigma)")
       ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--vector-sigma", a->vector_sigma, "The encoder's vector error before rounding, px: the initial value of the one learnt from the data (default 0.25)")
+  cmd->add_option(
+         "--vector-sigma", a->vector_sigma,
+         "The encoder's vector error before rounding, px: the initial value of the one learnt from the data (default 0.25)")
       ->check(CLI::PositiveNumber);
   cmd->add_option("--range-min", a->range_min, "The range sensor's minimum, m: shorter readings are not heights (HRLV-EZ4: 0.30)")
       ->capture_default_str();
-  cmd->add_option("--range-max", a->range_max, "The range sensor's maximum, m: readings at or beyond it mean no echo (HRLV-EZ4: 5.00)")
+  cmd->add_option("--range-max", a->range_max,
+                  "The range sensor's maximum, m: readings at or beyond it mean no echo (HRLV-EZ4: 5.00)")
       ->capture_default_str();
-  cmd->add_option("--yaw-sigma-floor", a->yaw_sigma_floor,
-                  "Floor on the per-frame sigma of the vision yaw increment, rad (default none: from the residuals, clustered by tile)");
-  cmd->add_flag("--fixed-vector-sigma", a->fixed_sigma, "Keep the encoder's vector error at --vector-sigma (do not learn it from the data)");
+  cmd->add_option(
+      "--yaw-sigma-floor", a->yaw_sigma_floor,
+      "Floor on the per-frame sigma of the vision yaw increment, rad (default none: from the residuals, clustered by tile)");
+  cmd->add_flag("--fixed-vector-sigma", a->fixed_sigma,
+                "Keep the encoder's vector error at --vector-sigma (do not learn it from the data)");
   cmd->add_flag("--no-plain-fit-guard", a->no_guard,
                 "Keep the interval/tilt fit even where it stays inside the plain least-squares fit's 99 % region");
   cmd->add_flag("--no-stationary", a->no_stationary, "No stationary detection (velocity held at 0, gyro bias from the gyro)");
@@ -94,8 +104,8 @@ void add_replay(CLI::App& app) {
     opt.estimator.plain_fit_guard.enabled = !a->no_guard;
     opt.estimator.stationary.enabled = !a->no_stationary;
     if (!(a->range_min >= 0 && a->range_max > a->range_min))
-      throw CLI::ValidationError("--range-min/--range-max", "expected 0 <= min < max, got " + std::to_string(a->range_min) + " and " +
-                                                              std::to_string(a->range_max));
+      throw CLI::ValidationError("--range-min/--range-max", "expected 0 <= min < max, got " + std::to_string(a->range_min) +
+                                                                " and " + std::to_string(a->range_max));
     opt.estimator.range.min_range_m = a->range_min;
     opt.estimator.range.max_range_m = a->range_max;
     opt.use_gyro = !a->no_gyro;
@@ -124,13 +134,13 @@ void add_replay(CLI::App& app) {
         [&](std::size_t done, std::size_t total) {
           if (!tty) return;
           const int width = 40, filled = int(double(width) * double(done) / double(total));
-          std::fprintf(stderr, "\r[%.*s%*s] %zu/%zu frames", filled, "========================================",
-                       width - filled, "", done, total);
+          std::fprintf(stderr, "\r[%.*s%*s] %zu/%zu frames", filled, "========================================", width - filled,
+                       "", done, total);
           if (done == total) std::fprintf(stderr, "\n");
         });
     for (const auto& w : summary.warnings) std::fprintf(stderr, "egoflow: warning: %s\n", w.c_str());
-    std::printf("replayed %s: %zu frames, %zu pairs, %zu valid (source %s)\n", a->dir.c_str(), summary.frames,
-                summary.pairs, summary.valid, a->source.c_str());
+    std::printf("replayed %s: %zu frames, %zu pairs, %zu valid (source %s)\n", a->dir.c_str(), summary.frames, summary.pairs,
+                summary.valid, a->source.c_str());
     if (out) {
       std::fflush(out);
       guard.reset();

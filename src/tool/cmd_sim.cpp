@@ -12,7 +12,8 @@
 namespace egoflow::tool {
 
 void add_sim(CLI::App& app) {
-  auto* cmd = app.add_subcommand("sim", "Render a flight over textured ground into a recording (video, Pi-style vectors, sensors, truth)");
+  auto* cmd = app.add_subcommand(
+      "sim", "Render a flight over textured ground into a recording (video, Pi-style vectors, sensors, truth)");
   struct Args {
     sim::SimOptions o;
     std::string tilt = "multirotor", tile = "mirror", encoder = "x264";
@@ -29,21 +30,26 @@ void add_sim(CLI::App& app) {
   cmd->add_option("--trajectory", opt.trajectory_path,
                   "Waypoint/trajectory CSV: t_s,x_m,y_m,height_m,yaw_rad[,roll_rad,pitch_rad] (a truth.csv works)");
   cmd->add_option("--tilt", a->tilt, "Attitude for a trajectory file without roll/pitch: multirotor (from acceleration) or level")
-      ->check(CLI::IsMember({"multirotor", "level"}))->capture_default_str();
+      ->check(CLI::IsMember({"multirotor", "level"}))
+      ->capture_default_str();
   cmd->add_option("--seconds", opt.seconds, "Length of a preset flight")->capture_default_str();
-  cmd->add_option("--seed", opt.seed, "Random seed (noise, sensors, dropped frames); same seed, same recording")->capture_default_str();
+  cmd->add_option("--seed", opt.seed, "Random seed (noise, sensors, dropped frames); same seed, same recording")
+      ->capture_default_str();
   cmd->add_option("--camera", opt.camera_path, "camera.yaml with intrinsics and distortion (default 480x480, f = 530 px)");
   cmd->add_option("--fps", opt.fps, "Frame rate (default: the camera file's, else 30)");
   cmd->add_option("--texture", opt.ground.texture_path, "Ground image (grey is used); default a procedural texture");
   cmd->add_option("--texel-m", opt.ground.texel_m, "Ground size of one texture pixel, metres")->capture_default_str();
   cmd->add_option("--tile", a->tile, "How the image covers the ground: mirror or repeat")
-      ->check(CLI::IsMember({"mirror", "repeat"}))->capture_default_str();
+      ->check(CLI::IsMember({"mirror", "repeat"}))
+      ->capture_default_str();
   cmd->add_option("--contrast", opt.ground.contrast, "Texture contrast around mid-grey")->capture_default_str();
-  auto* noise = cmd->add_option("--noise", opt.render.noise_dn, "Image noise, sigma in grey levels (--encoder pi: 5 unless given)")
-                    ->capture_default_str();
+  auto* noise =
+      cmd->add_option("--noise", opt.render.noise_dn, "Image noise, sigma in grey levels (--encoder pi: 5 unless given)")
+          ->capture_default_str();
   cmd->add_option("--exposure-ms", a->exposure_ms, "Exposure time (motion blur); 0 for none")->capture_default_str();
   cmd->add_option("--supersample", opt.render.supersample, "Samples per pixel along each axis (1-4)")->capture_default_str();
-  cmd->add_option("--brightness", opt.brightness_amplitude, "Brightness change: relative amplitude of a slow sinusoid")->capture_default_str();
+  cmd->add_option("--brightness", opt.brightness_amplitude, "Brightness change: relative amplitude of a slow sinusoid")
+      ->capture_default_str();
   cmd->add_option("--brightness-period", opt.brightness_period_s, "Period of the brightness change, s")->capture_default_str();
   cmd->add_option("--objects", opt.moving_objects, "Moving objects on the ground near the vehicle")->capture_default_str();
   cmd->add_option("--object-radius-m", opt.object_radius_m, "Radius of each moving object")->capture_default_str();
@@ -55,15 +61,20 @@ void add_sim(CLI::App& app) {
                   "Encoder model: x264 (its vectors rounded to the Pi's 2 px) or pi (plus what the Pi's encoder does: one-step "
                   "errors on static texture, a tail around moving objects, an I-frame every 60 frames, a cheap search; "
                   "the figures measured on a real Pi, issue 17)")
-      ->check(CLI::IsMember({"x264", "pi"}))->capture_default_str();
+      ->check(CLI::IsMember({"x264", "pi"}))
+      ->capture_default_str();
   cmd->add_option("--off-step-share", opt.pi.off_step_share, "--encoder pi: share of vector components one 2-px step off")
-      ->check(CLI::Range(0.0, 1.0))->capture_default_str();
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
   cmd->add_option("--intra-period", opt.pi.intra_period, "--encoder pi: an I-frame every this many frames (0: none)")
-      ->check(CLI::NonNegativeNumber)->capture_default_str();
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_option("--gyro-bias-dps", a->gyro_bias_dps, "Gyro bias: sigma of each axis' constant, deg/s")->capture_default_str();
   cmd->add_option("--gyro-noise-dps", a->gyro_noise_dps, "Gyro white noise per sample, deg/s")->capture_default_str();
-  cmd->add_option("--range-noise-mm", a->range_noise_mm, "Range noise floor, mm (plus 0.5 % of the range)")->capture_default_str();
-  cmd->add_option("--no-echo", opt.sensors.range_no_echo_probability, "Share of range readings without echo")->capture_default_str();
+  cmd->add_option("--range-noise-mm", a->range_noise_mm, "Range noise floor, mm (plus 0.5 % of the range)")
+      ->capture_default_str();
+  cmd->add_option("--no-echo", opt.sensors.range_no_echo_probability, "Share of range readings without echo")
+      ->capture_default_str();
   cmd->add_flag("--no-attitude", a->no_attitude, "Do not write attitude.csv (no autopilot attitude)");
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
   cmd->callback([a, noise]() {

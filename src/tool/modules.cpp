@@ -20,8 +20,8 @@ const void* module_entry(const std::string& name, const std::string& what) {
   const std::string entry = "egoflow_" + name + "_module";
   void* h = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);
   if (!h)
-    throw std::runtime_error(what + ": the module is not available (this build lacks its component, or it is not installed): " +
-                             dlerror());
+    throw std::runtime_error(
+        what + ": the module is not available (this build lacks its component, or it is not installed): " + dlerror());
   using Entry = const void* (*)();
   void* sym = dlsym(h, entry.c_str());
   if (!sym) throw std::runtime_error(what + ": " + path + " has no " + entry + " (a module of another egoflow version?)");

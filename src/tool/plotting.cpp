@@ -1,9 +1,9 @@
 #include "plotting.hpp"
 
-#include "modules.hpp"
-
 #include <cstdlib>
 #include <stdexcept>
+
+#include "modules.hpp"
 
 namespace egoflow::tool {
 
@@ -18,8 +18,7 @@ std::string quoted(const std::string& s) {
 void run_plot_script(const std::string& script, const std::vector<std::string>& args) {
   std::string cmd = quoted(EGOFLOW_PYTHON3) + " " + quoted(shipped_file(EGOFLOW_SCRIPT_RELDIR, script));
   for (const auto& a : args) cmd += " " + quoted(a);
-  if (std::system(cmd.c_str()) != 0)
-    throw std::runtime_error("plotting failed (needs python3-matplotlib): " + cmd);
+  if (std::system(cmd.c_str()) != 0) throw std::runtime_error("plotting failed (needs python3-matplotlib): " + cmd);
 }
 
 }  // namespace egoflow::tool

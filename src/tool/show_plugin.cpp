@@ -1,14 +1,13 @@
 // `egoflow show`: the motion-vector field drawn on the camera frames, the fit's inliers and
 // outliers in different colours, and the fitted motion — as the paper's figures show it.
-#include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
-#include <opencv2/videoio.hpp>
-
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <memory>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 #include <stdexcept>
 
 #include "egoflow/ffmpeg/replay_source.hpp"
@@ -61,7 +60,8 @@ void draw(cv::Mat& img, const recorded::FieldInspection& fi, double scale, doubl
     const Sim2<double> curr_T_prev = T.inverse();
     const double W = img.cols / scale - 1, H = img.rows / scale - 1;
     std::vector<cv::Point> outline;
-    for (const Eigen::Vector2d& p : {Eigen::Vector2d(0, 0), Eigen::Vector2d(W, 0), Eigen::Vector2d(W, H), Eigen::Vector2d(0, H)}) {
+    for (const Eigen::Vector2d& p :
+         {Eigen::Vector2d(0, 0), Eigen::Vector2d(W, 0), Eigen::Vector2d(W, H), Eigen::Vector2d(0, H)}) {
       const Eigen::Vector2d q = p + arrow_scale * (curr_T_prev * p - p);
       outline.emplace_back(pt(q));
     }
@@ -84,13 +84,15 @@ void draw(cv::Mat& img, const recorded::FieldInspection& fi, double scale, doubl
   }
   // Legend.
   const int y0 = img.rows - 10;
-  const std::pair<const char*, cv::Scalar> legend[] = {{"inlier", kInlier}, {"outlier", kOutlier}, {"no measurement", kInvalid}, {"fitted motion", kFit}};
+  const std::pair<const char*, cv::Scalar> legend[] = {
+      {"inlier", kInlier}, {"outlier", kOutlier}, {"no measurement", kInvalid}, {"fitted motion", kFit}};
   int x0 = 6;
   for (const auto& [label, col] : legend) {
     cv::rectangle(img, cv::Rect(x0, y0 - 9, 10, 10), col, cv::FILLED);
     cv::rectangle(img, cv::Rect(x0, y0 - 9, 10, 10), cv::Scalar(0, 0, 0), 1);
     cv::putText(img, label, cv::Point(x0 + 14, y0), cv::FONT_HERSHEY_SIMPLEX, 0.8 * fs, cv::Scalar(0, 0, 0), 3, cv::LINE_AA);
-    cv::putText(img, label, cv::Point(x0 + 14, y0), cv::FONT_HERSHEY_SIMPLEX, 0.8 * fs, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
+    cv::putText(img, label, cv::Point(x0 + 14, y0), cv::FONT_HERSHEY_SIMPLEX, 0.8 * fs, cv::Scalar(255, 255, 255), 1,
+                cv::LINE_AA);
     x0 += 22 + int(double(std::strlen(label)) * 8.5 * fs / 0.42);
   }
 }
@@ -104,8 +106,10 @@ std::size_t show(const ShowOptions& o) {
                              std::to_string(times.size() - 1) + "; frame 0 has no field)");
   recorded::ReplayOptions ro;
   ro.source = o.source;
-  if (o.source == "h264") ro.source_factory = ffmpeg::h264_replay_source();
-  else if (o.source == "frames") ro.source_factory = opencv::frames_replay_source();
+  if (o.source == "h264")
+    ro.source_factory = ffmpeg::h264_replay_source();
+  else if (o.source == "frames")
+    ro.source_factory = opencv::frames_replay_source();
   // The pictures: the recording's own video where it has one, a grey canvas otherwise.
   std::unique_ptr<opencv::FrameSource> video;
   if (recorded::file_exists(o.dir + "/video.h264")) {
@@ -136,8 +140,10 @@ std::size_t show(const ShowOptions& o) {
       }
       ++decoded;
     }
-    if (video && !grey.empty()) cv::cvtColor(grey, canvas, cv::COLOR_GRAY2BGR);
-    else canvas = cv::Mat(cam.height_px, cam.width_px, CV_8UC3, cv::Scalar(70, 70, 70));
+    if (video && !grey.empty())
+      cv::cvtColor(grey, canvas, cv::COLOR_GRAY2BGR);
+    else
+      canvas = cv::Mat(cam.height_px, cam.width_px, CV_8UC3, cv::Scalar(70, 70, 70));
     if (scale != 1.0) cv::resize(canvas, canvas, size, 0, 0, cv::INTER_AREA);
     draw(canvas, fi, scale, o.arrow_scale);
     ++drawn;

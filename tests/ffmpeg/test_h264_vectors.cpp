@@ -2,12 +2,13 @@
 // known motion, and against damaged input. Quarter-pel vectors of a well-textured scene are within
 // a fraction of a pixel of the truth; the tolerances below leave room for x264's rate-distortion
 // choices (a vector may be pulled towards its predictor by up to ~1/4 px).
-#include <catch2/catch.hpp>
+#include <unistd.h>
+
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <fstream>
 #include <thread>
-#include <unistd.h>
 
 #include "egoflow/egoflow.hpp"
 #include "egoflow/ffmpeg/h264_vectors.hpp"
@@ -130,7 +131,9 @@ TEST_CASE("Containers (MKV, MP4) give their own timestamps; pipes work", "[ffmpe
 
 TEST_CASE("Rotation and scale are recovered from the decoded vectors", "[ffmpeg]") {
   const Eigen::Vector2d c(W / 2.0 - 0.5, H / 2.0 - 0.5);
-  auto about_centre = [c](double s, double th) { return Sim2d(1.0, 0.0, c) * Sim2d(s, th, Eigen::Vector2d::Zero()) * Sim2d(1.0, 0.0, -c); };
+  auto about_centre = [c](double s, double th) {
+    return Sim2d(1.0, 0.0, c) * Sim2d(s, th, Eigen::Vector2d::Zero()) * Sim2d(1.0, 0.0, -c);
+  };
   const auto rot = [&](int k) { return about_centre(1.0, 0.015 * k); };
   const auto dr = decode(encode("rotation", 6, rot));
   const auto scl = [&](int k) { return about_centre(std::pow(1.012, k), 0.0); };
@@ -152,7 +155,8 @@ TEST_CASE("Rotation and scale are recovered from the decoded vectors", "[ffmpeg]
 TEST_CASE("Partitions smaller than 16x16 keep their centres, area weights and accuracy", "[ffmpeg]") {
   // A rotation with translation and all partition sizes allowed: x264 splits many macroblocks.
   const auto motion = [](int k) { return Sim2d(1.0, 0.004 * k, Eigen::Vector2d(2.5 * k, 0.75 * k)); };
-  const auto d = decode(encode("partitions", 6, motion, "partitions=all:keyint=100000:min-keyint=100000:scenecut=0:me=umh:subme=7"));
+  const auto d =
+      decode(encode("partitions", 6, motion, "partitions=all:keyint=100000:min-keyint=100000:scenecut=0:me=umh:subme=7"));
   REQUIRE(d.frames.size() == 6);
   std::vector<double> small_err;
   for (std::size_t k = 1; k < d.frames.size(); ++k) {
@@ -196,12 +200,14 @@ TEST_CASE("Multi-reference and B-frame streams are detected", "[ffmpeg]") {
   const auto d = decode(dir + "/v.h264");
   REQUIRE_FALSE(d.warnings.empty());
   bool refs = false, bframes = false;
-  for (const auto& w : d.warnings) refs = refs || w.find("reference frames") != std::string::npos, bframes = bframes || w.find("B-frames") != std::string::npos;
+  for (const auto& w : d.warnings)
+    refs = refs || w.find("reference frames") != std::string::npos, bframes = bframes || w.find("B-frames") != std::string::npos;
   CHECK((refs || bframes));
 }
 
 TEST_CASE("Bad input: missing, not H.264, garbage, truncated", "[ffmpeg][errors]") {
-  CHECK_THROWS_WITH(ffmpeg::H264VectorSource("/nonexistent/video.h264"), Contains("/nonexistent/video.h264") && Contains("cannot open"));
+  CHECK_THROWS_WITH(ffmpeg::H264VectorSource("/nonexistent/video.h264"),
+                    Contains("/nonexistent/video.h264") && Contains("cannot open"));
   const std::string dir = make_temp_dir("bad");
   { std::ofstream(dir + "/text.h264") << "%YAML:1.0\nimage_width: 480\n"; }
   CHECK_THROWS_AS(decode(dir + "/text.h264"), ffmpeg::Error);

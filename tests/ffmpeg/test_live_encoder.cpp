@@ -12,7 +12,6 @@ using namespace egoflow;
 using namespace egoflow::testing;
 using Catch::Matchers::Contains;
 
-
 TEST_CASE("Live encoding: each pushed frame's field comes back at once, and is right", "[ffmpeg][live]") {
   const int w = 256, h = 192;
   ffmpeg::LiveEncoderOptions o;

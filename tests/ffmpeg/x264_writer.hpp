@@ -24,9 +24,10 @@ namespace egoflow::testing {
 /// Frame k shows the texture through world_T_frame(k): pixel p shows texture(world_T_frame(k)·p).
 /// The true vector of a block at p in frame k (to its content in frame k−1) is then
 /// world_T_frame(k−1)⁻¹·world_T_frame(k)·p − p.
-inline void write_h264(const std::string& path, int w, int h, int frames, const std::function<Sim2d(int)>& world_T_frame,
-                       const std::string& x264_params = "partitions=none:keyint=100000:min-keyint=100000:scenecut=0:me=umh:merange=64",
-                       const std::string& preset = "fast") {
+inline void write_h264(
+    const std::string& path, int w, int h, int frames, const std::function<Sim2d(int)>& world_T_frame,
+    const std::string& x264_params = "partitions=none:keyint=100000:min-keyint=100000:scenecut=0:me=umh:merange=64",
+    const std::string& preset = "fast") {
   av_log_set_level(AV_LOG_ERROR);
   const AVCodec* codec = avcodec_find_encoder_by_name("libx264");
   if (!codec) throw std::runtime_error("no libx264 encoder in libavcodec");

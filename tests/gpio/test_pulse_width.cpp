@@ -1,6 +1,5 @@
 // The HRLV-EZ4 pulse-width decoding and trigger against timed edge events.
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <deque>
 
@@ -51,11 +50,11 @@ TEST_CASE("pulse widths become ranges at 1 us per mm, stamped mid-pulse", "[gpio
   e.pulse(101.0, 1234.0);
   e.pulse(101.1, 5000.0);
   e.pulse(101.2, 300.0);
-  e.pulse(101.3, 40.0);     // a glitch
-  e.pulse(101.4, 9000.0);   // broken
+  e.pulse(101.3, 40.0);                // a glitch
+  e.pulse(101.4, 9000.0);              // broken
   e.edges.push_back({false, 101.45});  // a fall first: started mid-pulse
   e.pulse(101.5, 2500.0);
-  e.edges.push_back({true, 101.6});   // a rise whose fall never comes, then a new pulse
+  e.edges.push_back({true, 101.6});  // a rise whose fall never comes, then a new pulse
   e.pulse(101.7, 800.0);
   RangeSample r = pw.read();
   CHECK(r.status == RangeStatus::good);

@@ -29,10 +29,10 @@ class EmulatedL3gd20h final : public i2c::Device {
   double true_odr_hz = 194.0;  ///< a real part's rate is a few % off nominal
   std::function<Eigen::Vector3d(double)> rate_dps = [](double) { return Eigen::Vector3d::Zero(); };
   Eigen::Vector3d bias_dps = Eigen::Vector3d::Zero();
-  double noise_dps = 0.03;  ///< a live sensor is never quiet (~3 LSB at 245 dps)
+  double noise_dps = 0.03;     ///< a live sensor is never quiet (~3 LSB at 245 dps)
   double transfer_s = 0.0002;  ///< each ioctl takes this long
   Fault fault = Fault::none;
-  double t = 100.0;            ///< CLOCK_MONOTONIC
+  double t = 100.0;  ///< CLOCK_MONOTONIC
   std::array<std::uint8_t, 0x40> regs{};
   /// Every sample the part produced: its time and the rate it measured (truth for the tests).
   std::vector<std::pair<double, Eigen::Vector3d>> produced;
@@ -135,7 +135,8 @@ class EmulatedL3gd20h final : public i2c::Device {
       Eigen::Vector3d w = rate_dps(ts) + bias_dps;
       if (noise_dps > 0) w += noise_dps * Eigen::Vector3d(N(rng_), N(rng_), N(rng_));
       std::array<std::int16_t, 3> raw;
-      for (int k = 0; k < 3; ++k) raw[std::size_t(k)] = std::int16_t(std::clamp(std::lround(w[k] / sensitivity()), -32768L, 32767L));
+      for (int k = 0; k < 3; ++k)
+        raw[std::size_t(k)] = std::int16_t(std::clamp(std::lround(w[k] / sensitivity()), -32768L, 32767L));
       if (fault == Fault::stuck) raw = {123, -45, 67};
       produced.emplace_back(ts, Eigen::Vector3d(raw[0], raw[1], raw[2]) * sensitivity());
       last_ = raw;

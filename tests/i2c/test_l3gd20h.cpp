@@ -1,6 +1,5 @@
 // The L3GD20H driver against an emulated register map at the i2c-dev boundary.
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <memory>
 
@@ -16,7 +15,8 @@ constexpr double kDeg = M_PI / 180;
 std::shared_ptr<EmulatedL3gd20h> device() { return std::make_shared<EmulatedL3gd20h>(); }
 
 // Polls every `every_s` for `seconds`, collecting everything.
-std::vector<GyroReading> run(L3gd20h& g, EmulatedL3gd20h& dev, double seconds, double every_s, std::vector<GyroStatus>* statuses = nullptr) {
+std::vector<GyroReading> run(L3gd20h& g, EmulatedL3gd20h& dev, double seconds, double every_s,
+                             std::vector<GyroStatus>* statuses = nullptr) {
   std::vector<GyroReading> all;
   const double end = dev.t + seconds;
   while (dev.t < end) {
@@ -165,7 +165,7 @@ TEST_CASE("faults: the driver reports them, keeps running and recovers", "[i2c][
     dev->advance(0.1);
     CHECK(g.poll(r) == GyroStatus::device_lost);  // waits reopen_interval_s before trying again
     dev->advance(0.5);
-    CHECK(g.poll(r) == GyroStatus::timeout);      // tried: still not answering
+    CHECK(g.poll(r) == GyroStatus::timeout);  // tried: still not answering
     dev->fault = EmulatedL3gd20h::Fault::none;
     dev->advance(0.6);
     CHECK(g.poll(r) == GyroStatus::no_data);  // reopened and reconfigured: the FIFO starts empty

@@ -1,9 +1,6 @@
 // egoflow live end to end with file-backed stand-ins for the devices, raspivid FIFOs, a serial
 // sonar on a pseudo-terminal, UDP output, Ctrl-C, and faults; the recording it writes replays to
 // the same result.
-#include <catch2/catch.hpp>
-#include <chrono>
-
 #include <arpa/inet.h>
 #include <fcntl.h>
 #include <netinet/in.h>
@@ -13,6 +10,8 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <catch2/catch.hpp>
+#include <chrono>
 #include <cmath>
 #include <fstream>
 #include <iterator>
@@ -286,8 +285,8 @@ TEST_CASE("egoflow sensors prints readings as CSV (serial sonar on a pty)", "[li
   CHECK(n == 4);
   const std::string text = slurp(dir + "/out.csv");
   CHECK_THAT(text, Catch::StartsWith("t_s,range_m,status\n"));
-  CHECK_THAT(text, Catch::Contains(",1.234,good\n") && Catch::Contains(",5.000,no_echo\n") && Catch::Contains(",0.000,garbled\n") &&
-                       Catch::Contains(",0.300,below_minimum\n"));
+  CHECK_THAT(text, Catch::Contains(",1.234,good\n") && Catch::Contains(",5.000,no_echo\n") &&
+                       Catch::Contains(",0.000,garbled\n") && Catch::Contains(",0.300,below_minimum\n"));
 }
 
 TEST_CASE("egoflow sensors gives up on a sonar that sends nothing (not wired)", "[live][serial]") {

@@ -2,12 +2,10 @@
 // window of N pixels with smallest structure-tensor eigenvalue λ (per pixel) measures a shift with
 // σ ≈ σ_noise·√2 / √(N·λ) (noise in both frames), plus the renderer's interpolation error.
 #include <catch2/catch.hpp>
-
 #include <cmath>
+#include <opencv2/imgproc.hpp>
 #include <random>
 #include <vector>
-
-#include <opencv2/imgproc.hpp>
 
 #include "egoflow/opencv/block_matcher.hpp"
 #include "support/count_allocations.hpp"
@@ -76,8 +74,8 @@ Outcome check(BlockMatcher& m, const cv::Mat& prev, const cv::Mat& curr, const S
   std::vector<MotionVector<float>> out(m.blocks() ? m.blocks() : 4096);
   Outcome o;
   o.status.resize(out.size());
-  REQUIRE(m.match(opencv::view(prev), opencv::view(curr), Span<MotionVector<float>>(out), Span<BlockStatus>(o.status),
-                  pred) == Status::ok);
+  REQUIRE(m.match(opencv::view(prev), opencv::view(curr), Span<MotionVector<float>>(out), Span<BlockStatus>(o.status), pred) ==
+          Status::ok);
   for (std::size_t i = 0; i < m.blocks(); ++i) {
     const auto& mv = out[i];
     CHECK(mv.valid == (o.status[i] == BlockStatus::ok));
@@ -126,7 +124,7 @@ TEST_CASE("Known translations, whole and sub-pixel, are measured within the nois
   const cv::Mat prev = noisy(prev_clean, 1);
   int seed = 2;
   for (const Eigen::Vector2d& t : {Eigen::Vector2d(0, 0), Eigen::Vector2d(3, 0), Eigen::Vector2d(0, -5),
-                                  Eigen::Vector2d(7.25, -2.5), Eigen::Vector2d(-12.6, 9.4), Eigen::Vector2d(31.5, 20.75)}) {
+                                   Eigen::Vector2d(7.25, -2.5), Eigen::Vector2d(-12.6, 9.4), Eigen::Vector2d(31.5, 20.75)}) {
     const Sim2d prev_T_curr = Sim2d::from_complex({1.0, 0.0}, t);
     const cv::Mat curr = noisy(render(world_T_prev * prev_T_curr), std::uint32_t(seed++));
     m.reset();
@@ -145,8 +143,7 @@ TEST_CASE("Rotation and scale change are measured at every block centre", "[open
   const cv::Mat prev = noisy(render(world_T_prev), 11);
   BlockMatcher m;
   int seed = 12;
-  for (const auto& [angle_deg, scale] : {std::pair{3.0, 1.0}, std::pair{-4.0, 1.0}, std::pair{0.0, 1.04},
-                                         std::pair{2.0, 0.97}}) {
+  for (const auto& [angle_deg, scale] : {std::pair{3.0, 1.0}, std::pair{-4.0, 1.0}, std::pair{0.0, 1.04}, std::pair{2.0, 0.97}}) {
     const Sim2d prev_T_curr = about_centre(angle_deg * M_PI / 180, scale, {4.0, -3.0});
     const cv::Mat curr = noisy(render(world_T_prev * prev_T_curr), std::uint32_t(seed++));
     m.reset();
@@ -210,8 +207,7 @@ TEST_CASE("Flat and edge-only blocks are marked flat, not matched to noise", "[o
     for (int x = 0; x < kW; ++x) stripes.at<std::uint8_t>(y, x) = std::uint8_t(128 + 80 * std::sin(x * 0.31 + 0.002 * x * x));
   cv::Mat shifted;
   const cv::Mat shift_m = (cv::Mat_<double>(2, 3) << 1, 0, 3, 0, 1, 2);
-  cv::warpAffine(stripes, shifted, shift_m, stripes.size(), cv::INTER_LINEAR,
-                 cv::BORDER_REFLECT101);
+  cv::warpAffine(stripes, shifted, shift_m, stripes.size(), cv::INTER_LINEAR, cv::BORDER_REFLECT101);
   m.reset();
   REQUIRE(m.match(opencv::view(noisy(stripes, 3)), opencv::view(noisy(shifted, 4)), Span<MotionVector<float>>(out),
                   Span<BlockStatus>(st)) == Status::ok);
@@ -299,8 +295,7 @@ TEST_CASE("Bad frames give an error, not a crash", "[opencv][errors]") {
   const cv::Mat tiny(8, 8, CV_8UC1, cv::Scalar(0));
   BlockMatcher fresh;
   CHECK(fresh.match(opencv::view(tiny), opencv::view(tiny), span) == Status::bad_frame);
-  CHECK(m.match(opencv::view(a), opencv::view(a), Span<MotionVector<float>>(out.data(), 3)) ==
-        Status::workspace_too_small);
+  CHECK(m.match(opencv::view(a), opencv::view(a), Span<MotionVector<float>>(out.data(), 3)) == Status::workspace_too_small);
   opencv::BlockMatcherOptions bad;
   bad.block_px = 12;
   CHECK(BlockMatcher(bad).configure(kW, kH) == Status::bad_frame);
@@ -318,7 +313,8 @@ TEST_CASE("Streaming: first frame, prediction from the previous pair, no allocat
   std::vector<BlockStatus> st(m.blocks());
   std::vector<cv::Mat> frames;
   Sim2d world_T_frame = Sim2d::from_complex({1.0, 0.0}, {0, 0});
-  for (int k = 0; k < 6; ++k, world_T_frame = world_T_frame * step) frames.push_back(noisy(render(world_T_frame), std::uint32_t(k)));
+  for (int k = 0; k < 6; ++k, world_T_frame = world_T_frame * step)
+    frames.push_back(noisy(render(world_T_frame), std::uint32_t(k)));
   CHECK(m.push(opencv::view(frames[0]), Span<MotionVector<float>>(out)) == Status::first_frame);
   CHECK(m.push(opencv::view(frames[1]), Span<MotionVector<float>>(out)) == Status::ok);
   const long before = testing::g_allocations.load();

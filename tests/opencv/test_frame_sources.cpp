@@ -1,11 +1,9 @@
 // Frame sources (image sequences, video files) and `--source frames` replay end to end.
-#include <catch2/catch.hpp>
-
 #include <unistd.h>
 
+#include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
-
 #include <opencv2/imgcodecs.hpp>
 
 #include "egoflow/egoflow.hpp"

@@ -16,9 +16,9 @@ struct FlightOptions {
   Eigen::Vector3d gyro_bias = Eigen::Vector3d::Zero();
   double gyro_noise_rps = 0;
   FieldOptions field;
-  std::vector<int> drop_frames;  ///< frame indices that never arrive
-  bool inline_records = false;   ///< deliver the field in the raspivid layout (whole-pixel records)
-  std::vector<int> intra_frames; ///< with inline_records: these frames come as the Pi's I-frames (all zero)
+  std::vector<int> drop_frames;   ///< frame indices that never arrive
+  bool inline_records = false;    ///< deliver the field in the raspivid layout (whole-pixel records)
+  std::vector<int> intra_frames;  ///< with inline_records: these frames come as the Pi's I-frames (all zero)
 };
 
 struct Flight {
@@ -42,8 +42,10 @@ Flight fly(const Trajectory& traj, EgoMotionOptions opt, const FlightOptions& fl
     const double t = k / 30.0;
     if (std::find(fl.drop_frames.begin(), fl.drop_frames.end(), k) != fl.drop_frames.end()) continue;
     for (; fl.gyro && tg <= t + 0.02; tg += 0.005)
-      est.add_gyro({tg, body_rate(traj, tg) + fl.gyro_bias + fl.gyro_noise_rps * Eigen::Vector3d(noise(rng), noise(rng), noise(rng))});
-    for (; fl.attitude && ta <= t; ta += 0.02) est.add_attitude({ta, traj(ta).roll + fl.attitude_offset_rad.x(), traj(ta).pitch + fl.attitude_offset_rad.y()});
+      est.add_gyro(
+          {tg, body_rate(traj, tg) + fl.gyro_bias + fl.gyro_noise_rps * Eigen::Vector3d(noise(rng), noise(rng), noise(rng))});
+    for (; fl.attitude && ta <= t; ta += 0.02)
+      est.add_attitude({ta, traj(ta).roll + fl.attitude_offset_rad.x(), traj(ta).pitch + fl.attitude_offset_rad.y()});
     for (; fl.range && tr <= t; tr += 0.1) {
       const Pose p = traj(tr);
       const double cos_tilt = std::cos(p.roll) * std::cos(p.pitch);
@@ -66,7 +68,8 @@ Flight fly(const Trajectory& traj, EgoMotionOptions opt, const FlightOptions& fl
     if (fl.inline_records) {
       const InlineVectorLayout layout{480, 480, 16};
       std::vector<std::uint8_t> rec = inline_records(f, layout);
-      if (std::find(fl.intra_frames.begin(), fl.intra_frames.end(), k) != fl.intra_frames.end()) std::fill(rec.begin(), rec.end(), 0);
+      if (std::find(fl.intra_frames.begin(), fl.intra_frames.end(), k) != fl.intra_frames.end())
+        std::fill(rec.begin(), rec.end(), 0);
       out.est.push_back(est.update(InlineVectorFieldView<S>(rec.data(), layout, t)));
     } else {
       out.est.push_back(est.update(MotionFieldView<S>(fs.data(), fs.size(), t)));

@@ -98,8 +98,7 @@ TEMPLATE_TEST_CASE("A height change gives the scale and the vertical velocity", 
   CHECK(g.est.back().height_m == Approx(1.8).margin(0.01));
 }
 
-TEMPLATE_TEST_CASE("A tilted camera with attitude gives the right velocity and no spurious yaw", "[pipeline]",
-                   float, double) {
+TEMPLATE_TEST_CASE("A tilted camera with attitude gives the right velocity and no spurious yaw", "[pipeline]", float, double) {
   using S = TestType;
   const Trajectory traj = [](double t) {
     Pose p;
@@ -201,8 +200,7 @@ TEMPLATE_TEST_CASE("An attitude source's offset does not turn into yaw: the grou
   }
 }
 
-TEMPLATE_TEST_CASE("Encoder-like vectors: 2-px rounding, outliers, gyro bias and noise", "[pipeline]", float,
-                   double) {
+TEMPLATE_TEST_CASE("Encoder-like vectors: 2-px rounding, outliers, gyro bias and noise", "[pipeline]", float, double) {
   using S = TestType;
   const Trajectory traj = [](double t) {
     Pose p;
@@ -341,8 +339,8 @@ TEST_CASE("Dropped frames are flagged and still measured; missing fields are bri
   CHECK(e2.status == Status::no_consensus);
   CHECK((e2.flags & flag_bridged) != 0);
   CHECK(e2.quality == 0);
-  CHECK(e2.yaw_rate_rps == Approx(0.5).margin(1e-3));             // from the gyro
-  CHECK((e2.velocity_mps - e1.velocity_mps).norm() < 1e-12);        // held, no jump
+  CHECK(e2.yaw_rate_rps == Approx(0.5).margin(1e-3));         // from the gyro
+  CHECK((e2.velocity_mps - e1.velocity_mps).norm() < 1e-12);  // held, no jump
   CHECK(std::hypot(e2.x_m - e1.x_m, e2.y_m - e1.y_m) == Approx(0.5 / 30).margin(1e-3));
   // Time going backwards is refused without touching the state.
   CHECK(est.update_without_field(0.01).status == Status::bad_time);
@@ -420,8 +418,8 @@ TEST_CASE("reset() forgets the flight: the same flight again gives the same esti
   }
 }
 
-TEMPLATE_TEST_CASE("A no-slip turn reads no lateral velocity: the velocity is in the interval's middle heading",
-                   "[pipeline]", float, double) {
+TEMPLATE_TEST_CASE("A no-slip turn reads no lateral velocity: the velocity is in the interval's middle heading", "[pipeline]",
+                   float, double) {
   // A vehicle drives a circle at v with its heading along the path (no side slip). The chord over
   // a frame interval is parallel to the tangent at the interval's middle, so in that heading the
   // lateral velocity is exactly 0; in the heading of the interval's end it would be
@@ -503,8 +501,8 @@ TEST_CASE("A hovering start that rocks about x/y still gives the z bias at once"
   CHECK(std::abs(h.est.front().gyro_bias_rps.z()) < 0.0025 + 3 * fl.gyro_noise_rps);
 }
 
-TEMPLATE_TEST_CASE("The Pi's I-frames (all vectors and SADs zero) are bridged, never a measured standstill", "[pipeline]",
-                   float, double) {
+TEMPLATE_TEST_CASE("The Pi's I-frames (all vectors and SADs zero) are bridged, never a measured standstill", "[pipeline]", float,
+                   double) {
   // A vehicle at 1 m/s: frames 20 and 40 arrive as the Pi's intra frames. Taken as fields they
   // would read v = 0 with every block an inlier; bridged, the velocity is held and flagged.
   using S = TestType;

@@ -1,14 +1,13 @@
 // The pipeline allocates nothing per frame once constructed: the global operator new of this
 // program counts every allocation while 60 frames (fields prepared beforehand) go through it.
-#include <catch2/catch.hpp>
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <cmath>
 
 #include "egoflow/field/motion_field.hpp"
 #include "egoflow/pipeline/ego_motion.hpp"
-#include "support/scene.hpp"
-
 #include "support/count_allocations.hpp"
+#include "support/scene.hpp"
 
 using egoflow::testing::g_allocations;
 

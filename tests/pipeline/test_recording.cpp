@@ -1,7 +1,7 @@
 // The recording format: every bad input is a clear error naming the file and the line or byte
 // offset; a missing gyro runs with a warning and a flag; and the whole chain on recordings.
-#include <catch2/catch.hpp>
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <cstdio>
 #include <fstream>
 #include <string>
@@ -36,9 +36,7 @@ recorded::ReplaySummary run(const std::string& dir, recorded::ReplayOptions opt 
   });
 }
 
-void write_file(const std::string& path, const std::string& text) {
-  std::ofstream(path, std::ios::binary) << text;
-}
+void write_file(const std::string& path, const std::string& text) { std::ofstream(path, std::ios::binary) << text; }
 
 std::string read_file(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
@@ -223,8 +221,9 @@ TEST_CASE("An unreadable camera.yaml", "[recording][errors]") {
   const std::string dir = fresh("yaml");
   write_file(dir + "/camera.yaml", "%YAML:1.0\n---\nimage_width: 480\nimage_height: 480\n");
   CHECK_THROWS_WITH(run(dir), Contains("camera.yaml") && Contains("camera_matrix"));
-  write_file(dir + "/camera.yaml", "%YAML:1.0\nimage_width: 480\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n"
-                                   "   rows: 3\n   cols: 3\n   dt: d\n   data: [ 530., 0., 239.5, 0., oops, 239.5, 0., 0., 1. ]\n");
+  write_file(dir + "/camera.yaml",
+             "%YAML:1.0\nimage_width: 480\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n"
+             "   rows: 3\n   cols: 3\n   dt: d\n   data: [ 530., 0., 239.5, 0., oops, 239.5, 0., 0., 1. ]\n");
   CHECK_THROWS_WITH(run(dir), Contains("camera.yaml:8:") && Contains("'oops'"));
   write_file(dir + "/camera.yaml", "this is not yaml at all\n");
   CHECK_THROWS_WITH(run(dir), Contains("camera.yaml:1:") && Contains("key: value"));
@@ -234,8 +233,7 @@ TEST_CASE("An unreadable camera.yaml", "[recording][errors]") {
   CHECK_THROWS_WITH(run(dir), Contains("camera.yaml: cannot open"));
 }
 
-TEST_CASE("A missing gyro.csv runs uncompensated with a warning; a missing range.csv needs --height",
-          "[recording]") {
+TEST_CASE("A missing gyro.csv runs uncompensated with a warning; a missing range.csv needs --height", "[recording]") {
   const std::string dir = fresh("nogyro");
   std::remove((dir + "/gyro.csv").c_str());
   std::vector<EgoMotionEstimate> est;
@@ -264,8 +262,8 @@ TEST_CASE("The bundled sample recording meets the accuracy targets", "[recording
       rows.push_back({e.t_s, e.velocity_mps.x(), e.velocity_mps.y(), e.yaw_rate_rps, e.x_m, e.y_m, e.yaw_rad, e.valid});
     });
     const auto s = recorded::score(recorded::read_truth(dir + "/truth.csv"), rows);
-    INFO((single ? "float" : "double") << ": mean " << s.mean_velocity_error_mps << " yaw " << s.yaw_rate_rms_dps
-                                       << " pos " << s.final_position_error_pct() << " %");
+    INFO((single ? "float" : "double") << ": mean " << s.mean_velocity_error_mps << " yaw " << s.yaw_rate_rms_dps << " pos "
+                                       << s.final_position_error_pct() << " %");
     CHECK(sum.pairs == 599);
     // aero_flight: the 2-px floor is 0.0117 m/s; the target is within 0.0035 of it.
     CHECK(s.mean_velocity_error_mps <= 0.0117 + 0.0035);

@@ -1,10 +1,9 @@
 // The HRLV-EZ4 serial driver through a real pseudo-terminal pair fed with `R####\r` lines.
-#include <catch2/catch.hpp>
-
 #include <fcntl.h>
 #include <stdlib.h>
 #include <unistd.h>
 
+#include <catch2/catch.hpp>
 #include <cstdio>
 #include <string>
 

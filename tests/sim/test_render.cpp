@@ -1,6 +1,5 @@
 // The simulator's camera: geometry against a direct ray cast, tiling, shifts, noise, blur, objects.
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <numeric>
 
@@ -24,8 +23,11 @@ CameraModel<double> small_camera(double k1 = 0) {
 }
 
 Trajectory still(Pose p) {
-  return Trajectory([p](double) { return PathPoint{p.centre_w.x(), p.centre_w.y(), p.height_m(), p.yaw_rad}; }, Attitude::level, 1,
-                    [p](double) { return Eigen::Vector2d(p.roll_rad, p.pitch_rad); });
+  return Trajectory(
+      [p](double) {
+        return PathPoint{p.centre_w.x(), p.centre_w.y(), p.height_m(), p.yaw_rad};
+      },
+      Attitude::level, 1, [p](double) { return Eigen::Vector2d(p.roll_rad, p.pitch_rad); });
 }
 
 std::vector<std::uint8_t> render(const CameraModel<double>& cam, const Ground& g, const RenderOptions& ro, const Trajectory& t,
@@ -35,7 +37,8 @@ std::vector<std::uint8_t> render(const CameraModel<double>& cam, const Ground& g
   return img;
 }
 
-double mean_abs_diff(const std::vector<std::uint8_t>& a, const std::vector<std::uint8_t>& b, int w, int h, int shift_x, int margin) {
+double mean_abs_diff(const std::vector<std::uint8_t>& a, const std::vector<std::uint8_t>& b, int w, int h, int shift_x,
+                     int margin) {
   double s = 0;
   int n = 0;
   for (int y = margin; y < h - margin; ++y)
@@ -130,7 +133,8 @@ TEST_CASE("image effects: noise, brightness, motion blur, moving objects", "[sim
   SECTION("noise has the requested sigma and is reproducible per frame") {
     RenderOptions noisy = clean;
     noisy.noise_dn = 3;
-    const auto n1 = render(cam, g, noisy, still(p)), n2 = render(cam, g, noisy, still(p)), n3 = render(cam, g, noisy, still(p), 1, {}, 1);
+    const auto n1 = render(cam, g, noisy, still(p)), n2 = render(cam, g, noisy, still(p)),
+               n3 = render(cam, g, noisy, still(p), 1, {}, 1);
     CHECK(n1 == n2);
     CHECK(n1 != n3);
     double s = 0, s2 = 0;
@@ -162,7 +166,7 @@ TEST_CASE("image effects: noise, brightness, motion blur, moving objects", "[sim
           e += std::pow(double(img[std::size_t((y + dy) * cam.width_px + x + dx)]) - img[std::size_t(y * cam.width_px + x)], 2);
       return e;
     };
-    CHECK(energy(smeared, 1, 0) < 0.7 * energy(sharp, 1, 0));                              // along the motion: smoothed
+    CHECK(energy(smeared, 1, 0) < 0.7 * energy(sharp, 1, 0));  // along the motion: smoothed
     CHECK(energy(smeared, 0, 1) / energy(sharp, 0, 1) > energy(smeared, 1, 0) / energy(sharp, 1, 0));  // across: less so
   }
   SECTION("a moving object covers its disc and nothing else") {

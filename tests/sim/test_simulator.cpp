@@ -1,11 +1,11 @@
 // egoflow sim end to end: a rendered flight through the vectors, h264 and frames sources, scored
 // against thresholds derived from the simulated noise; the files it writes; determinism; effects.
-#include <catch2/catch.hpp>
+#include <sys/stat.h>
 
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <fstream>
 #include <iterator>
-#include <sys/stat.h>
 
 #include "egoflow/ffmpeg/replay_source.hpp"
 #include "egoflow/opencv/frame_source.hpp"
@@ -210,7 +210,8 @@ TEST_CASE("the simulator is deterministic for a seed", "[sim]") {
   sim::simulate(a);
   sim::simulate(b);
   sim::simulate(c);
-  for (const char* f : {"camera.yaml", "frames.pts", "video.h264", "vectors.bin", "gyro.csv", "range.csv", "attitude.csv", "truth.csv"}) {
+  for (const char* f :
+       {"camera.yaml", "frames.pts", "video.h264", "vectors.bin", "gyro.csv", "range.csv", "attitude.csv", "truth.csv"}) {
     INFO(f);
     CHECK(slurp(a.out_dir + "/" + f) == slurp(b.out_dir + "/" + f));
   }
@@ -333,7 +334,8 @@ TEST_CASE("the Pi encoder model: a still scene's vectors carry the Pi's statisti
     CHECK(zero < 0.95);
     // The vectors source bridges the all-zero blocks as intra_frame, never a measured standstill.
     std::size_t vec_intra = 0;
-    recorded::replay(o.out_dir, recorded::ReplayOptions{}, [&](const EgoMotionEstimate& e) { vec_intra += e.status == Status::intra_frame; });
+    recorded::replay(o.out_dir, recorded::ReplayOptions{},
+                     [&](const EgoMotionEstimate& e) { vec_intra += e.status == Status::intra_frame; });
     CHECK(vec_intra == 5);
   }
 }
@@ -389,7 +391,8 @@ TEST_CASE("a still camera with the Pi encoder, a person walking through: no moti
       ro.source = source;
       if (ro.source == "h264") ro.source_factory = ffmpeg::h264_replay_source();
       const StillRun r = run_still(o.out_dir, ro);
-      INFO("mean " << r.mean_speed_mps << " m/s, bias " << r.bias_z_rps * 180 / M_PI << " deg/s, stationary " << r.stationary_share);
+      INFO("mean " << r.mean_speed_mps << " m/s, bias " << r.bias_z_rps * 180 / M_PI << " deg/s, stationary "
+                   << r.stationary_share);
       if (ro.source == "vectors") CHECK(r.intra == 5);  // the I-frames are bridged, never a measured standstill
       CHECK(r.mean_speed_mps <= 0.003);
       CHECK(std::abs(r.bias_z_rps) <= 0.06 * M_PI / 180);

@@ -1,6 +1,5 @@
 // Trajectories: presets, exact body rates, multirotor tilt, trajectory files.
 #include <catch2/catch.hpp>
-
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -39,7 +38,9 @@ TEST_CASE("move_profile is a C2 rest-to-rest move that cruises in between", "[si
   CHECK((move_profile(T, T, ramp) - move_profile(T - h, T, ramp)) / h == Approx(0).margin(1e-6));
   CHECK((move_profile(2.5 + h, T, ramp) - move_profile(2.5 - h, T, ramp)) / (2 * h) == Approx(1.0 / (T - ramp)).epsilon(1e-9));
   // Continuous acceleration where the ramp ends: the second difference is near zero on both sides.
-  auto acc = [&](double t) { return (move_profile(t + h, T, ramp) - 2 * move_profile(t, T, ramp) + move_profile(t - h, T, ramp)) / (h * h); };
+  auto acc = [&](double t) {
+    return (move_profile(t + h, T, ramp) - 2 * move_profile(t, T, ramp) + move_profile(t - h, T, ramp)) / (h * h);
+  };
   CHECK(acc(ramp - 2 * h) == Approx(0).margin(1e-2));
   CHECK(acc(ramp + 2 * h) == Approx(0).margin(1e-9));
 }
@@ -48,8 +49,11 @@ TEST_CASE("body rates are the attitude's derivative, not Euler-angle rates", "[s
   // Constant yaw rate with a constant tilt: the Euler rates are (0, 0, r), the body rate is
   // Rᵀ·(0, 0, r) in the camera frame — different whenever the camera is tilted.
   const double r = 0.7, roll = 0.2, pitch = -0.15;
-  const Trajectory traj([&](double t) { return PathPoint{0, 0, 1.5, r * t}; }, Attitude::level, 10,
-                        [&](double) { return Eigen::Vector2d(roll, pitch); });
+  const Trajectory traj(
+      [&](double t) {
+        return PathPoint{0, 0, 1.5, r * t};
+      },
+      Attitude::level, 10, [&](double) { return Eigen::Vector2d(roll, pitch); });
   for (double t : {0.5, 3.0, 7.25}) {
     const Eigen::Matrix3d R = traj.pose(t).world_R_cam();
     const Eigen::Vector3d expected = R.transpose() * Eigen::Vector3d(0, 0, r);
@@ -58,16 +62,22 @@ TEST_CASE("body rates are the attitude's derivative, not Euler-angle rates", "[s
     CHECK(std::abs(w.x()) > 0.05);  // the Euler shortcut (0, 0, r) would be far off
   }
   // Roll oscillation on a level heading: the body rate about x is the roll rate.
-  const Trajectory osc([](double) { return PathPoint{0, 0, 1, 0}; }, Attitude::level, 10,
-                       [](double t) { return Eigen::Vector2d(0.05 * std::sin(2 * M_PI * t), 0); });
+  const Trajectory osc(
+      [](double) {
+        return PathPoint{0, 0, 1, 0};
+      },
+      Attitude::level, 10, [](double t) { return Eigen::Vector2d(0.05 * std::sin(2 * M_PI * t), 0); });
   CHECK(osc.body_rate_rps(0.0).x() == Approx(0.05 * 2 * M_PI).epsilon(1e-7));
 }
 
 TEST_CASE("a multirotor tilts its thrust axis along gravity minus acceleration", "[sim][trajectory]") {
   const double a = 2.0;  // m/s² along world x, heading +x, then +y
   for (double yaw : {0.0, M_PI / 2}) {
-    const Trajectory traj([&](double t) { return PathPoint{0.5 * a * t * t * std::cos(yaw), 0.5 * a * t * t * std::sin(yaw), 1, yaw}; },
-                          Attitude::multirotor, 5);
+    const Trajectory traj(
+        [&](double t) {
+          return PathPoint{0.5 * a * t * t * std::cos(yaw), 0.5 * a * t * t * std::sin(yaw), 1, yaw};
+        },
+        Attitude::multirotor, 5);
     const Pose p = traj.pose(2.0);
     // Accelerating forward: nose down, i.e. the camera axis tilts backwards, pitch = atan2(−a, g).
     CHECK(p.pitch_rad == Approx(std::atan2(-a, 9.80665)).epsilon(1e-6));
@@ -142,7 +152,8 @@ TEST_CASE("trajectory files: waypoints, stops, given attitude, errors", "[sim][t
     CHECK(traj.pose(0.5).yaw_rad == Approx(M_PI).margin(1e-9));
   }
   SECTION("a truth.csv re-renders with its own attitude") {
-    const std::string path = write_file("truth.csv", "t_s,x_m,y_m,height_m,roll_rad,pitch_rad,yaw_rad\n0,0,0,1,0.1,-0.05,0\n1,0.5,0,1,0.1,-0.05,0\n");
+    const std::string path =
+        write_file("truth.csv", "t_s,x_m,y_m,height_m,roll_rad,pitch_rad,yaw_rad\n0,0,0,1,0.1,-0.05,0\n1,0.5,0,1,0.1,-0.05,0\n");
     const Trajectory traj = load_trajectory(path);
     CHECK(traj.pose(0.5).roll_rad == Approx(0.1));
     CHECK(traj.pose(0.5).pitch_rad == Approx(-0.05));

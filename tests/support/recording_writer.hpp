@@ -2,10 +2,11 @@
 // Writes a small recording in the project's format from an analytic trajectory (2-px vectors in
 // the raspivid layout, 200 Hz gyro, 10 Hz range, 50 Hz attitude, truth), for parser and
 // end-to-end tests.
+#include <sys/stat.h>
+
 #include <cmath>
 #include <cstdio>
 #include <string>
-#include <sys/stat.h>
 
 #include "egoflow/recorded/recording.hpp"
 #include "support/scene.hpp"
@@ -35,8 +36,10 @@ inline void write_recording(const std::string& dir, const Trajectory& traj, doub
         std::uint8_t rec[4] = {0, 0, 0, 0};
         if (c < 30) {
           const auto& mv = f[std::size_t(r * 30 + c)];
-          rec[0] = static_cast<std::uint8_t>(static_cast<std::int8_t>(std::lround(std::clamp(mv.displacement_px.x(), -64.0, 64.0))));
-          rec[1] = static_cast<std::uint8_t>(static_cast<std::int8_t>(std::lround(std::clamp(mv.displacement_px.y(), -64.0, 64.0))));
+          rec[0] =
+              static_cast<std::uint8_t>(static_cast<std::int8_t>(std::lround(std::clamp(mv.displacement_px.x(), -64.0, 64.0))));
+          rec[1] =
+              static_cast<std::uint8_t>(static_cast<std::int8_t>(std::lround(std::clamp(mv.displacement_px.y(), -64.0, 64.0))));
           rec[2] = 0x10;
         }
         std::fwrite(rec, 1, 4, v);
@@ -62,14 +65,16 @@ inline void write_recording(const std::string& dir, const Trajectory& traj, doub
   if (attitude) {
     std::FILE* a = std::fopen((dir + "/attitude.csv").c_str(), "wb");
     std::fprintf(a, "t_s,roll_rad,pitch_rad\n");
-    for (int i = -25; i <= int(seconds * 50) + 25; ++i) std::fprintf(a, "%.6f,%.7f,%.7f\n", i * 0.02, traj(i * 0.02).roll, traj(i * 0.02).pitch);
+    for (int i = -25; i <= int(seconds * 50) + 25; ++i)
+      std::fprintf(a, "%.6f,%.7f,%.7f\n", i * 0.02, traj(i * 0.02).roll, traj(i * 0.02).pitch);
     std::fclose(a);
   }
   std::FILE* tr = std::fopen((dir + "/truth.csv").c_str(), "wb");
   std::fprintf(tr, "t_s,x_m,y_m,height_m,roll_rad,pitch_rad,yaw_rad\n");
   for (double tk : t) {
     const Pose p = traj(tk);
-    std::fprintf(tr, "%.6f,%.7f,%.7f,%.7f,%.9f,%.9f,%.9f\n", tk, p.centre_w.x(), p.centre_w.y(), p.height(), p.roll, p.pitch, p.yaw);
+    std::fprintf(tr, "%.6f,%.7f,%.7f,%.7f,%.9f,%.9f,%.9f\n", tk, p.centre_w.x(), p.centre_w.y(), p.height(), p.roll, p.pitch,
+                 p.yaw);
   }
   std::fclose(tr);
 }

@@ -1,8 +1,7 @@
 #pragma once
 // Test helper: replays a recording through the pipeline and scores it against its truth.csv.
-#include <catch2/catch.hpp>
-
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <string>
 #include <vector>
 

@@ -49,8 +49,8 @@ struct FieldOptions {
 
 /// The field of frame (t_prev → t_cur): for each 16×16 block of the current frame the vector to
 /// where its ground point is seen in the previous frame.
-inline std::vector<MotionVector<double>> render_field(const Trajectory& traj, const CameraModel<double>& cam,
-                                                      double t_prev, double t_cur, const FieldOptions& fo = {}) {
+inline std::vector<MotionVector<double>> render_field(const Trajectory& traj, const CameraModel<double>& cam, double t_prev,
+                                                      double t_cur, const FieldOptions& fo = {}) {
   std::mt19937_64 rng(fo.seed);
   std::normal_distribution<double> noise(0, 1);
   std::uniform_real_distribution<double> unif(-1, 1);

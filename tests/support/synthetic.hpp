@@ -1,9 +1,9 @@
 #pragma once
 // Synthetic motion-vector fields with known truth, shared by tests and benchmarks.
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <algorithm>
 #include <random>
 #include <string>
 #include <vector>
@@ -24,17 +24,17 @@ struct FieldSpec {
   int width_px = 480;
   int height_px = 480;
   int block_px = 16;
-  double noise_px = 0.0;      ///< σ of Gaussian noise per coordinate
+  double noise_px = 0.0;  ///< σ of Gaussian noise per coordinate
   double outlier_ratio = 0.0;
   double outlier_range_px = 64.0;
-  double quantum_px = 0.0;    ///< round displacements to multiples of this (2 = Pi encoder); 0 = off
-  double clamp_px = 0.0;      ///< clamp displacements to ±clamp (0 = off)
+  double quantum_px = 0.0;  ///< round displacements to multiples of this (2 = Pi encoder); 0 = off
+  double clamp_px = 0.0;    ///< clamp displacements to ±clamp (0 = off)
 };
 
 /// A grid field whose inliers satisfy previous = truth(current) (Sim(2) truth covers SE(2)).
 template <class S>
-std::vector<MotionVector<S>> make_field(const Sim2<double>& prev_T_curr, const FieldSpec& spec,
-                                        std::uint64_t seed, std::vector<std::uint8_t>* is_inlier = nullptr) {
+std::vector<MotionVector<S>> make_field(const Sim2<double>& prev_T_curr, const FieldSpec& spec, std::uint64_t seed,
+                                        std::vector<std::uint8_t>* is_inlier = nullptr) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> noise(0.0, 1.0);
   std::uniform_real_distribution<double> unif(-1.0, 1.0);

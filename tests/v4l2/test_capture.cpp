@@ -1,11 +1,10 @@
 // V4L2 capture against a fake device at the ioctl boundary: a driver model that negotiates
 // formats, grants buffers, fills queued buffers when the test "exposes" a frame, and fails on
 // demand (missing device, wrong kind of device, no usable format, silence, disappearance).
-#include <catch2/catch.hpp>
-
 #include <linux/videodev2.h>
 #include <sys/mman.h>
 
+#include <catch2/catch.hpp>
 #include <cerrno>
 #include <cstring>
 #include <deque>

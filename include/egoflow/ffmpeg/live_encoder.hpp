@@ -15,10 +15,10 @@ namespace egoflow::ffmpeg {
 struct LiveEncoderOptions {
   int width_px = 0, height_px = 0;
   double fps = 30.0;
-  std::string encoder = "auto";  ///< "auto", "libx264" or "h264_v4l2m2m"
-  std::string record_path;       ///< write the Annex B stream here too (empty: no)
-  int intra_period = 0;          ///< 0: a single initial I-frame (best for motion vectors)
-  int bitrate_kbps = 2000;       ///< h264_v4l2m2m (libx264 uses constant quality, `crf`)
+  std::string encoder = "auto";           ///< "auto", "libx264" or "h264_v4l2m2m"
+  std::string record_path;                ///< write the Annex B stream here too (empty: no)
+  int intra_period = 0;                   ///< 0: a single initial I-frame (best for motion vectors)
+  int bitrate_kbps = 2000;                ///< h264_v4l2m2m (libx264 uses constant quality, `crf`)
   std::string x264_preset = "ultrafast";  ///< libx264 speed preset (a simulator affords "medium")
   int crf = 20;
   /// libx264 options on top of the preset and zerolatency: one reference, no B-frames, no scene cuts,

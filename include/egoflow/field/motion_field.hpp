@@ -13,8 +13,8 @@
 #include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
-#include <type_traits>
 #include <limits>
+#include <type_traits>
 
 namespace egoflow {
 
@@ -103,10 +103,9 @@ class InlineVectorFieldView {
     const int cols = layout_.mb_cols();
     const int row = static_cast<int>(i / static_cast<std::size_t>(cols));
     const int col = static_cast<int>(i % static_cast<std::size_t>(cols));
-    const std::uint8_t* rec =
-        bytes_ + (static_cast<std::size_t>(row) * static_cast<std::size_t>(layout_.stride_records()) +
-                  static_cast<std::size_t>(col)) *
-                     InlineVectorLayout::record_bytes;
+    const std::uint8_t* rec = bytes_ + (static_cast<std::size_t>(row) * static_cast<std::size_t>(layout_.stride_records()) +
+                                        static_cast<std::size_t>(col)) *
+                                           InlineVectorLayout::record_bytes;
     MotionVector<S> mv;
     const S half = S(layout_.block_px) / S(2) - S(0.5);  // centre of a block, pixel-centre coordinates
     mv.centre_px = {S(col * layout_.block_px) + half, S(row * layout_.block_px) + half};
@@ -127,7 +126,8 @@ class InlineVectorFieldView {
     if (!bytes_) return false;
     const std::size_t rows = static_cast<std::size_t>(layout_.mb_rows()), cols = static_cast<std::size_t>(layout_.mb_cols());
     for (std::size_t r = 0; r < rows; ++r) {
-      const std::uint8_t* rec = bytes_ + r * static_cast<std::size_t>(layout_.stride_records()) * InlineVectorLayout::record_bytes;
+      const std::uint8_t* rec =
+          bytes_ + r * static_cast<std::size_t>(layout_.stride_records()) * InlineVectorLayout::record_bytes;
       for (std::size_t i = 0; i < cols * InlineVectorLayout::record_bytes; ++i)
         if (rec[i]) return false;
     }

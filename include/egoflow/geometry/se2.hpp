@@ -18,8 +18,7 @@ template <class S>
 std::complex<S> expm1_over_z(S sigma, S theta) noexcept {
   const S es = std::exp(sigma);
   const S half_sin = std::sin(theta / S(2));
-  const std::complex<S> num(std::expm1(sigma) * std::cos(theta) - S(2) * half_sin * half_sin,
-                            es * std::sin(theta));
+  const std::complex<S> num(std::expm1(sigma) * std::cos(theta) - S(2) * half_sin * half_sin, es * std::sin(theta));
   const std::complex<S> z(sigma, theta);
   if (std::abs(z) < S(1e-12)) return {S(1) + sigma / S(2), theta / S(2)};
   return num / z;
@@ -64,8 +63,7 @@ class SE2 {
   }
 
   Vec2 operator*(const Vec2& p) const noexcept {
-    return {rot_.real() * p.x() - rot_.imag() * p.y() + t_.x(),
-            rot_.imag() * p.x() + rot_.real() * p.y() + t_.y()};
+    return {rot_.real() * p.x() - rot_.imag() * p.y() + t_.x(), rot_.imag() * p.x() + rot_.real() * p.y() + t_.y()};
   }
   SE2 operator*(const SE2& o) const noexcept {
     SE2 g;
@@ -160,8 +158,7 @@ class Sim2 {
   Tangent log() const noexcept {
     const S sigma = std::log(scale());
     const S theta = angle();
-    const std::complex<S> rho =
-        std::complex<S>(t_.x(), t_.y()) / detail::expm1_over_z(sigma, theta);
+    const std::complex<S> rho = std::complex<S>(t_.x(), t_.y()) / detail::expm1_over_z(sigma, theta);
     return Tangent(rho.real(), rho.imag(), theta, sigma);
   }
 

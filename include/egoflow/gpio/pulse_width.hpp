@@ -45,10 +45,10 @@ std::unique_ptr<EdgeSource> open_edges(const std::string& chip, unsigned line, c
 std::unique_ptr<OutputLine> open_output(const std::string& chip, unsigned line, const std::string& consumer = "egoflow");
 
 struct PulseWidthOptions {
-  double timeout_s = 0.25;       ///< no complete pulse for this long: a timeout reading
+  double timeout_s = 0.25;  ///< no complete pulse for this long: a timeout reading
   double clock_origin_s = 0;
-  double min_width_us = 250;     ///< shorter: a glitch, not a reading (the part's minimum is 300)
-  double max_width_us = 5500;    ///< longer: a broken pulse (the part's maximum is 5000)
+  double min_width_us = 250;   ///< shorter: a glitch, not a reading (the part's minimum is 300)
+  double max_width_us = 5500;  ///< longer: a broken pulse (the part's maximum is 5000)
 };
 
 /// Decodes pulses (rising → falling) into range readings stamped at the pulse's middle.

@@ -48,12 +48,12 @@ struct GyroReading {
 
 struct L3gd20hOptions {
   std::string bus = "/dev/i2c-1";
-  int address = 0;             ///< 0: probe 0x6B, then 0x6A (SDO high / low)
-  double odr_hz = 200;         ///< 100, 200, 400 or 800
-  double bandwidth_hz = 70;    ///< low-pass cut-off: the nearest the chosen rate offers
-  int full_scale_dps = 245;    ///< 245, 500 or 2000
-  double clock_origin_s = 0;   ///< subtracted from CLOCK_MONOTONIC (the recording clock)
-  int stuck_samples = 200;     ///< identical raw outputs in a row that count as a stuck sensor
+  int address = 0;                 ///< 0: probe 0x6B, then 0x6A (SDO high / low)
+  double odr_hz = 200;             ///< 100, 200, 400 or 800
+  double bandwidth_hz = 70;        ///< low-pass cut-off: the nearest the chosen rate offers
+  int full_scale_dps = 245;        ///< 245, 500 or 2000
+  double clock_origin_s = 0;       ///< subtracted from CLOCK_MONOTONIC (the recording clock)
+  int stuck_samples = 200;         ///< identical raw outputs in a row that count as a stuck sensor
   double reopen_interval_s = 0.5;  ///< how often a lost device is looked for again
 };
 

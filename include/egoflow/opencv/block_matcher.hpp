@@ -22,9 +22,8 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
-#include <vector>
-
 #include <opencv2/core.hpp>
+#include <vector>
 
 #include "egoflow/field/motion_field.hpp"
 #include "egoflow/geometry/se2.hpp"
@@ -54,11 +53,11 @@ enum class BlockStatus : std::uint8_t {
 const char* to_string(BlockStatus s) noexcept;
 
 struct BlockMatcherOptions {
-  int block_px = 16;          ///< macroblock size: 8, 16 or 32
-  int search_range_px = 64;   ///< guaranteed reach of the search around the prediction
-  int top_radius_px = 8;      ///< exhaustive radius at the top level (sets the pyramid depth)
-  int level_radius_px = 3;    ///< search radius at intermediate levels
-  int final_radius_px = 2;    ///< search radius at full resolution
+  int block_px = 16;         ///< macroblock size: 8, 16 or 32
+  int search_range_px = 64;  ///< guaranteed reach of the search around the prediction
+  int top_radius_px = 8;     ///< exhaustive radius at the top level (sets the pyramid depth)
+  int level_radius_px = 3;   ///< search radius at intermediate levels
+  int final_radius_px = 2;   ///< search radius at full resolution
   /// A block is `flat` when its texture cannot give a vector better than max_vector_sigma_px at
   /// this pair's image noise σ (estimated from the median refinement residual): the smallest
   /// eigenvalue λ of its window's structure tensor per pixel ((grey levels / px)², after brightness
@@ -87,7 +86,7 @@ struct MatchPrediction {
 struct MatchStats {
   int levels = 0;  ///< pyramid levels used (0 = full resolution only)
   std::size_t ok = 0, flat = 0, ambiguous = 0, out_of_range = 0, diverged = 0;
-  double noise_sigma = 0;  ///< image noise estimated from the refinement residuals (grey levels)
+  double noise_sigma = 0;     ///< image noise estimated from the refinement residuals (grey levels)
   bool global_valid = false;  ///< the robust fit of the coarse field succeeded
   Sim2<double> global_prev_T_curr_px = Sim2<double>::identity();  ///< at full resolution
 };
@@ -127,10 +126,10 @@ class BlockMatcher {
 };
 
 /// SAD of a w×h patch (reference implementation, and the benchmark's yardstick).
-std::uint32_t sad_scalar(const std::uint8_t* a, std::ptrdiff_t stride_a, const std::uint8_t* b,
-                         std::ptrdiff_t stride_b, int w, int h) noexcept;
+std::uint32_t sad_scalar(const std::uint8_t* a, std::ptrdiff_t stride_a, const std::uint8_t* b, std::ptrdiff_t stride_b, int w,
+                         int h) noexcept;
 /// The same with universal intrinsics (what the matcher uses).
-std::uint32_t sad_simd(const std::uint8_t* a, std::ptrdiff_t stride_a, const std::uint8_t* b,
-                       std::ptrdiff_t stride_b, int w, int h) noexcept;
+std::uint32_t sad_simd(const std::uint8_t* a, std::ptrdiff_t stride_a, const std::uint8_t* b, std::ptrdiff_t stride_b, int w,
+                       int h) noexcept;
 
 }  // namespace egoflow::opencv

@@ -3,11 +3,10 @@
 // OpenCV's FFmpeg backend) or from an image sequence (a printf pattern such as frame_%05d.png, or a
 // directory of images taken in name order). V4L2 cameras are egoflow::v4l2::Capture.
 #include <memory>
+#include <opencv2/core.hpp>
 #include <stdexcept>
 #include <string>
 #include <vector>
-
-#include <opencv2/core.hpp>
 
 #include "egoflow/opencv/block_matcher.hpp"
 #include "egoflow/recorded/replay.hpp"

@@ -20,10 +20,10 @@
 namespace egoflow::pi {
 
 struct RaspividOptions {
-  std::string vectors_path;    ///< FIFO, pipe, "-" (stdin) or file
-  std::string pts_path;        ///< empty: stamp on arrival
-  double clock_origin_s = 0;   ///< subtracted from arrival times (CLOCK_MONOTONIC)
-  double pts_offset_s = 0;     ///< added to -pts times
+  std::string vectors_path;   ///< FIFO, pipe, "-" (stdin) or file
+  std::string pts_path;       ///< empty: stamp on arrival
+  double clock_origin_s = 0;  ///< subtracted from arrival times (CLOCK_MONOTONIC)
+  double pts_offset_s = 0;    ///< added to -pts times
   /// raspivid counts -pts from its own start: put the first frame at its arrival on the
   /// monotonic clock (off when the pts already share the sensors' clock, e.g. file stand-ins).
   bool align_pts_to_arrival = true;

@@ -15,9 +15,7 @@ struct CameraModel {
   S k1 = S(0), k2 = S(0), p1 = S(0), p2 = S(0), k3 = S(0);
   double fps = 0.0;  ///< nominal frame rate (0 = unknown)
 
-  bool has_distortion() const noexcept {
-    return k1 != S(0) || k2 != S(0) || p1 != S(0) || p2 != S(0) || k3 != S(0);
-  }
+  bool has_distortion() const noexcept { return k1 != S(0) || k2 != S(0) || p1 != S(0) || p2 != S(0) || k3 != S(0); }
   bool valid() const noexcept {
     return width_px > 0 && height_px > 0 && std::isfinite(fx) && std::isfinite(fy) && fx > S(0) && fy > S(0) &&
            std::isfinite(cx) && std::isfinite(cy);
@@ -27,8 +25,7 @@ struct CameraModel {
   Vec2 distort(const Vec2& n) const noexcept {
     const S x = n.x(), y = n.y(), r2 = x * x + y * y;
     const S radial = S(1) + r2 * (k1 + r2 * (k2 + r2 * k3));
-    return {x * radial + S(2) * p1 * x * y + p2 * (r2 + S(2) * x * x),
-            y * radial + p1 * (r2 + S(2) * y * y) + S(2) * p2 * x * y};
+    return {x * radial + S(2) * p1 * x * y + p2 * (r2 + S(2) * x * x), y * radial + p1 * (r2 + S(2) * y * y) + S(2) * p2 * x * y};
   }
   /// Jacobian of distort() at n.
   Eigen::Matrix<S, 2, 2> distort_jacobian(const Vec2& n) const noexcept {

@@ -68,18 +68,18 @@ enum EstimateFlags : std::uint16_t {
   flag_range_held = 1u << 5,          ///< last range reading older than 2 range periods (held)
   flag_dequantised = 1u << 6,         ///< rounded vectors fitted as their intervals (DequantiseOptions)
   flag_ground_tilt = 1u << 7,         ///< yaw and translation from the fit with the ground's tilt (TiltedGroundOptions)
-  flag_plain_fit = 1u << 8,           ///< the interval/tilt fit was not supported by the data: plain least squares (PlainFitGuardOptions)
-  flag_stationary = 1u << 9,          ///< field, gyro and range agree the vehicle is still: velocity held at 0 (StationaryOptions)
+  flag_plain_fit = 1u << 8,   ///< the interval/tilt fit was not supported by the data: plain least squares (PlainFitGuardOptions)
+  flag_stationary = 1u << 9,  ///< field, gyro and range agree the vehicle is still: velocity held at 0 (StationaryOptions)
 };
 
 struct AttitudeOptions {
   /// σ of the attitude source's roll/pitch noise (its constant offset is estimated).
   double noise_rad = 0.002;
-  double initial_bias_sigma_rps = 0.01;      ///< typical MEMS gyro turn-on bias
-  double bias_walk_rps_per_sqrt_s = 1e-4;    ///< random walk of the x/y bias
-  double offset_sigma_rad = 0.01;            ///< prior σ of the source's constant roll/pitch offset
+  double initial_bias_sigma_rps = 0.01;    ///< typical MEMS gyro turn-on bias
+  double bias_walk_rps_per_sqrt_s = 1e-4;  ///< random walk of the x/y bias
+  double offset_sigma_rad = 0.01;          ///< prior σ of the source's constant roll/pitch offset
   double offset_walk_rad_per_sqrt_s = 1e-4;
-  double max_gap_s = 0.1;                    ///< attitude samples further from the frame time are not used
+  double max_gap_s = 0.1;  ///< attitude samples further from the frame time are not used
   /// Attitude source frame: camera = body · body_R_camera (identity: the source gives the camera's).
   Eigen::Matrix3d body_R_camera = Eigen::Matrix3d::Identity();
 };
@@ -130,9 +130,9 @@ struct PlainFitGuardOptions {
 /// fit's covariance), the vision yaw is not fused, and the gyro's z bias is learnt from the gyro.
 struct StationaryOptions {
   bool enabled = true;
-  double chi2 = 16.27;       ///< on (t_x, t_y, θ): χ²(3) at 99.9 %
+  double chi2 = 16.27;  ///< on (t_x, t_y, θ): χ²(3) at 99.9 %
   double max_vz_mps = 0.03;
-  int min_frames = 3;        ///< consecutive still frames before it counts
+  int min_frames = 3;  ///< consecutive still frames before it counts
 };
 
 struct EgoMotionOptions {
@@ -143,10 +143,10 @@ struct EgoMotionOptions {
   AttitudeOptions attitude;
   YawFusionOptions yaw;
   Eigen::Matrix3d camera_R_gyro = Eigen::Matrix3d::Identity();  ///< gyro axes → camera axes
-  double gyro_time_offset_s = 0.0;  ///< camera clock = gyro clock + offset
-  double max_gyro_gap_s = 0.05;     ///< larger holes in the gyro stream make it stale
-  double fixed_height_m = 0.0;      ///< > 0: use this height instead of the range sensor
-  bool vision_height_rate = true;   ///< feed the field's scale change to the height filter as ḣ
+  double gyro_time_offset_s = 0.0;                              ///< camera clock = gyro clock + offset
+  double max_gyro_gap_s = 0.05;                                 ///< larger holes in the gyro stream make it stale
+  double fixed_height_m = 0.0;                                  ///< > 0: use this height instead of the range sensor
+  bool vision_height_rate = true;                               ///< feed the field's scale change to the height filter as ḣ
   /// Initial gyro bias from the samples before the first frame if the gyro looks stationary.
   bool initial_bias_from_stationary = true;
   double stationary_max_rate_rps = 0.02;
@@ -188,8 +188,8 @@ struct EgoMotionEstimate {
   /// level axes (x image right, y image down at zero attitude). Stamped at t_s, it belongs to the
   /// interval, not to the instant t_s.
   Eigen::Vector2d velocity_mps = Eigen::Vector2d::Zero();
-  double vz_mps = 0;                                        ///< world z (down): climbing is negative
-  double yaw_rate_rps = 0;                                  ///< fused
+  double vz_mps = 0;        ///< world z (down): climbing is negative
+  double yaw_rate_rps = 0;  ///< fused
   double vision_yaw_rate_rps = 0;
   double gyro_yaw_rate_rps = 0;
   Eigen::Matrix2d velocity_cov = Eigen::Matrix2d::Zero();
@@ -208,7 +208,6 @@ struct EgoMotionEstimate {
   double encoder_sigma_px = 0;  ///< the encoder's vector error as learnt so far (EncoderNoiseEstimator)
   double outlier_share = 0;     ///< its broad component's share among RANSAC's inliers
 };
-
 
 namespace detail {
 // Everything an EgoMotionEstimator learns during a flight (no buffers): reset() assigns a fresh one.
@@ -315,9 +314,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     return height_.push(s, R(2, 2));
   }
 
-  bool add_attitude(const AttitudeSample& s) noexcept {
-    return attitude_.push(s);
-  }
+  bool add_attitude(const AttitudeSample& s) noexcept { return attitude_.push(s); }
 
   // ------------------------------------------------------------------ frames
 
@@ -395,7 +392,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     // 2. attitude: propagate, then correct towards the source
     const Eigen::Matrix3d R_prev = R_wc_;
     Eigen::Matrix3d R_pred = R_wc_ * prev_q_cur.toRotationMatrix();
-    const double yaw_pred = std::atan2(R_pred(1, 0), R_pred(0, 0));
+    const double yaw_pred = yaw_of(R_pred);
     // Error-state Kalman filter on x = (δθ, δb, δo), 6 states: the tilt error δθ and x/y gyro bias
     // error δb in the camera frame (R_true = R̂·exp(δθ), b_true = b̂ + δb), and the attitude
     // source's constant roll/pitch offset o. Over the interval δθ' = qᵀ·δθ − δb·Δt (q the gyro
@@ -424,12 +421,11 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         const double ta = std::max(as.t_s, t_prev_);
         if (gyro_.integrate(ta, t, bias_, opt_.max_gyro_gap_s, back) == Status::ok)
           R_at = R_pred * back.toRotationMatrix().transpose();
-        if (as.t_s < t_prev_ - 1e-6 &&
-            gyro_.integrate(as.t_s, t_prev_, bias_, opt_.max_gyro_gap_s, back) == Status::ok)
+        if (as.t_s < t_prev_ - 1e-6 && gyro_.integrate(as.t_s, t_prev_, bias_, opt_.max_gyro_gap_s, back) == Status::ok)
           R_at = R_at * back.toRotationMatrix().transpose();
       }
       // The source's attitude with the current offset estimate removed.
-      const double yaw_at = std::atan2(R_at(1, 0), R_at(0, 0));
+      const double yaw_at = yaw_of(R_at);
       const Eigen::Matrix3d R_src =
           rotation_from_rpy(as.roll_rad - offset_.x(), as.pitch_rad - offset_.y(), yaw_at) * opt_.attitude.body_R_camera;
       const Eigen::Vector3d err = so3_log(Eigen::Quaterniond(R_at.transpose() * R_src));
@@ -478,7 +474,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     const bool height_ok = range_status == Status::ok && h_cur > 0 && h_prev > 0;
 
     // 4–5. vision
-    const double gyro_dyaw = wrap_angle(yaw_pred - std::atan2(R_prev(1, 0), R_prev(0, 0)));
+    const double gyro_dyaw = wrap_angle(yaw_pred - yaw_of(R_prev));
     // The tilt's prior for this frame's fit: what the attitude filter does not know of the tilt
     // (large until a turn has separated the source's offset from it), plus the ground's slope.
     // Only its component across the translation is fitted (the one the yaw needs; along it, the
@@ -511,11 +507,12 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       // hover 0.0066 → 0.0097 m/s. An assumed σ above the true one only gives back part of the
       // rounding's bias (robust/dequantise.hpp); the Pi's 0.4 px is above it.
       if (quantised)
-        tn_ = &tn_grid_[tn_grid_.size() > 1 ? std::size_t(noise.grid_index(std::max(noise.sigma_px(), opt_.dequantise.noise_sigma_px))) : 0];
+        tn_ = &tn_grid_[tn_grid_.size() > 1
+                            ? std::size_t(noise.grid_index(std::max(noise.sigma_px(), opt_.dequantise.noise_sigma_px)))
+                            : 0];
       status = build_correspondences(*field, level_R_cam, prev_q_cur.toRotationMatrix(), S(scale_pre), n, quantised);
       if (status == Status::ok) {
-        const Correspondences<S> corr{src_x_.data(), src_y_.data(), dst_x_.data(), dst_y_.data(),
-                                      weight_.data(), n};
+        const Correspondences<S> corr{src_x_.data(), src_y_.data(), dst_x_.data(), dst_y_.data(), weight_.data(), n};
         e.vectors = n;
         const S f = cam_.focal();
         double h0 = h_prev, tx = 0, ty = 0, theta = 0, cxx = 0, cxy = 0, cyy = 0, th_var = 0, th_inflation = 1;
@@ -631,7 +628,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
               }
               if (sig_s > 0) {
                 const double h_mid = 0.5 * (h_cur + h_prev);
-                const double hdot = (std::log(scale_pre) + log_s) * h_mid / dt;  // ln(h₁/h₀)·h/Δt
+                const double hdot = (std::log(scale_pre) + log_s) * h_mid / dt;    // ln(h₁/h₀)·h/Δt
                 height_.update_rate(t, hdot, std::max(1e-3, sig_s) * h_mid / dt);  // floored for the rounding
               }
             }
@@ -669,7 +666,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           // Yaw bias (one-state Kalman filter): ε = (b̂ − b)·Δt + noise.
           const double inlier_ratio = double(e.inliers) / double(std::max<std::size_t>(1, n));
           const double g_var = gyro_increment_var(dt);
-          th_var = std::max({th_var, field_cov(2, 2), opt_.yaw.vision_sigma_floor_rad * opt_.yaw.vision_sigma_floor_rad}) * th_inflation;
+          th_var = std::max({th_var, field_cov(2, 2), opt_.yaw.vision_sigma_floor_rad * opt_.yaw.vision_sigma_floor_rad}) *
+                   th_inflation;
           still = gyro_still && range_still && field_still(Eigen::Vector3d(tx, ty, theta + gyro_dyaw), field_cov, g_var);
           if (still) {
             // The vehicle is not moving: the velocity is zero (with the fit's covariance), the yaw
@@ -708,8 +706,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
 
     // 6. state update and integration
     R_wc_ = rot_z(eps) * R_pred;
-    const double yaw_new = std::atan2(R_wc_(1, 0), R_wc_(0, 0));
-    const double dyaw = wrap_angle(yaw_new - std::atan2(R_prev(1, 0), R_prev(0, 0)));  // fused Δψ
+    const double yaw_new = yaw_of(R_wc_);
+    const double dyaw = wrap_angle(yaw_new - yaw_of(R_prev));  // fused Δψ
     e.yaw_rate_rps = dyaw / dt;
     if (!vision_ok) {
       e.vision_yaw_rate_rps = 0;
@@ -821,7 +819,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     for (int a = 0; a < 3; ++a)
       if (std::abs(mean[a] - bias_[a]) > 3 * std::sqrt(gyro_var_ / double(n) + std::max(0.0, p_b[a])) + 0.002) return false;
     for (std::size_t i = 0; i < gyro_.size(); ++i)
-      if (gyro_[i].t_s > t0 && gyro_[i].t_s <= t1 && ((gyro_[i].rate_rps - mean).cwiseAbs().maxCoeff() > 5 * sd + 0.002)) return false;
+      if (gyro_[i].t_s > t0 && gyro_[i].t_s <= t1 && ((gyro_[i].rate_rps - mean).cwiseAbs().maxCoeff() > 5 * sd + 0.002))
+        return false;
     return true;
   }
 
@@ -841,7 +840,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   }
 
   // The inliers' values as they came (rounded ones rounded) and the model's prediction for them.
-  void inlier_residual(bool quantised, const Eigen::Matrix2d& A, const Eigen::Vector2d& b, std::size_t i, double& rx, double& ry) const noexcept {
+  void inlier_residual(bool quantised, const Eigen::Matrix2d& A, const Eigen::Vector2d& b, std::size_t i, double& rx,
+                       double& ry) const noexcept {
     const double sx = double(src_x_[i]), sy = double(src_y_[i]);
     const double qx = double(quantised ? rdst_x_[i] : dst_x_[i]), qy = double(quantised ? rdst_y_[i] : dst_y_[i]);
     rx = qx - (A(0, 0) * sx + A(0, 1) * sy + b.x());
@@ -865,9 +865,11 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           if (!(std::abs(det) > 1e-12)) return std::numeric_limits<double>::quiet_NaN();
           return k % 2 ? (-double(j[2]) * rx + double(j[0]) * ry) / det : (double(j[3]) * rx - double(j[1]) * ry) / det;
         },
-        2 * count, dt, [&](int g, double d) {
+        2 * count, dt,
+        [&](int g, double d) {
           // Rounded values: the interval tables, one per grid σ (built for exactly this grid).
-          if (quantised && tn_grid_.size() == std::size_t(EncoderNoiseEstimator::kGrid)) return double(tn_grid_[std::size_t(g)].mass(float(d)));
+          if (quantised && tn_grid_.size() == std::size_t(EncoderNoiseEstimator::kGrid))
+            return double(tn_grid_[std::size_t(g)].mass(float(d)));
           return noise.likelihood(d, noise.grid(g));
         });
   }
@@ -880,7 +882,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   // was 1e-3. Rounded values add what their residuals cannot show: a smooth field rounds alike, so
   // all residuals can be zero while the motion is anywhere inside the step. That error, q²/12 + σ̂²
   // per component, is counted as one shared error per tile and axis (B += v·vᵀ, v = Σ_tile J·sd).
-  Eigen::Matrix3d clustered_covariance(bool quantised, const GroundMotion& m, std::size_t count, bool with_rounding = true) noexcept {
+  Eigen::Matrix3d clustered_covariance(bool quantised, const GroundMotion& m, std::size_t count,
+                                       bool with_rounding = true) noexcept {
     Eigen::Matrix2d Am;
     Eigen::Vector2d bm;
     m.affine(double(cam_.focal()), Am, bm);
@@ -888,7 +891,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     std::fill(cluster_sums_.begin(), cluster_sums_.end(), 0.0);
     std::fill(round_sums_.begin(), round_sums_.end(), 0.0);
     const double q = opt_.dequantise.quantum_px;
-    const double round_sd = quantised && with_rounding ? std::sqrt(q * q / 12 + noise_rounded_.sigma_px() * noise_rounded_.sigma_px()) : 0.0;
+    const double round_sd =
+        quantised && with_rounding ? std::sqrt(q * q / 12 + noise_rounded_.sigma_px() * noise_rounded_.sigma_px()) : 0.0;
     Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
     for (std::size_t k = 0; k < count; ++k) {
       const std::size_t i = inlier_idx_[k];
@@ -1001,14 +1005,14 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       Eigen::Quaterniond fwd;  // an older sample is carried to the frame time with the gyro
       if (as.t_s < t - 1e-6 && gyro_.integrate(as.t_s, t, bias_, opt_.max_gyro_gap_s, fwd) == Status::ok)
         R_wc_ = R_wc_ * fwd.toRotationMatrix();
-      R_wc_ = rot_z(-std::atan2(R_wc_(1, 0), R_wc_(0, 0))) * R_wc_;  // the estimate starts at yaw 0
+      R_wc_ = rot_z(-yaw_of(R_wc_)) * R_wc_;  // the estimate starts at yaw 0
     }
   }
 
   // Rectified correspondences in focal-scaled level coordinates: src = s·m_cur, dst = m_prev.
   template <class Field>
-  Status build_correspondences(const Field& field, const Eigen::Matrix3d& level_R_cam,
-                               const Eigen::Matrix3d& prev_R_cur, S scale_pre, std::size_t& n, bool with_jacobian) noexcept {
+  Status build_correspondences(const Field& field, const Eigen::Matrix3d& level_R_cam, const Eigen::Matrix3d& prev_R_cur,
+                               S scale_pre, std::size_t& n, bool with_jacobian) noexcept {
     const std::size_t total = field.size();
     if (total > src_x_.size()) return Status::workspace_too_small;
     const Eigen::Matrix<S, 3, 3> Lc = level_R_cam.cast<S>();
@@ -1065,7 +1069,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   }
 
   EncoderNoiseEstimator rounded_noise() const noexcept {
-    return EncoderNoiseEstimator(opt_.encoder_noise, opt_.dequantise.quantum_px, opt_.ransac.max_error_px, opt_.dequantise.noise_sigma_px);
+    return EncoderNoiseEstimator(opt_.encoder_noise, opt_.dequantise.quantum_px, opt_.ransac.max_error_px,
+                                 opt_.dequantise.noise_sigma_px);
   }
   EncoderNoiseEstimator subpel_noise() const noexcept {
     return EncoderNoiseEstimator(opt_.encoder_noise, 0.0, opt_.ransac.max_error_px, opt_.dequantise.noise_sigma_px);
@@ -1089,10 +1094,9 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   std::vector<double> round_sums_;    // per tile: Σ w·Jᵀ·J_px·sd for a shared raw x and raw y rounding error
   double tile_px_ = 64, inv_tile_px_ = 1.0 / 64;
   int tiles_x_ = 1, tiles_y_ = 1;
-  std::vector<S> jac_;   // per correspondence: d dst / d raw px (row-major 2×2)
+  std::vector<S> jac_;           // per correspondence: d dst / d raw px (row-major 2×2)
   IntervalFit<S> interval_fit_;  // the rounded vectors' fit (robust/dequantise.hpp)
   std::vector<std::uint32_t> inlier_idx_ = std::vector<std::uint32_t>(opt_.max_vectors);
-
 };
 
 }  // namespace egoflow

@@ -9,6 +9,9 @@
 
 namespace egoflow {
 
+/// The heading of a camera→world rotation: the angle of its x axis in the world's x–y plane.
+inline double yaw_of(const Eigen::Matrix3d& R) noexcept { return std::atan2(R(1, 0), R(0, 0)); }
+
 inline Eigen::Matrix3d rot_x(double a) noexcept { return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitX()).toRotationMatrix(); }
 inline Eigen::Matrix3d rot_y(double a) noexcept { return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitY()).toRotationMatrix(); }
 inline Eigen::Matrix3d rot_z(double a) noexcept { return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix(); }
@@ -21,7 +24,7 @@ inline Eigen::Matrix3d rotation_from_rpy(double roll, double pitch, double yaw) 
 /// Roll, pitch, yaw of a camera→world rotation (inverse of rotation_from_rpy).
 inline Eigen::Vector3d rpy_from_rotation(const Eigen::Matrix3d& R) noexcept {
   const double pitch = std::asin(std::max(-1.0, std::min(1.0, -R(2, 0))));
-  return {std::atan2(R(2, 1), R(2, 2)), pitch, std::atan2(R(1, 0), R(0, 0))};
+  return {std::atan2(R(2, 1), R(2, 2)), pitch, yaw_of(R)};
 }
 
 /// SO(3) exponential of a rotation vector (Rodrigues), exact for small angles.

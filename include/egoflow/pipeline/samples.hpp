@@ -17,12 +17,18 @@ enum class RangeStatus : std::uint8_t { good, no_echo, below_minimum, timeout, g
 
 constexpr const char* to_string(RangeStatus s) noexcept {
   switch (s) {
-    case RangeStatus::good: return "good";
-    case RangeStatus::no_echo: return "no_echo";
-    case RangeStatus::below_minimum: return "below_minimum";
-    case RangeStatus::timeout: return "timeout";
-    case RangeStatus::garbled: return "garbled";
-    case RangeStatus::not_finite: return "not_finite";
+    case RangeStatus::good:
+      return "good";
+    case RangeStatus::no_echo:
+      return "no_echo";
+    case RangeStatus::below_minimum:
+      return "below_minimum";
+    case RangeStatus::timeout:
+      return "timeout";
+    case RangeStatus::garbled:
+      return "garbled";
+    case RangeStatus::not_finite:
+      return "not_finite";
   }
   return "unknown";
 }

@@ -9,8 +9,8 @@
 #include <cstdint>
 
 #include "egoflow/pipeline/ring_buffer.hpp"
-#include "egoflow/pipeline/samples.hpp"
 #include "egoflow/pipeline/rotation.hpp"
+#include "egoflow/pipeline/samples.hpp"
 #include "egoflow/status.hpp"
 
 namespace egoflow {
@@ -44,8 +44,10 @@ class SampleSeries {
     std::size_t lo = 0, hi = buf_.size();
     while (lo < hi) {
       const std::size_t mid = (lo + hi) / 2;
-      if (buf_[mid].t_s <= t) lo = mid + 1;
-      else hi = mid;
+      if (buf_[mid].t_s <= t)
+        lo = mid + 1;
+      else
+        hi = mid;
     }
     return lo;
   }
@@ -74,8 +76,8 @@ class GyroBuffer : public SampleSeries<GyroSample> {
   /// prev_R_cur = ∏ exp((ω(t) − bias)·dt) over [t0, t1], the rate piecewise linear between
   /// samples and interpolated at both ends; each piece is integrated at its midpoint rate (exact
   /// to second order). Returns stale_gyro if the samples miss the interval by more than max_gap_s.
-  Status integrate(double t0, double t1, const Eigen::Vector3d& bias, double max_gap_s,
-                   Eigen::Quaterniond& prev_q_cur, Eigen::Vector3d* mean_rate = nullptr) const noexcept {
+  Status integrate(double t0, double t1, const Eigen::Vector3d& bias, double max_gap_s, Eigen::Quaterniond& prev_q_cur,
+                   Eigen::Vector3d* mean_rate = nullptr) const noexcept {
     prev_q_cur.setIdentity();
     if (mean_rate) mean_rate->setZero();
     if (buf_.empty()) return Status::no_gyro;
@@ -108,11 +110,11 @@ class GyroBuffer : public SampleSeries<GyroSample> {
 // ------------------------------------------------------------------------------------ range
 
 struct RangeOptions {
-  double min_range_m = 0.30;       ///< readings below are not heights (HRLV-EZ4: 300 mm)
-  double max_range_m = 5.00;       ///< readings at/above mean "no echo" (HRLV-EZ4: 5000 mm)
+  double min_range_m = 0.30;  ///< readings below are not heights (HRLV-EZ4: 300 mm)
+  double max_range_m = 5.00;  ///< readings at/above mean "no echo" (HRLV-EZ4: 5000 mm)
   double no_echo_margin_m = 0.0015;
-  double max_age_s = 0.5;          ///< hold the last good height at most this long
-  double noise_m = 0.003;          ///< σ of a reading: noise_m + noise_rel · range
+  double max_age_s = 0.5;  ///< hold the last good height at most this long
+  double noise_m = 0.003;  ///< σ of a reading: noise_m + noise_rel · range
   double noise_rel = 0.005;
   double accel_noise_mps2 = 1.0;   ///< process noise of the height filter (vertical acceleration)
   double gate_sigma = 4.0;         ///< innovations beyond this many σ are outliers...
@@ -121,7 +123,7 @@ struct RangeOptions {
 
 struct HeightEstimate {
   double height_m = 0;
-  double vz_mps = 0;       ///< world z (down): climbing is negative
+  double vz_mps = 0;  ///< world z (down): climbing is negative
   double sigma_m = 0;
   double age_s = HUGE_VAL;  ///< since the last accepted reading
   Status status = Status::no_range;
@@ -202,9 +204,12 @@ class HeightFilter {
     e.vz_mps = -x(1);
     e.sigma_m = std::sqrt(std::max(0.0, P(0, 0)));
     e.age_s = t - last_good_t_;
-    if (e.age_s > opt_.max_age_s) e.status = Status::range_stale;
-    else if (!(e.height_m >= opt_.min_range_m * 0.5)) e.status = Status::range_out_of_bounds;
-    else e.status = Status::ok;
+    if (e.age_s > opt_.max_age_s)
+      e.status = Status::range_stale;
+    else if (!(e.height_m >= opt_.min_range_m * 0.5))
+      e.status = Status::range_out_of_bounds;
+    else
+      e.status = Status::ok;
     return e;
   }
 

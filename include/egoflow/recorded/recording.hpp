@@ -95,9 +95,9 @@ std::vector<TruthRow> read_truth(const std::string& path);
 /// A whole numeric CSV read by column name: every `required` column must be in the header, an
 /// `optional` one may be, others are ignored. Values are finite numbers; errors name file:line.
 struct NamedCsv {
-  std::vector<bool> optional_present;       ///< per optional column
-  std::vector<std::vector<double>> rows;    ///< required columns, then optional ones (NaN if absent)
-  std::vector<std::size_t> lines;           ///< the file line of each row
+  std::vector<bool> optional_present;     ///< per optional column
+  std::vector<std::vector<double>> rows;  ///< required columns, then optional ones (NaN if absent)
+  std::vector<std::size_t> lines;         ///< the file line of each row
 };
 NamedCsv read_csv_by_name(const std::string& path, const std::vector<std::string>& required,
                           const std::vector<std::string>& optional = {});

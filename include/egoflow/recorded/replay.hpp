@@ -31,8 +31,8 @@ class MotionSource {
   /// Problems met so far that did not stop the source (damaged packets, stream warnings).
   virtual std::vector<std::string> warnings() const { return {}; }
 };
-using MotionSourceFactory = std::function<std::unique_ptr<MotionSource>(
-    const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& frame_times_s)>;
+using MotionSourceFactory = std::function<std::unique_ptr<MotionSource>(const std::string& dir, const CameraModel<double>& cam,
+                                                                        const std::vector<double>& frame_times_s)>;
 
 /// What the estimator saw for one frame pair, for pictures (`egoflow show`) and diagnostics.
 struct FieldInspection {
@@ -43,7 +43,7 @@ struct FieldInspection {
 };
 
 struct ReplayOptions {
-  std::string source = "vectors";  ///< motion source: "vectors" (vectors.bin) or a factory's name
+  std::string source = "vectors";      ///< motion source: "vectors" (vectors.bin) or a factory's name
   MotionSourceFactory source_factory;  ///< used when source != "vectors"
   bool use_gyro = true;
   bool use_attitude = true;

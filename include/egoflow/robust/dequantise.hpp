@@ -142,11 +142,11 @@ class TruncatedNormalMean {
 struct IntervalFitSettings {
   const TruncatedNormalMean* table = nullptr;  ///< the intervals at this frame's σ
   double focal_px = 1;                         ///< of the level frame the correspondences are in
-  double outlier_share = 0;  ///< ε of the encoder's error mixture (robust/encoder_noise.hpp)
-  double broad = 0;          ///< u: the broad component's probability of one value
-  int iterations = 3;        ///< Newton steps (DequantiseOptions)
+  double outlier_share = 0;                    ///< ε of the encoder's error mixture (robust/encoder_noise.hpp)
+  double broad = 0;                            ///< u: the broad component's probability of one value
+  int iterations = 3;                          ///< Newton steps (DequantiseOptions)
   double min_curvature = 0.05;
-  int tilt_iterations = 3;   ///< of the least-squares start with the tilt (TiltedGroundOptions)
+  int tilt_iterations = 3;  ///< of the least-squares start with the tilt (TiltedGroundOptions)
 };
 
 /// The maximum-likelihood fit of GroundMotion to rounded values' intervals by Newton's method (see
@@ -170,8 +170,8 @@ class IntervalFit {
   /// reads them; they may be corr's own dst arrays: each is read once, before it is written).
   /// Inliers whose Jacobian is singular keep their rounded values. Fails for fewer than 6.
   bool fit(const Correspondences<S>& corr, const S* jac, Span<const std::uint8_t> mask, const AffineMoments& rounded,
-           const GroundMotion& init, bool fit_scale, bool fit_tilt, const TiltPrior& tilt_prior,
-           const IntervalFitSettings& set, S* dequantised_x, S* dequantised_y, TiltedGroundFit& result) noexcept {
+           const GroundMotion& init, bool fit_scale, bool fit_tilt, const TiltPrior& tilt_prior, const IntervalFitSettings& set,
+           S* dequantised_x, S* dequantised_y, TiltedGroundFit& result) noexcept {
     const TruncatedNormalMean* const tn = set.table;
     if (!tn || !tn->ready() || mask.size() > capacity()) return false;
     std::size_t k = 0;
@@ -259,10 +259,14 @@ class IntervalFit {
       auto add = [&](std::size_t i, std::size_t j) {
         const float sx = px[i], sy = py[i], xx = sx * sx, xy = sx * sy, yy = sy * sy;
         const float m0 = p00[i], m1 = p01[i], m2 = p11[i], g0 = pgx[i], g1 = pgy[i];
-        part[0][j] += m0 * xx, part[1][j] += m0 * xy, part[2][j] += m0 * sx, part[3][j] += m0 * yy, part[4][j] += m0 * sy, part[5][j] += m0;
-        part[6][j] += m1 * xx, part[7][j] += m1 * xy, part[8][j] += m1 * sx, part[9][j] += m1 * yy, part[10][j] += m1 * sy, part[11][j] += m1;
-        part[12][j] += m2 * xx, part[13][j] += m2 * xy, part[14][j] += m2 * sx, part[15][j] += m2 * yy, part[16][j] += m2 * sy, part[17][j] += m2;
-        part[18][j] += g0 * sx, part[19][j] += g0 * sy, part[20][j] += g0, part[21][j] += g1 * sx, part[22][j] += g1 * sy, part[23][j] += g1;
+        part[0][j] += m0 * xx, part[1][j] += m0 * xy, part[2][j] += m0 * sx, part[3][j] += m0 * yy, part[4][j] += m0 * sy,
+            part[5][j] += m0;
+        part[6][j] += m1 * xx, part[7][j] += m1 * xy, part[8][j] += m1 * sx, part[9][j] += m1 * yy, part[10][j] += m1 * sy,
+            part[11][j] += m1;
+        part[12][j] += m2 * xx, part[13][j] += m2 * xy, part[14][j] += m2 * sx, part[15][j] += m2 * yy, part[16][j] += m2 * sy,
+            part[17][j] += m2;
+        part[18][j] += g0 * sx, part[19][j] += g0 * sy, part[20][j] += g0, part[21][j] += g1 * sx, part[22][j] += g1 * sy,
+            part[23][j] += g1;
       };
       std::size_t i = 0;
       for (; i + L <= cnt; i += L)

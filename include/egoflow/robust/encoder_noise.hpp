@@ -30,10 +30,10 @@
 namespace egoflow {
 
 struct EncoderNoiseOptions {
-  bool estimate = true;      ///< false: σ stays the initial value (DequantiseOptions::noise_sigma_px)
+  bool estimate = true;  ///< false: σ stays the initial value (DequantiseOptions::noise_sigma_px)
   double min_sigma_px = 0.1;
   double max_sigma_px = 1.6;
-  double forget_s = 3.0;     ///< time constant of the per-flight sums
+  double forget_s = 3.0;  ///< time constant of the per-flight sums
   double initial_outlier_share = 0.02;
   std::size_t max_samples = 256;  ///< components used per observed frame (evenly spaced over the inliers)
   /// Every this many frames one is observed (a per-flight estimate needs no more; it keeps the

@@ -72,9 +72,7 @@ struct PointEstimatorBase {
 
   std::size_t num_data() const noexcept { return data.size; }
   S weight(std::size_t i) const noexcept { return data.w(i); }
-  S squared_error(const Model& m, std::size_t i) const noexcept {
-    return (m * data.src(i) - data.dst(i)).squaredNorm();
-  }
+  S squared_error(const Model& m, std::size_t i) const noexcept { return (m * data.src(i) - data.dst(i)).squaredNorm(); }
 
   // Applies f(e2) to the squared residuals of points [begin, begin + len) as one lazily evaluated
   // Eigen array expression, so the residuals are never stored (SSE on x86, NEON on the Pi).
@@ -165,7 +163,7 @@ struct PointEstimatorBase {
   /// Also returns, in `cost`, the MSAC cost of m (Σ wᵢ·min(eᵢ², τ²)).
   /// with_qq: also Σw|q|² (only the residual sum of squares needs it).
   SimilarityMoments inlier_moments(const Model& m, S tau2, std::size_t& count, double& cost,
-                                 bool with_qq = false) const noexcept {
+                                   bool with_qq = false) const noexcept {
     if (with_qq)
       return data.weight ? inlier_moments_impl<true, true>(m, tau2, count, cost)
                          : inlier_moments_impl<false, true>(m, tau2, count, cost);

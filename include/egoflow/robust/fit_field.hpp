@@ -4,9 +4,9 @@
 // This is the estimator a user calls on raw encoder or decoder output; the metric pipeline
 // (pipeline/ego_motion.hpp) builds its own rectified correspondences and calls ransac() directly.
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
-#include <algorithm>
 #include <cstdint>
 #include <vector>
 
@@ -71,8 +71,8 @@ Status field_to_correspondences(const Field& field, FieldFitWorkspace<S>& ws, Co
     ++k;
   }
   ws.all_used = k == n;
-  out = Correspondences<S>{ws.src_x.data(), ws.src_y.data(), ws.dst_x.data(), ws.dst_y.data(),
-                           unit_weights ? nullptr : ws.weight.data(), k};
+  out = Correspondences<S>{
+      ws.src_x.data(), ws.src_y.data(), ws.dst_x.data(), ws.dst_y.data(), unit_weights ? nullptr : ws.weight.data(), k};
   return Status::ok;
 }
 

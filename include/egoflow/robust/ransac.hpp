@@ -55,11 +55,11 @@ enum class Scoring : std::uint8_t {
 };
 
 struct RansacOptions {
-  double max_error_px = 2.0;     ///< inlier threshold τ on the residual norm
-  double confidence = 0.999;     ///< p in the termination formula
+  double max_error_px = 2.0;  ///< inlier threshold τ on the residual norm
+  double confidence = 0.999;  ///< p in the termination formula
   std::size_t min_iterations = 10;
   std::size_t max_iterations = 2000;
-  bool adaptive = true;          ///< stop once N(ε) samples were drawn
+  bool adaptive = true;  ///< stop once N(ε) samples were drawn
   Scoring scoring = Scoring::msac;
   /// Refits on the inliers when a new best model is found (0 disables LO); the final least squares
   /// then iterates (up to 3 more refits) unless the best is already converged.
@@ -88,8 +88,8 @@ struct RansacOptions {
 };
 
 /// Closed-form number of samples for confidence p at inlier ratio ε with m-point samples.
-inline std::size_t ransac_required_iterations(double inlier_ratio, std::size_t sample_size,
-                                              double confidence, std::size_t cap) noexcept {
+inline std::size_t ransac_required_iterations(double inlier_ratio, std::size_t sample_size, double confidence,
+                                              std::size_t cap) noexcept {
   if (!(inlier_ratio > 0.0)) return cap;
   if (inlier_ratio >= 1.0) return 0;
   const double all_inliers = std::pow(inlier_ratio, static_cast<double>(sample_size));
@@ -138,14 +138,13 @@ struct RansacResult {
   Scalar cost = Scalar(0);             ///< MSAC cost of the model
   /// Covariance of the model parameters in the estimator's order (SE(2): tx, ty, θ); NaN when the
   /// estimator has no Jacobian hook (unknown), see has_covariance().
-  Eigen::Matrix<Scalar, dof, dof> covariance = Eigen::Matrix<Scalar, dof, dof>::Constant(std::numeric_limits<Scalar>::quiet_NaN());
+  Eigen::Matrix<Scalar, dof, dof> covariance =
+      Eigen::Matrix<Scalar, dof, dof>::Constant(std::numeric_limits<Scalar>::quiet_NaN());
 
   bool has_covariance() const noexcept { return covariance.allFinite(); }
 
   bool ok() const noexcept { return status == Status::ok; }
-  Scalar inlier_ratio() const noexcept {
-    return num_data ? Scalar(num_inliers) / Scalar(num_data) : Scalar(0);
-  }
+  Scalar inlier_ratio() const noexcept { return num_data ? Scalar(num_inliers) / Scalar(num_data) : Scalar(0); }
 };
 
 namespace detail {
@@ -153,58 +152,53 @@ template <class, class = void>
 struct has_least_squares : std::false_type {};
 template <class E>
 struct has_least_squares<E, std::void_t<decltype(std::declval<const E&>().least_squares(
-                                std::declval<const std::uint32_t*>(), std::size_t{},
-                                std::declval<typename E::Model&>()))>> : std::true_type {};
+                                std::declval<const std::uint32_t*>(), std::size_t{}, std::declval<typename E::Model&>()))>>
+    : std::true_type {};
 
 template <class, class = void>
 struct has_residual_jacobian : std::false_type {};
 template <class E>
 struct has_residual_jacobian<
     E, std::void_t<decltype(std::declval<const E&>().residual_jacobian(
-           std::declval<const typename E::Model&>(), std::size_t{},
-           std::declval<Eigen::Matrix<typename E::Scalar, 2, 1>&>(),
+           std::declval<const typename E::Model&>(), std::size_t{}, std::declval<Eigen::Matrix<typename E::Scalar, 2, 1>&>(),
            std::declval<Eigen::Matrix<typename E::Scalar, 2, E::dof>&>()))>> : std::true_type {};
 
 template <class, class = void>
 struct has_batch_score : std::false_type {};
 template <class E>
 struct has_batch_score<
-    E, std::void_t<decltype(std::declval<const E&>().cost(std::declval<const typename E::Model&>(),
-                                                          typename E::Scalar{}, double{})),
-                   decltype(std::declval<const E&>().count_inliers(std::declval<const typename E::Model&>(),
-                                                                   typename E::Scalar{})),
-                   decltype(std::declval<const E&>().inlier_flags(
-                       std::declval<const typename E::Model&>(), typename E::Scalar{},
-                       std::declval<std::uint8_t*>()))>> : std::true_type {};
+    E,
+    std::void_t<decltype(std::declval<const E&>().cost(std::declval<const typename E::Model&>(), typename E::Scalar{}, double{})),
+                decltype(std::declval<const E&>().count_inliers(std::declval<const typename E::Model&>(), typename E::Scalar{})),
+                decltype(std::declval<const E&>().inlier_flags(std::declval<const typename E::Model&>(), typename E::Scalar{},
+                                                               std::declval<std::uint8_t*>()))>> : std::true_type {};
 
 template <class, class = void>
 struct has_refit_inliers : std::false_type {};
 template <class E>
 struct has_refit_inliers<E, std::void_t<decltype(std::declval<const E&>().refit_inliers(
                                 std::declval<const typename E::Model&>(), typename E::Scalar{},
-                                std::declval<typename E::Model&>(), std::declval<std::size_t&>(),
-                                std::declval<double&>()))>> : std::true_type {};
+                                std::declval<typename E::Model&>(), std::declval<std::size_t&>(), std::declval<double&>()))>>
+    : std::true_type {};
 
 template <class, class = void>
 struct has_inlier_information : std::false_type {};
 template <class E>
 struct has_inlier_information<
     E, std::void_t<decltype(std::declval<const E&>().inlier_information(
-           std::declval<const typename E::Model&>(), typename E::Scalar{},
-           std::declval<Eigen::Matrix<double, E::dof, E::dof>&>(), std::declval<double&>(),
-           std::declval<std::size_t&>()))>> : std::true_type {};
+           std::declval<const typename E::Model&>(), typename E::Scalar{}, std::declval<Eigen::Matrix<double, E::dof, E::dof>&>(),
+           std::declval<double&>(), std::declval<std::size_t&>()))>> : std::true_type {};
 
 template <class, class = void>
 struct is_estimator : std::false_type {};
 template <class E>
 struct is_estimator<
     E, std::void_t<typename E::Scalar, typename E::Model, decltype(E::sample_size), decltype(E::dof),
-                   decltype(std::declval<const E&>().num_data()),
-                   decltype(std::declval<const E&>().weight(std::size_t{})),
-                   decltype(std::declval<const E&>().minimal_solve(
-                       std::declval<const std::uint32_t*>(), std::declval<typename E::Model&>())),
-                   decltype(std::declval<const E&>().squared_error(
-                       std::declval<const typename E::Model&>(), std::size_t{}))>> : std::true_type {};
+                   decltype(std::declval<const E&>().num_data()), decltype(std::declval<const E&>().weight(std::size_t{})),
+                   decltype(std::declval<const E&>().minimal_solve(std::declval<const std::uint32_t*>(),
+                                                                   std::declval<typename E::Model&>())),
+                   decltype(std::declval<const E&>().squared_error(std::declval<const typename E::Model&>(), std::size_t{}))>>
+    : std::true_type {};
 
 struct Score {
   double cost = std::numeric_limits<double>::infinity();
@@ -215,14 +209,15 @@ struct Score {
 // `bail_cost`, which saves most of the work on bad samples. Uses the estimator's vectorised
 // cost()/count_inliers() when it has them.
 template <class E>
-Score score_model(const E& est, const typename E::Model& m, double tau2, double bail_cost,
-                  bool want_count) noexcept {
+Score score_model(const E& est, const typename E::Model& m, double tau2, double bail_cost, bool want_count) noexcept {
   using S = typename E::Scalar;
   Score s;
   if constexpr (has_batch_score<E>::value) {
     // One pass each: a count-only request skips the cost (cost is then left at 0).
-    if (want_count) s.inliers = est.count_inliers(m, static_cast<S>(tau2));
-    else s.cost = est.cost(m, static_cast<S>(tau2), bail_cost);
+    if (want_count)
+      s.inliers = est.count_inliers(m, static_cast<S>(tau2));
+    else
+      s.cost = est.cost(m, static_cast<S>(tau2), bail_cost);
   } else {
     (void)want_count;
     s.cost = 0.0;
@@ -254,8 +249,7 @@ std::size_t inlier_flags(const E& est, const typename E::Model& m, double tau2, 
 }
 
 inline bool better(const Score& a, const Score& b, Scoring scoring) noexcept {
-  if (scoring == Scoring::inlier_count)
-    return a.inliers > b.inliers || (a.inliers == b.inliers && a.cost < b.cost);
+  if (scoring == Scoring::inlier_count) return a.inliers > b.inliers || (a.inliers == b.inliers && a.cost < b.cost);
   return a.cost < b.cost;
 }
 
@@ -269,8 +263,7 @@ std::size_t collect_inliers(const E& est, const std::uint8_t* mask, std::uint32_
 }  // namespace detail
 
 template <class Estimator>
-RansacResult<typename Estimator::Model> ransac(const Estimator& est, const RansacOptions& opt,
-                                               RansacWorkspace& ws) noexcept {
+RansacResult<typename Estimator::Model> ransac(const Estimator& est, const RansacOptions& opt, RansacWorkspace& ws) noexcept {
   static_assert(detail::is_estimator<Estimator>::value,
                 "egoflow::ransac: the estimator must provide Scalar, Model, sample_size, dof, num_data(), "
                 "weight(i), minimal_solve(sample, model) and squared_error(model, i)");
@@ -402,12 +395,10 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
     } else if (opt.scoring == Scoring::msac) {
       // A raw sample barely better than the last locally optimised model: no LO (the final
       // least squares polishes it); for termination keep the LO'd model's count, a lower bound.
-      best_score.inliers = opt.local_optimization_steps > 0
-                               ? prev_inliers
-                               : detail::score_model(est, best, tau2, HUGE_VAL, true).inliers;
+      best_score.inliers =
+          opt.local_optimization_steps > 0 ? prev_inliers : detail::score_model(est, best, tau2, HUGE_VAL, true).inliers;
     }
-    required = ransac_required_iterations(double(best_score.inliers) / double(n), m, opt.confidence,
-                                          opt.max_iterations);
+    required = ransac_required_iterations(double(best_score.inliers) / double(n), m, opt.confidence, opt.max_iterations);
   }
   res.iterations = it;
 
@@ -423,8 +414,8 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
   res.cost = static_cast<S>(best_score.cost);
   res.inlier_mask = Span<const std::uint8_t>(ws.mask_.data(), n);
 
-  const std::size_t min_inl = std::max<std::size_t>(
-      {m + 1, opt.min_inliers, static_cast<std::size_t>(std::ceil(opt.min_inlier_ratio * double(n)))});
+  const std::size_t min_inl =
+      std::max<std::size_t>({m + 1, opt.min_inliers, static_cast<std::size_t>(std::ceil(opt.min_inlier_ratio * double(n)))});
   if (res.num_inliers < min_inl) {
     res.status = Status::no_consensus;
     return res;

@@ -19,8 +19,8 @@ class Error : public std::runtime_error {
 
 struct HrlvSerialOptions {
   std::string path = "/dev/ttyAMA0";
-  double timeout_s = 0.5;        ///< no complete line for this long: a timeout reading
-  double clock_origin_s = 0;     ///< subtracted from CLOCK_MONOTONIC (the recording clock)
+  double timeout_s = 0.5;     ///< no complete line for this long: a timeout reading
+  double clock_origin_s = 0;  ///< subtracted from CLOCK_MONOTONIC (the recording clock)
   /// The line describes an echo measured before it was sent: 6 bytes at 9600 baud take 6.25 ms.
   double latency_s = 0.00625;
   double reopen_interval_s = 1.0;  ///< a vanished port (USB adapter unplugged) is looked for again

@@ -67,11 +67,11 @@ class Renderer {
   /// Renders the frame exposed around t_s (centre of the exposure) into `out` (width × height
   /// bytes, no padding). `gain` scales the brightness; `object_centres_w` are the objects'
   /// ground positions at t_s. Noise is drawn from (seed, frame), so frames are reproducible.
-  void render(const Trajectory& traj, double t_s, double gain, const std::vector<MovingObject>& objects,
-              std::uint64_t seed, std::uint64_t frame, std::uint8_t* out) const;
+  void render(const Trajectory& traj, double t_s, double gain, const std::vector<MovingObject>& objects, std::uint64_t seed,
+              std::uint64_t frame, std::uint8_t* out) const;
   /// The ground point of every object at t_s.
   static std::vector<Eigen::Vector2d> object_positions(const Trajectory& traj, double t_s,
-                                                      const std::vector<MovingObject>& objects);
+                                                       const std::vector<MovingObject>& objects);
 
  private:
   CameraModel<double> cam_;

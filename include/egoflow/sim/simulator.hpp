@@ -17,10 +17,10 @@ namespace egoflow::sim {
 
 struct SensorErrors {
   double gyro_rate_hz = 200;
-  double gyro_bias_sigma_rps = 0.005;    ///< per-axis constant bias drawn with this σ (~0.3 °/s)
-  double gyro_noise_rps = 0.002;         ///< white noise per sample (~0.11 °/s: the L3GD20H at 200 Hz)
+  double gyro_bias_sigma_rps = 0.005;  ///< per-axis constant bias drawn with this σ (~0.3 °/s)
+  double gyro_noise_rps = 0.002;       ///< white noise per sample (~0.11 °/s: the L3GD20H at 200 Hz)
   double range_rate_hz = 10;
-  double range_noise_m = 0.003;          ///< σ = range_noise_m + range_noise_rel · range
+  double range_noise_m = 0.003;  ///< σ = range_noise_m + range_noise_rel · range
   double range_noise_rel = 0.005;
   double range_resolution_m = 0.001;
   double range_min_m = 0.30, range_max_m = 5.0;  ///< HRLV-EZ4: below → the minimum, beyond → the maximum
@@ -60,21 +60,21 @@ enum class EncoderModel {
 
 struct SimOptions {
   std::string out_dir;
-  std::string preset = "squares";  ///< used when trajectory_path is empty
-  std::string trajectory_path;     ///< a waypoint/trajectory CSV (see load_trajectory)
+  std::string preset = "squares";                 ///< used when trajectory_path is empty
+  std::string trajectory_path;                    ///< a waypoint/trajectory CSV (see load_trajectory)
   Attitude file_attitude = Attitude::multirotor;  ///< tilt for a trajectory file without attitude columns
-  double seconds = 20;             ///< preset length; a file's own length otherwise
+  double seconds = 20;                            ///< preset length; a file's own length otherwise
   std::uint64_t seed = 1;
-  std::string camera_path;         ///< camera.yaml; empty: 480×480, f = 530 px, no distortion
-  double fps = 0;                  ///< 0: camera.yaml's fps (30 without one)
+  std::string camera_path;  ///< camera.yaml; empty: 480×480, f = 530 px, no distortion
+  double fps = 0;           ///< 0: camera.yaml's fps (30 without one)
   GroundOptions ground;
   RenderOptions render;
-  double brightness_amplitude = 0;    ///< gain = 1 + a·sin(2πt / period) (auto-exposure, clouds)
+  double brightness_amplitude = 0;  ///< gain = 1 + a·sin(2πt / period) (auto-exposure, clouds)
   double brightness_period_s = 5;
-  int moving_objects = 0;             ///< discs moving on the ground near the vehicle
+  int moving_objects = 0;  ///< discs moving on the ground near the vehicle
   double object_radius_m = 0.12;
-  double drop_probability = 0;        ///< each frame after the first is lost with this probability
-  double jitter_s = 0;                ///< σ of the capture time around its nominal slot
+  double drop_probability = 0;  ///< each frame after the first is lost with this probability
+  double jitter_s = 0;          ///< σ of the capture time around its nominal slot
   std::string x264_preset = "medium";
   int crf = 20;
   SensorErrors sensors;

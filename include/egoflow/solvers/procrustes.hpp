@@ -90,9 +90,8 @@ SimilarityMoments moments_of(const Correspondences<S>& d, const std::uint32_t* i
 /// Minimal SE(2) from two correspondences (the least-squares solution for two points).
 /// Returns false when the two source points are closer than sqrt(min_sep_sq).
 template <class S>
-bool solve_se2_minimal(const Eigen::Matrix<S, 2, 1>& p0, const Eigen::Matrix<S, 2, 1>& p1,
-                       const Eigen::Matrix<S, 2, 1>& q0, const Eigen::Matrix<S, 2, 1>& q1,
-                       S min_sep_sq, SE2<S>& out) noexcept {
+bool solve_se2_minimal(const Eigen::Matrix<S, 2, 1>& p0, const Eigen::Matrix<S, 2, 1>& p1, const Eigen::Matrix<S, 2, 1>& q0,
+                       const Eigen::Matrix<S, 2, 1>& q1, S min_sep_sq, SE2<S>& out) noexcept {
   const std::complex<S> dp = detail::as_complex<S>(p1 - p0);
   const std::complex<S> dq = detail::as_complex<S>(q1 - q0);
   if (!(std::norm(dp) >= min_sep_sq) || !(std::norm(dq) > S(0))) return false;
@@ -106,9 +105,8 @@ bool solve_se2_minimal(const Eigen::Matrix<S, 2, 1>& p0, const Eigen::Matrix<S, 
 
 /// Minimal Sim(2) from two correspondences (exact).
 template <class S>
-bool solve_sim2_minimal(const Eigen::Matrix<S, 2, 1>& p0, const Eigen::Matrix<S, 2, 1>& p1,
-                        const Eigen::Matrix<S, 2, 1>& q0, const Eigen::Matrix<S, 2, 1>& q1,
-                        S min_sep_sq, Sim2<S>& out) noexcept {
+bool solve_sim2_minimal(const Eigen::Matrix<S, 2, 1>& p0, const Eigen::Matrix<S, 2, 1>& p1, const Eigen::Matrix<S, 2, 1>& q0,
+                        const Eigen::Matrix<S, 2, 1>& q1, S min_sep_sq, Sim2<S>& out) noexcept {
   const std::complex<S> dp = detail::as_complex<S>(p1 - p0);
   const std::complex<S> dq = detail::as_complex<S>(q1 - q0);
   if (!(std::norm(dp) >= min_sep_sq) || !(std::norm(dq) > S(0))) return false;
@@ -144,15 +142,13 @@ bool sim2_from_moments(const SimilarityMoments& mo, Sim2<S>& out) noexcept {
 
 /// Weighted least-squares SE(2) over idx[0..n) (idx == nullptr: all of d). False if degenerate.
 template <class S>
-bool fit_se2_least_squares(const Correspondences<S>& d, const std::uint32_t* idx, std::size_t n,
-                           SE2<S>& out) noexcept {
+bool fit_se2_least_squares(const Correspondences<S>& d, const std::uint32_t* idx, std::size_t n, SE2<S>& out) noexcept {
   return se2_from_moments(detail::moments_of(d, idx, n), out);
 }
 
 /// Weighted least-squares Sim(2) (Umeyama with scale) over idx[0..n). False if degenerate.
 template <class S>
-bool fit_sim2_least_squares(const Correspondences<S>& d, const std::uint32_t* idx, std::size_t n,
-                            Sim2<S>& out) noexcept {
+bool fit_sim2_least_squares(const Correspondences<S>& d, const std::uint32_t* idx, std::size_t n, Sim2<S>& out) noexcept {
   return sim2_from_moments(detail::moments_of(d, idx, n), out);
 }
 

@@ -112,7 +112,8 @@ struct TiltedGroundFit {
 namespace detail {
 // ∂X/∂p_k for X = [A | b] of GroundMotion, p = (t_x, t_y, θ, g_x, g_y, ln s):
 // A = s·(1 + gᵀt/f)·R(θ) + t·gᵀ/f, b = t.
-inline void ground_motion_jacobians(const Eigen::Matrix<double, 6, 1>& p, double f, Eigen::Matrix<double, 2, 3> (&D)[6]) noexcept {
+inline void ground_motion_jacobians(const Eigen::Matrix<double, 6, 1>& p, double f,
+                                    Eigen::Matrix<double, 2, 3> (&D)[6]) noexcept {
   const double s0 = std::exp(p(5)), s = s0 * (1 + (p(0) * p(3) + p(1) * p(4)) / f);
   const double c = std::cos(p(2)), sn = std::sin(p(2));
   const double kx = s0 * p(3) / f, ky = s0 * p(4) / f, lx = s0 * p(0) / f, ly = s0 * p(1) / f;
@@ -129,7 +130,8 @@ inline void restrict_tilt(const Eigen::Vector2d& n, Eigen::Matrix<double, 2, 3> 
   if (n.isZero()) return;
   D[3] = n.x() * D[3] + n.y() * D[4];
 }
-inline void apply_step(const Eigen::Vector2d& n, const Eigen::Matrix<double, 6, 1>& step, Eigen::Matrix<double, 6, 1>& p) noexcept {
+inline void apply_step(const Eigen::Vector2d& n, const Eigen::Matrix<double, 6, 1>& step,
+                       Eigen::Matrix<double, 6, 1>& p) noexcept {
   if (n.isZero()) {
     p += step;
     return;

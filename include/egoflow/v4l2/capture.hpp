@@ -46,8 +46,8 @@ struct CaptureOptions {
   int width_px = 640;
   int height_px = 480;
   double fps = 30.0;
-  int buffers = 4;         ///< streaming buffers requested (the driver may grant more)
-  int timeout_ms = 1000;   ///< next() reports a timeout after this long without a frame
+  int buffers = 4;        ///< streaming buffers requested (the driver may grant more)
+  int timeout_ms = 1000;  ///< next() reports a timeout after this long without a frame
   /// Recording clock: frame time = buffer timestamp (CLOCK_MONOTONIC) − clock_origin_s.
   double clock_origin_s = 0.0;
 };
@@ -62,8 +62,8 @@ const char* to_string(CaptureStatus s) noexcept;
 struct GreyFrame {
   std::vector<std::uint8_t> pixels;  ///< width × height, reused between calls
   int width_px = 0, height_px = 0;
-  double t_s = 0;              ///< on the recording clock
-  std::uint32_t sequence = 0;  ///< the driver's frame counter (gaps = dropped frames)
+  double t_s = 0;                ///< on the recording clock
+  std::uint32_t sequence = 0;    ///< the driver's frame counter (gaps = dropped frames)
   bool driver_timestamp = true;  ///< false: the driver gives no monotonic time; read time used
 };
 
@@ -81,7 +81,7 @@ class Capture {
 
   int width_px() const noexcept;
   int height_px() const noexcept;
-  std::string format() const;  ///< FourCC of the negotiated format, e.g. "YUYV"
+  std::string format() const;   ///< FourCC of the negotiated format, e.g. "YUYV"
   double fps() const noexcept;  ///< as granted by the driver (0 if it does not say)
 
  private:

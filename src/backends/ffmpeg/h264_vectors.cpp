@@ -22,37 +22,37 @@ using detail::av_error;
 namespace detail {
 // Exported vectors of a decoded frame → egoflow's field (shared by the file and live sources).
 void fill_vectors(const AVFrame* frame, int width_px, int height_px, VectorFrame& out) {
-    if (const AVFrameSideData* sd = av_frame_get_side_data(frame, AV_FRAME_DATA_MOTION_VECTORS)) {
-      const auto* mv = reinterpret_cast<const AVMotionVector*>(sd->data);
-      const std::size_t n = sd->size / sizeof(AVMotionVector);
-      out.vectors.reserve(n);
-      std::size_t future = 0;
-      double area = 0;
-      for (std::size_t i = 0; i < n; ++i) {
-        const AVMotionVector& m = mv[i];
-        if (m.source > 0) {  // from the future: a B-frame reference
-          ++future;
-          continue;
-        }
-        MotionVector<float> v;
-        // FFmpeg's dst is the block centre on pixel edges (mb_x·16 + 8); ours is on pixel centres.
-        v.centre_px = {float(m.dst_x) - 0.5f, float(m.dst_y) - 0.5f};
-        const float scale = m.motion_scale ? float(m.motion_scale) : 4.0f;
-        v.displacement_px = {float(m.motion_x) / scale, float(m.motion_y) / scale};  // src = dst + motion/scale
-        v.width_px = m.w;
-        v.height_px = m.h;
-        v.weight = float(m.w) * float(m.h) / 256.0f;
-        area += double(m.w) * double(m.h);
-        out.vectors.push_back(v);
+  if (const AVFrameSideData* sd = av_frame_get_side_data(frame, AV_FRAME_DATA_MOTION_VECTORS)) {
+    const auto* mv = reinterpret_cast<const AVMotionVector*>(sd->data);
+    const std::size_t n = sd->size / sizeof(AVMotionVector);
+    out.vectors.reserve(n);
+    std::size_t future = 0;
+    double area = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const AVMotionVector& m = mv[i];
+      if (m.source > 0) {  // from the future: a B-frame reference
+        ++future;
+        continue;
       }
-      const double mbs = std::ceil(width_px / 16.0) * std::ceil(height_px / 16.0);
-      out.intra_or_skipped = std::size_t(std::max(0.0, mbs - area / 256.0) + 0.5);
-      if (future) {
-        out.vectors.clear();
-        out.status = Status::refused_reference;
-      }
+      MotionVector<float> v;
+      // FFmpeg's dst is the block centre on pixel edges (mb_x·16 + 8); ours is on pixel centres.
+      v.centre_px = {float(m.dst_x) - 0.5f, float(m.dst_y) - 0.5f};
+      const float scale = m.motion_scale ? float(m.motion_scale) : 4.0f;
+      v.displacement_px = {float(m.motion_x) / scale, float(m.motion_y) / scale};  // src = dst + motion/scale
+      v.width_px = m.w;
+      v.height_px = m.h;
+      v.weight = float(m.w) * float(m.h) / 256.0f;
+      area += double(m.w) * double(m.h);
+      out.vectors.push_back(v);
     }
-    if (out.vectors.empty() && out.status == Status::ok) out.status = out.index == 0 ? Status::first_frame : Status::intra_frame;
+    const double mbs = std::ceil(width_px / 16.0) * std::ceil(height_px / 16.0);
+    out.intra_or_skipped = std::size_t(std::max(0.0, mbs - area / 256.0) + 0.5);
+    if (future) {
+      out.vectors.clear();
+      out.status = Status::refused_reference;
+    }
+  }
+  if (out.vectors.empty() && out.status == Status::ok) out.status = out.index == 0 ? Status::first_frame : Status::intra_frame;
 }
 }  // namespace detail
 
@@ -158,7 +158,8 @@ struct H264VectorSource::Impl {
     // neighbours) and says so only in the frame's flags. Those vectors are not measurements.
     if (frame->decode_error_flags || (frame->flags & AV_FRAME_FLAG_CORRUPT)) {
       ++damaged_packets;
-      warnings.push_back(url + ": frame " + std::to_string(out.index) + " (packet at byte offset " + std::to_string(frame->pkt_pos) +
+      warnings.push_back(url + ": frame " + std::to_string(out.index) + " (packet at byte offset " +
+                         std::to_string(frame->pkt_pos) +
                          ") decoded with errors and concealed; its vectors are not used (bad_frame)");
       out.status = Status::bad_frame;
     }

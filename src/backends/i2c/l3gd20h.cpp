@@ -1,7 +1,5 @@
 #include "egoflow/i2c/l3gd20h.hpp"
 
-#include "egoflow/clock.hpp"
-
 #include <fcntl.h>
 #include <linux/i2c-dev.h>
 #include <linux/i2c.h>
@@ -15,6 +13,8 @@
 #include <cstring>
 #include <stdexcept>
 #include <thread>
+
+#include "egoflow/clock.hpp"
 
 namespace egoflow::i2c {
 
@@ -40,14 +40,18 @@ class SystemDevice final : public Device {
 GyroStatus from_errno(int e) {
   switch (e) {
     case ENXIO:
-    case EREMOTEIO: return GyroStatus::nack;
+    case EREMOTEIO:
+      return GyroStatus::nack;
     case ETIMEDOUT:
-    case EAGAIN: return GyroStatus::timeout;
+    case EAGAIN:
+      return GyroStatus::timeout;
     case ENODEV:
     case ENOENT:
     case EBADF:
-    case ESHUTDOWN: return GyroStatus::device_lost;
-    default: return GyroStatus::bus_error;
+    case ESHUTDOWN:
+      return GyroStatus::device_lost;
+    default:
+      return GyroStatus::bus_error;
   }
 }
 
@@ -63,15 +67,24 @@ std::shared_ptr<Device> system_device() { return std::make_shared<SystemDevice>(
 
 const char* to_string(GyroStatus s) noexcept {
   switch (s) {
-    case GyroStatus::ok: return "ok";
-    case GyroStatus::no_data: return "no_data";
-    case GyroStatus::overrun: return "overrun";
-    case GyroStatus::nack: return "nack";
-    case GyroStatus::timeout: return "timeout";
-    case GyroStatus::bus_error: return "bus_error";
-    case GyroStatus::wrong_id: return "wrong_id";
-    case GyroStatus::stuck: return "stuck";
-    case GyroStatus::device_lost: return "device_lost";
+    case GyroStatus::ok:
+      return "ok";
+    case GyroStatus::no_data:
+      return "no_data";
+    case GyroStatus::overrun:
+      return "overrun";
+    case GyroStatus::nack:
+      return "nack";
+    case GyroStatus::timeout:
+      return "timeout";
+    case GyroStatus::bus_error:
+      return "bus_error";
+    case GyroStatus::wrong_id:
+      return "wrong_id";
+    case GyroStatus::stuck:
+      return "stuck";
+    case GyroStatus::device_lost:
+      return "device_lost";
   }
   return "unknown";
 }
@@ -82,12 +95,14 @@ L3gd20hConfig l3gd20h_config(const L3gd20hOptions& opt) {
     double odr;
     double cutoff[4];
   };
-  static constexpr Rate kRates[] = {{100, {12.5, 25, 25, 25}}, {200, {12.5, 0, 0, 70}}, {400, {20, 25, 50, 110}}, {800, {30, 35, 0, 100}}};
+  static constexpr Rate kRates[] = {
+      {100, {12.5, 25, 25, 25}}, {200, {12.5, 0, 0, 70}}, {400, {20, 25, 50, 110}}, {800, {30, 35, 0, 100}}};
   L3gd20hConfig c;
   int dr = -1;
   for (int i = 0; i < 4; ++i)
     if (opt.odr_hz == kRates[i].odr) dr = i;
-  if (dr < 0) throw std::invalid_argument("L3GD20H: output rate " + std::to_string(opt.odr_hz) + " Hz is not one of 100, 200, 400, 800");
+  if (dr < 0)
+    throw std::invalid_argument("L3GD20H: output rate " + std::to_string(opt.odr_hz) + " Hz is not one of 100, 200, 400, 800");
   int bw = 0;
   for (int i = 0; i < 4; ++i) {
     const double f = kRates[dr].cutoff[i];
@@ -95,22 +110,31 @@ L3gd20hConfig l3gd20h_config(const L3gd20hOptions& opt) {
   }
   int fs;
   switch (opt.full_scale_dps) {
-    case 245: fs = 0, c.sensitivity_dps_per_lsb = 8.75e-3; break;
-    case 500: fs = 1, c.sensitivity_dps_per_lsb = 17.5e-3; break;
-    case 2000: fs = 2, c.sensitivity_dps_per_lsb = 70e-3; break;
-    default: throw std::invalid_argument("L3GD20H: full scale " + std::to_string(opt.full_scale_dps) + " dps is not one of 245, 500, 2000");
+    case 245:
+      fs = 0, c.sensitivity_dps_per_lsb = 8.75e-3;
+      break;
+    case 500:
+      fs = 1, c.sensitivity_dps_per_lsb = 17.5e-3;
+      break;
+    case 2000:
+      fs = 2, c.sensitivity_dps_per_lsb = 70e-3;
+      break;
+    default:
+      throw std::invalid_argument("L3GD20H: full scale " + std::to_string(opt.full_scale_dps) +
+                                  " dps is not one of 245, 500, 2000");
   }
   c.odr_hz = kRates[dr].odr;
   c.bandwidth_hz = kRates[dr].cutoff[bw];
   c.full_scale_dps = opt.full_scale_dps;
   c.ctrl1 = std::uint8_t(dr << 6 | bw << 4 | 0x0F);  // normal mode, X, Y, Z on
-  c.ctrl4 = std::uint8_t(0x80 | fs << 4);             // block data update: never half an old sample
-  c.ctrl5 = 0x40;                                     // FIFO on
-  c.fifo_ctrl = 0x40;                                 // stream mode (FM = 010): the oldest sample goes when full
+  c.ctrl4 = std::uint8_t(0x80 | fs << 4);            // block data update: never half an old sample
+  c.ctrl5 = 0x40;                                    // FIFO on
+  c.fifo_ctrl = 0x40;                                // stream mode (FM = 010): the oldest sample goes when full
   return c;
 }
 
-L3gd20h::L3gd20h(const L3gd20hOptions& opt, std::shared_ptr<Device> dev) : opt_(opt), dev_(std::move(dev)), cfg_(l3gd20h_config(opt)) {
+L3gd20h::L3gd20h(const L3gd20hOptions& opt, std::shared_ptr<Device> dev)
+    : opt_(opt), dev_(std::move(dev)), cfg_(l3gd20h_config(opt)) {
   period_s_ = 1.0 / cfg_.odr_hz;
 }
 
@@ -157,7 +181,8 @@ GyroStatus L3gd20h::open() {
   fd_ = dev_->open(opt_.bus.c_str(), O_RDWR | O_CLOEXEC);
   if (fd_ < 0) {
     const int e = errno;
-    if (e == ENOENT) return fail(GyroStatus::device_lost, "no such I2C bus (on a Pi: dtparam=i2c_arm=on in config.txt, then modprobe i2c-dev)");
+    if (e == ENOENT)
+      return fail(GyroStatus::device_lost, "no such I2C bus (on a Pi: dtparam=i2c_arm=on in config.txt, then modprobe i2c-dev)");
     if (e == EACCES) return fail(GyroStatus::bus_error, "permission denied (add the user to the i2c group)");
     return fail(from_errno(e), std::string("cannot open: ") + std::strerror(e));
   }
@@ -185,7 +210,8 @@ GyroStatus L3gd20h::open() {
       return configure();
     }
     wrong_id = true;
-    why += (why.empty() ? "" : "; ") + opt_.bus + " @" + hex(a) + ": WHO_AM_I is " + hex(id) + ", expected 0xD7 (L3GD20H) or 0xD4 (L3GD20)";
+    why += (why.empty() ? "" : "; ") + opt_.bus + " @" + hex(a) + ": WHO_AM_I is " + hex(id) +
+           ", expected 0xD7 (L3GD20H) or 0xD4 (L3GD20)";
   }
   close_bus();
   cfg_.address = 0;
@@ -193,7 +219,8 @@ GyroStatus L3gd20h::open() {
   // tried (with one address given, the last read *succeeded*, and returning its ok sent callers
   // into a poll loop that reopened forever).
   if (wrong_id && (last == GyroStatus::nack || last == GyroStatus::ok)) last = GyroStatus::wrong_id;
-  message_ = last == GyroStatus::nack ? opt_.bus + ": no L3GD20H answers at " + (opt_.address ? hex(opt_.address) : std::string("0x6B or 0x6A")) + " (" + why + ")"
+  message_ = last == GyroStatus::nack ? opt_.bus + ": no L3GD20H answers at " +
+                                            (opt_.address ? hex(opt_.address) : std::string("0x6B or 0x6A")) + " (" + why + ")"
                                       : why;
   return last;
 }
@@ -201,8 +228,9 @@ GyroStatus L3gd20h::open() {
 GyroStatus L3gd20h::configure() {
   // Power down, set scale and FIFO, pass through bypass (which empties the FIFO), stream, power up;
   // then read CTRL1 back: a device that does not keep what it is told is not configured.
-  const std::pair<std::uint8_t, std::uint8_t> writes[] = {
-      {kCtrl1, 0x00}, {kLowOdr, 0x00}, {kCtrl4, cfg_.ctrl4}, {kCtrl5, cfg_.ctrl5}, {kFifoCtrl, 0x00}, {kFifoCtrl, cfg_.fifo_ctrl}, {kCtrl1, cfg_.ctrl1}};
+  const std::pair<std::uint8_t, std::uint8_t> writes[] = {{kCtrl1, 0x00},       {kLowOdr, 0x00},   {kCtrl4, cfg_.ctrl4},
+                                                          {kCtrl5, cfg_.ctrl5}, {kFifoCtrl, 0x00}, {kFifoCtrl, cfg_.fifo_ctrl},
+                                                          {kCtrl1, cfg_.ctrl1}};
   for (const auto& [reg, value] : writes)
     if (const GyroStatus s = write_reg(reg, value); s != GyroStatus::ok) {
       close_bus();
@@ -215,7 +243,8 @@ GyroStatus L3gd20h::configure() {
   }
   if (back[0] != cfg_.ctrl1 || back[3] != cfg_.ctrl4 || back[4] != cfg_.ctrl5) {
     close_bus();
-    return fail(GyroStatus::bus_error, "configuration did not hold (CTRL1 reads " + hex(back[0]) + ", wrote " + hex(cfg_.ctrl1) + ")");
+    return fail(GyroStatus::bus_error,
+                "configuration did not hold (CTRL1 reads " + hex(back[0]) + ", wrote " + hex(cfg_.ctrl1) + ")");
   }
   configured_ = true;
   clock_reads_ = 0;
@@ -347,7 +376,8 @@ bool L3gd20h::calibrate_bias(double seconds, double max_noise_dps) {
   if (sd.maxCoeff() > max_noise_dps) {
     bias_rps_ = keep;
     char b[160];
-    std::snprintf(b, sizeof b, "bias calibration: the rate varies by %.2f deg/s (more than %.2f): the vehicle moved; keep it still",
+    std::snprintf(b, sizeof b,
+                  "bias calibration: the rate varies by %.2f deg/s (more than %.2f): the vehicle moved; keep it still",
                   sd.maxCoeff(), max_noise_dps);
     message_ = b;
     return false;

@@ -9,7 +9,6 @@
 #include <array>
 #include <cmath>
 #include <limits>
-
 #include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -25,11 +24,16 @@ GreyImage view(const cv::Mat& m) noexcept {
 
 const char* to_string(BlockStatus s) noexcept {
   switch (s) {
-    case BlockStatus::ok: return "ok";
-    case BlockStatus::flat: return "flat";
-    case BlockStatus::ambiguous: return "ambiguous";
-    case BlockStatus::out_of_range: return "out_of_range";
-    case BlockStatus::diverged: return "diverged";
+    case BlockStatus::ok:
+      return "ok";
+    case BlockStatus::flat:
+      return "flat";
+    case BlockStatus::ambiguous:
+      return "ambiguous";
+    case BlockStatus::out_of_range:
+      return "out_of_range";
+    case BlockStatus::diverged:
+      return "diverged";
   }
   return "unknown";
 }
@@ -147,13 +151,13 @@ struct BlockMatcher::Impl {
   bool have_prev = false;
   static constexpr int kNever = std::numeric_limits<int>::max();
   int frames_since_valid = kNever;  // pairs since the last valid global motion (kNever: none yet)
-  int refine_px = 16;  // side of the refinement window
-  int top_radius = 8;  // exhaustive search radius at the top level
+  int refine_px = 16;               // side of the refinement window
+  int top_radius = 8;               // exhaustive search radius at the top level
   // Per block at full resolution: texture (smallest structure-tensor eigenvalue per pixel) and
   // the refinement's residual variance; the median residual gives the pair's noise level.
   std::vector<float> block_texture, block_residual, scratch;
   std::vector<BlockStatus> block_status;
-  std::vector<std::uint16_t> row_sum;  // reduce()'s vertical sums, with a pixel of border each side
+  std::vector<std::uint16_t> row_sum;          // reduce()'s vertical sums, with a pixel of border each side
   static constexpr int kMaxPredictionAge = 5;  // frames a previous motion is trusted as prediction
   Sim2<double> last_global = Sim2<double>::identity();
   MatchStats stats;
@@ -164,8 +168,8 @@ struct BlockMatcher::Impl {
 
   Status configure(int w, int h) {
     const int b = opt.block_px;
-    if (!(b == 8 || b == 16 || b == 32) || opt.search_range_px < 1 || opt.top_radius_px < 1 ||
-        opt.level_radius_px < 1 || opt.final_radius_px < 1 || opt.refine_iterations < 0)
+    if (!(b == 8 || b == 16 || b == 32) || opt.search_range_px < 1 || opt.top_radius_px < 1 || opt.level_radius_px < 1 ||
+        opt.final_radius_px < 1 || opt.refine_iterations < 0)
       return Status::bad_frame;
     if (opt.refine_window_px < 0) return Status::bad_frame;
     if (w < b + 2 || h < b + 2) return Status::bad_frame;
@@ -308,8 +312,7 @@ struct BlockMatcher::Impl {
       v[0] = v[1];
       v[W + 1] = v[W];
       std::uint8_t* o = out.ptr<std::uint8_t>(y);
-      for (int x = 0; x < out.cols; ++x)
-        o[x] = static_cast<std::uint8_t>((v[2 * x] + 2 * v[2 * x + 1] + v[2 * x + 2] + 8) >> 4);
+      for (int x = 0; x < out.cols; ++x) o[x] = static_cast<std::uint8_t>((v[2 * x] + 2 * v[2 * x + 1] + v[2 * x + 2] + 8) >> 4);
     }
   }
 
@@ -325,7 +328,12 @@ struct BlockMatcher::Impl {
   SearchResult search(const cv::Mat& prev, const cv::Mat& curr, int tx, int ty, int p, int sx, int sy, int r) {
     SearchResult res;
     const int n = 2 * r + 1;
-    win = {sx, sy, r, std::max(sx - r, -tx), std::min(sx + r, prev.cols - p - tx), std::max(sy - r, -ty),
+    win = {sx,
+           sy,
+           r,
+           std::max(sx - r, -tx),
+           std::min(sx + r, prev.cols - p - tx),
+           std::max(sy - r, -ty),
            std::min(sy + r, prev.rows - p - ty)};
     if (win.x_lo > win.x_hi || win.y_lo > win.y_hi) return res;
     std::fill(costs.begin(), costs.begin() + n * n, kNoCost);
@@ -507,9 +515,9 @@ struct BlockMatcher::Impl {
         const float* g1 = grad_x.ptr<float>(ty + y) + tx;
         const float* g2 = grad_y.ptr<float>(ty + y) + tx;
         for (int x = 0; x < b; x += 4) {
-          const v_float32x4 p = cv::v_muladd(cv::v_load(r0 + x), w00,
-                                             cv::v_muladd(cv::v_load(r0 + x + 1), w01,
-                                                          cv::v_muladd(cv::v_load(r1 + x), w10, cv::v_load(r1 + x + 1) * w11)));
+          const v_float32x4 p = cv::v_muladd(
+              cv::v_load(r0 + x), w00,
+              cv::v_muladd(cv::v_load(r0 + x + 1), w01, cv::v_muladd(cv::v_load(r1 + x), w10, cv::v_load(r1 + x + 1) * w11)));
           const v_float32x4 e = cv::v_load(t + x) - p;
           ex = cv::v_muladd(cv::v_load(g1 + x), e, ex);
           ey = cv::v_muladd(cv::v_load(g2 + x), e, ey);
@@ -553,11 +561,21 @@ struct BlockMatcher::Impl {
       out[i].valid = bs == BlockStatus::ok;
       if (status.size() > i) status[i] = bs;
       switch (bs) {
-        case BlockStatus::ok: ++stats.ok; break;
-        case BlockStatus::flat: ++stats.flat; break;
-        case BlockStatus::ambiguous: ++stats.ambiguous; break;
-        case BlockStatus::out_of_range: ++stats.out_of_range; break;
-        case BlockStatus::diverged: ++stats.diverged; break;
+        case BlockStatus::ok:
+          ++stats.ok;
+          break;
+        case BlockStatus::flat:
+          ++stats.flat;
+          break;
+        case BlockStatus::ambiguous:
+          ++stats.ambiguous;
+          break;
+        case BlockStatus::out_of_range:
+          ++stats.out_of_range;
+          break;
+        case BlockStatus::diverged:
+          ++stats.diverged;
+          break;
       }
     }
     stats.noise_sigma = std::sqrt(noise_var);
@@ -641,9 +659,9 @@ struct BlockMatcher::Impl {
           block_residual[i] = -1.f;
           // Where the global motion moves the block's content out of the previous frame, whatever
           // matched is something else.
-          const bool leaves_view = global_valid && (n.tl_x + global_sx < 0 || n.tl_y + global_sy < 0 ||
-                                                    n.tl_x + global_sx + opt.block_px > P.cols ||
-                                                    n.tl_y + global_sy + opt.block_px > P.rows);
+          const bool leaves_view =
+              global_valid && (n.tl_x + global_sx < 0 || n.tl_y + global_sy < 0 || n.tl_x + global_sx + opt.block_px > P.cols ||
+                               n.tl_y + global_sy + opt.block_px > P.rows);
           if (!s.found || n.out_of_range || leaves_view)
             bs = BlockStatus::out_of_range;
           else

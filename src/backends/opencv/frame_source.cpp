@@ -1,12 +1,11 @@
+#include "egoflow/opencv/frame_source.hpp"
+
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
-
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
-
-#include "egoflow/opencv/frame_source.hpp"
 
 namespace egoflow::opencv {
 
@@ -36,8 +35,7 @@ double frame_time(const FrameSourceOptions& opt, std::size_t index, const std::s
 class VideoSource final : public FrameSource {
  public:
   VideoSource(const std::string& path, const FrameSourceOptions& opt) : path_(path), opt_(opt) {
-    if (!std::filesystem::exists(path) && path.find("://") == std::string::npos)
-      throw Error(path + ": no such file");
+    if (!std::filesystem::exists(path) && path.find("://") == std::string::npos) throw Error(path + ": no such file");
     if (!cap_.open(path, cv::CAP_FFMPEG) || !cap_.isOpened())
       throw Error(path + ": cv::VideoCapture (FFmpeg backend) cannot open it as a video");
   }

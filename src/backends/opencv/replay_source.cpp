@@ -23,9 +23,9 @@ class FramesReplaySource final : public recorded::MotionSource {
     double t = 0;
     if (!video_->next(grey_, t)) return false;
     if (grey_.cols != cam_w_ || grey_.rows != cam_h_)
-      throw recorded::FormatError(dir_ + "/video.h264: frame " + std::to_string(index_) + " is " +
-                                  std::to_string(grey_.cols) + "x" + std::to_string(grey_.rows) +
-                                  ", camera.yaml says " + std::to_string(cam_w_) + "x" + std::to_string(cam_h_));
+      throw recorded::FormatError(dir_ + "/video.h264: frame " + std::to_string(index_) + " is " + std::to_string(grey_.cols) +
+                                  "x" + std::to_string(grey_.rows) + ", camera.yaml says " + std::to_string(cam_w_) + "x" +
+                                  std::to_string(cam_h_));
     ++index_;
     out = recorded::MotionFrame{};
     out.t_s = t;

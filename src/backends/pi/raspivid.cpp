@@ -1,7 +1,5 @@
 #include "egoflow/pi/raspivid.hpp"
 
-#include "egoflow/clock.hpp"
-
 #include <fcntl.h>
 #include <poll.h>
 #include <unistd.h>
@@ -12,6 +10,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <vector>
+
+#include "egoflow/clock.hpp"
 
 namespace egoflow::pi {
 
@@ -32,8 +32,10 @@ class RaspividSource final : public recorded::MotionSource {
   }
   ~RaspividSource() override {
     if (fd_ > 0) ::close(fd_);
-    if (pts_) std::fclose(pts_);
-    else if (pts_fd_ >= 0) ::close(pts_fd_);
+    if (pts_)
+      std::fclose(pts_);
+    else if (pts_fd_ >= 0)
+      ::close(pts_fd_);
   }
 
   bool next(recorded::MotionFrame& out) override {
@@ -54,8 +56,10 @@ class RaspividSource final : public recorded::MotionSource {
       t = monotonic_s() - opt_.clock_origin_s;
     }
     out.t_s = t;
-    if (index_ == 0) out.no_field_reason = Status::first_frame;
-    else out.inline_records = buf_.data();
+    if (index_ == 0)
+      out.no_field_reason = Status::first_frame;
+    else
+      out.inline_records = buf_.data();
     ++index_;
     return true;
   }
@@ -87,8 +91,9 @@ class RaspividSource final : public recorded::MotionSource {
       if (n < 0 && errno == EINTR) return false;  // a signal (Ctrl-C): stop
       if (n < 0) warnings_.push_back(opt_.vectors_path + ": read failed: " + std::strerror(errno));
       if (got > 0)
-        warnings_.push_back(opt_.vectors_path + ": byte offset " + std::to_string(offset_) + ": the stream ended inside a frame (" +
-                            std::to_string(got) + " of " + std::to_string(buf_.size()) + " bytes)");
+        warnings_.push_back(opt_.vectors_path + ": byte offset " + std::to_string(offset_) +
+                            ": the stream ended inside a frame (" + std::to_string(got) + " of " + std::to_string(buf_.size()) +
+                            " bytes)");
       return false;
     }
     offset_ += buf_.size();

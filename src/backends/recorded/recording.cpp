@@ -13,8 +13,8 @@
 #include <cstring>
 #include <limits>
 #include <map>
-#include <mutex>
 #include <memory>
+#include <mutex>
 #include <sstream>
 
 namespace egoflow::recorded {
@@ -122,8 +122,7 @@ CameraModel<double> read_camera_yaml(const std::string& path) {
     if (n == 1 && t.rfind("%YAML", 0) == 0) continue;
     if (t == "---") continue;
     const auto colon = t.find(':');
-    if (colon == std::string::npos)
-      throw FormatError(where(path, n) + "expected 'key: value', found " + quoted(t));
+    if (colon == std::string::npos) throw FormatError(where(path, n) + "expected 'key: value', found " + quoted(t));
     const std::string key = trim(t.substr(0, colon));
     const std::string value = trim(t.substr(colon + 1));
     const bool indented = !line.empty() && (line[0] == ' ' || line[0] == '\t');
@@ -231,8 +230,8 @@ std::vector<double> read_frames_pts(const std::string& path) {
       throw FormatError(where(path, n) + "expected a frame time in milliseconds, found " + quoted(s));
     const double ts = ms * 1e-3;
     if (!t.empty() && !(ts > t.back()))
-      throw FormatError(where(path, n) + "frame time " + s + " ms does not increase (previous " +
-                        std::to_string(t.back() * 1e3) + " ms)");
+      throw FormatError(where(path, n) + "frame time " + s + " ms does not increase (previous " + std::to_string(t.back() * 1e3) +
+                        " ms)");
     t.push_back(ts);
   }
   if (t.empty()) throw FormatError(path + ": no frame times");
@@ -248,8 +247,7 @@ void write_frames_pts(const std::string& path, const std::vector<double>& t_s) {
 
 // ---------------------------------------------------------------------------------- CSV
 
-CsvReader::CsvReader(const std::string& path, const std::vector<std::string>& header)
-    : path_(path), columns_(header.size()) {
+CsvReader::CsvReader(const std::string& path, const std::vector<std::string>& header) : path_(path), columns_(header.size()) {
   f_ = open_or_throw(path, "rb");
   std::string expected;
   for (std::size_t i = 0; i < header.size(); ++i) expected += (i ? "," : "") + header[i];
@@ -284,16 +282,15 @@ bool CsvReader::next(std::vector<double>& values) {
       if (!parse_double(p, fe, values[col])) {
         const std::string field(p, fe);
         throw FormatError(where(path_, line_) + "field " + std::to_string(col + 1) + " (" +
-                          (col == 0 ? std::string("time") : std::string("value")) +
-                          "): expected a finite number, found " + quoted(field.empty() ? std::string("") : field));
+                          (col == 0 ? std::string("time") : std::string("value")) + "): expected a finite number, found " +
+                          quoted(field.empty() ? std::string("") : field));
       }
       ++col;
       if (!comma) break;
       p = comma + 1;
     }
     if (col != columns_)
-      throw FormatError(where(path_, line_) + "expected " + std::to_string(columns_) + " fields, found " +
-                        std::to_string(col));
+      throw FormatError(where(path_, line_) + "expected " + std::to_string(columns_) + " fields, found " + std::to_string(col));
     if (values[0] < last_t_)
       throw FormatError(where(path_, line_) + "time " + std::to_string(values[0]) + " s goes backwards (previous " +
                         std::to_string(last_t_) + " s)");
@@ -356,7 +353,8 @@ NamedCsv read_csv_by_name(const std::string& path, const std::vector<std::string
       char* end = nullptr;
       v[i] = std::strtod(s.c_str(), &end);
       if (s.empty() || *end != '\0' || !std::isfinite(v[i]))
-        throw FormatError(path + ":" + std::to_string(n) + ": column '" + names[i] + "': expected a finite number, found '" + s + "'");
+        throw FormatError(path + ":" + std::to_string(n) + ": column '" + names[i] + "': expected a finite number, found '" + s +
+                          "'");
     }
     out.rows.push_back(std::move(v));
     out.lines.push_back(n);
@@ -399,12 +397,14 @@ struct RecordingWriter::Impl {
   std::string dir;
 };
 
-RecordingWriter::RecordingWriter(const std::string& dir, const CameraModel<double>& cam) : impl_(std::make_unique<Impl>()), dir_(dir) {
+RecordingWriter::RecordingWriter(const std::string& dir, const CameraModel<double>& cam)
+    : impl_(std::make_unique<Impl>()), dir_(dir) {
   std::string partial;
   for (std::size_t i = 0; i <= dir.size(); ++i)
     if (i == dir.size() || (dir[i] == '/' && i > 0)) {
       partial = dir.substr(0, i);
-      if (::mkdir(partial.c_str(), 0755) != 0 && errno != EEXIST) throw FormatError(partial + ": cannot create the directory: " + std::strerror(errno));
+      if (::mkdir(partial.c_str(), 0755) != 0 && errno != EEXIST)
+        throw FormatError(partial + ": cannot create the directory: " + std::strerror(errno));
     }
   impl_->dir = dir;
   write_camera_yaml(dir + "/camera.yaml", cam);
@@ -490,10 +490,10 @@ InlineVectorReader::InlineVectorReader(const std::string& path, InlineVectorLayo
   if (std::size_t(size) % fb != 0) {
     const std::size_t whole = std::size_t(size) / fb;
     std::fclose(f_);
-    throw FormatError(path + ": byte offset " + std::to_string(whole * fb) + ": truncated frame: " +
-                      std::to_string(std::size_t(size) - whole * fb) + " bytes left, expected a whole frame of " +
-                      std::to_string(fb) + " bytes ((" + std::to_string(layout.mb_cols()) + "+1) x " +
-                      std::to_string(layout.mb_rows()) + " records of 4 bytes)");
+    throw FormatError(path + ": byte offset " + std::to_string(whole * fb) +
+                      ": truncated frame: " + std::to_string(std::size_t(size) - whole * fb) +
+                      " bytes left, expected a whole frame of " + std::to_string(fb) + " bytes ((" +
+                      std::to_string(layout.mb_cols()) + "+1) x " + std::to_string(layout.mb_rows()) + " records of 4 bytes)");
   }
   frames_ = std::size_t(size) / fb;
 }

@@ -25,13 +25,16 @@ class SensorFeed {
 
   template <class Est>
   void feed_until(Est& est, double t_gyro, double t_other) {
-    if (gyro_) pump(*gyro_, gyro_row_, gyro_has_, t_gyro, [&](const std::vector<double>& v) {
+    if (gyro_)
+      pump(*gyro_, gyro_row_, gyro_has_, t_gyro, [&](const std::vector<double>& v) {
         est.add_gyro(GyroSample{v[0], Eigen::Vector3d(v[1], v[2], v[3])});
       });
-    if (attitude_) pump(*attitude_, att_row_, att_has_, t_other, [&](const std::vector<double>& v) {
+    if (attitude_)
+      pump(*attitude_, att_row_, att_has_, t_other, [&](const std::vector<double>& v) {
         est.add_attitude(AttitudeSample{v[0], v[1], v[2]});
       });
-    if (range_) pump(*range_, range_row_, range_has_, t_other, [&](const std::vector<double>& v) {
+    if (range_)
+      pump(*range_, range_row_, range_has_, t_other, [&](const std::vector<double>& v) {
         est.add_range(RangeSample{v[0], v[1], RangeStatus::good});
       });
   }
@@ -70,8 +73,10 @@ class InlineVectorSource final : public MotionSource {
     if (k_ >= times_.size()) return false;
     out = MotionFrame{};
     out.t_s = times_[k_];
-    if (k_ == 0) out.no_field_reason = Status::first_frame;
-    else out.inline_records = reader_.next();
+    if (k_ == 0)
+      out.no_field_reason = Status::first_frame;
+    else
+      out.inline_records = reader_.next();
     ++k_;
     return true;
   }
@@ -161,29 +166,36 @@ ReplaySummary run_pipeline(const CameraModel<double>& cam, PipelineSources sourc
                            const EstimateSink& sink, const ProgressSink& progress, const std::atomic<bool>* stop) {
   if (!sources.motion) throw FormatError("no motion source");
   if (opt.fixed_height_m <= 0 && !sources.range) throw FormatError("no range source (give a fixed height to run without one)");
-  return opt.single_precision ? run<float>(cam, sources, opt, sink, progress, stop) : run<double>(cam, sources, opt, sink, progress, stop);
+  return opt.single_precision ? run<float>(cam, sources, opt, sink, progress, stop)
+                              : run<double>(cam, sources, opt, sink, progress, stop);
 }
 
-ReplaySummary replay(const std::string& dir, const ReplayOptions& opt, const EstimateSink& sink,
-                     const ProgressSink& progress) {
+ReplaySummary replay(const std::string& dir, const ReplayOptions& opt, const EstimateSink& sink, const ProgressSink& progress) {
   const CameraModel<double> cam = read_camera_yaml(dir + "/camera.yaml");
   const std::vector<double> times = read_frames_pts(dir + "/frames.pts");
   PipelineSources src;
   src.expected_frames = times.size();
-  if (opt.source == "vectors") src.motion = vectors_source(dir, cam, times);
-  else if (opt.source_factory) src.motion = opt.source_factory(dir, cam, times);
-  else throw FormatError("unknown motion source '" + opt.source + "' (this build has: vectors)");
+  if (opt.source == "vectors")
+    src.motion = vectors_source(dir, cam, times);
+  else if (opt.source_factory)
+    src.motion = opt.source_factory(dir, cam, times);
+  else
+    throw FormatError("unknown motion source '" + opt.source + "' (this build has: vectors)");
   std::vector<std::string> warnings;
   const std::string g = dir + "/gyro.csv", r = dir + "/range.csv", a = dir + "/attitude.csv";
-  if (opt.use_gyro && file_exists(g)) src.gyro = csv_stream(g, gyro_header());
-  else warnings.push_back(opt.use_gyro ? "no gyro.csv: rotation is not compensated (flag gyro_uncompensated)"
-                                       : "gyro disabled: rotation is not compensated");
+  if (opt.use_gyro && file_exists(g))
+    src.gyro = csv_stream(g, gyro_header());
+  else
+    warnings.push_back(opt.use_gyro ? "no gyro.csv: rotation is not compensated (flag gyro_uncompensated)"
+                                    : "gyro disabled: rotation is not compensated");
   if (opt.fixed_height_m <= 0) {
     if (!file_exists(r)) throw FormatError(r + ": missing (give --height to run with a fixed height)");
     src.range = csv_stream(r, range_header());
   }
-  if (opt.use_attitude && file_exists(a)) src.attitude = csv_stream(a, attitude_header());
-  else warnings.push_back("no attitude source: tilt from the gyro relative to a level start (flag attitude_from_gyro)");
+  if (opt.use_attitude && file_exists(a))
+    src.attitude = csv_stream(a, attitude_header());
+  else
+    warnings.push_back("no attitude source: tilt from the gyro relative to a level start (flag attitude_from_gyro)");
   ReplaySummary s = run_pipeline(cam, std::move(src), opt, sink, progress);
   s.warnings.insert(s.warnings.begin(), warnings.begin(), warnings.end());
   return s;
@@ -199,13 +211,15 @@ void write_estimate_header(std::FILE* f) {
 }
 
 std::size_t format_estimate_row(char* buf, std::size_t size, const EgoMotionEstimate& e) {
-  const int n = std::snprintf(buf, size, "%.6f,%.6f,%.6f,%.6f,%.7f,%.5f,%.5f,%.6f,%.4f,%u,%zu,%s,%d,%zu,%u,%.6f,%.6f,%.7f,%.7f,%.6f,%.6f,%.3f,%.6f,%.6f,%.6f,%.6f,%.6f,%.4f,%.4f\n",
-               e.t_s, e.velocity_mps.x(), e.velocity_mps.y(), e.vz_mps, e.yaw_rate_rps, e.x_m, e.y_m, e.yaw_rad,
-               e.height_m, unsigned(e.quality), e.inliers, to_string(e.status), e.valid ? 1 : 0, e.vectors,
-               unsigned(e.flags), std::sqrt(std::max(0.0, e.velocity_cov(0, 0))),
-               std::sqrt(std::max(0.0, e.velocity_cov(1, 1))), e.vision_yaw_rate_rps, e.gyro_yaw_rate_rps,
-               e.roll_rad, e.pitch_rad, e.residual_rms_px, e.gyro_bias_rps.x(), e.gyro_bias_rps.y(),
-               e.gyro_bias_rps.z(), e.ground_tilt_rad.x(), e.ground_tilt_rad.y(), e.encoder_sigma_px, e.outlier_share);
+  const int n = std::snprintf(
+      buf, size,
+      "%.6f,%.6f,%.6f,%.6f,%.7f,%.5f,%.5f,%.6f,%.4f,%u,%zu,%s,%d,%zu,%u,%.6f,%.6f,%.7f,%.7f,%.6f,%.6f,%.3f,%.6f,%.6f,%.6f,%.6f,%."
+      "6f,%.4f,%.4f\n",
+      e.t_s, e.velocity_mps.x(), e.velocity_mps.y(), e.vz_mps, e.yaw_rate_rps, e.x_m, e.y_m, e.yaw_rad, e.height_m,
+      unsigned(e.quality), e.inliers, to_string(e.status), e.valid ? 1 : 0, e.vectors, unsigned(e.flags),
+      std::sqrt(std::max(0.0, e.velocity_cov(0, 0))), std::sqrt(std::max(0.0, e.velocity_cov(1, 1))), e.vision_yaw_rate_rps,
+      e.gyro_yaw_rate_rps, e.roll_rad, e.pitch_rad, e.residual_rms_px, e.gyro_bias_rps.x(), e.gyro_bias_rps.y(),
+      e.gyro_bias_rps.z(), e.ground_tilt_rad.x(), e.ground_tilt_rad.y(), e.encoder_sigma_px, e.outlier_share);
   return n < 0 ? 0 : std::min(std::size_t(n), size ? size - 1 : 0);
 }
 
@@ -259,7 +273,8 @@ Score score(const std::vector<TruthRow>& truth, const std::vector<EstimateRow>& 
   }
   if (s.valid) {
     s.mean_velocity_error_mps = sum / double(s.valid);
-    s.std_velocity_error_mps = std::sqrt(std::max(0.0, sum2 / double(s.valid) - s.mean_velocity_error_mps * s.mean_velocity_error_mps));
+    s.std_velocity_error_mps =
+        std::sqrt(std::max(0.0, sum2 / double(s.valid) - s.mean_velocity_error_mps * s.mean_velocity_error_mps));
   }
   if (nyaw) s.yaw_rate_rms_dps = std::sqrt(yaw2 / double(nyaw)) * 180.0 / M_PI;
   if (last) {

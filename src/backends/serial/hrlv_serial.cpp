@@ -28,7 +28,9 @@ void HrlvSerial::open_port() {
   if (fd < 0) {
     const int e = errno;
     message_ = opt_.path + ": cannot open: " + std::strerror(e) +
-               (e == EACCES ? " (add the user to the dialout group)" : e == ENOENT ? " (on a Pi: enable_uart=1, and no serial console on it)" : "");
+               (e == EACCES   ? " (add the user to the dialout group)"
+                : e == ENOENT ? " (on a Pi: enable_uart=1, and no serial console on it)"
+                              : "");
     return;
   }
   termios t{};
@@ -98,7 +100,8 @@ RangeSample HrlvSerial::read() {
     if (n <= 0) {
       if (n < 0 && (errno == EAGAIN || errno == EINTR)) continue;
       // EOF or EIO: the port went away (adapter unplugged, pty closed). Reopen later.
-      message_ = opt_.path + ": the port went away (" + (n == 0 ? std::string("end of file") : std::string(std::strerror(errno))) + ")";
+      message_ =
+          opt_.path + ": the port went away (" + (n == 0 ? std::string("end of file") : std::string(std::strerror(errno))) + ")";
       ::close(fd_);
       fd_ = -1;
       out.t_s = last_arrival_s_ - opt_.clock_origin_s;

@@ -3,8 +3,6 @@
 // REQBUFS/QUERYBUF/mmap → QBUF all → STREAMON; each frame: poll → DQBUF → copy luma → QBUF.
 #include "egoflow/v4l2/capture.hpp"
 
-#include "egoflow/clock.hpp"
-
 #include <fcntl.h>
 #include <linux/videodev2.h>
 #include <sys/ioctl.h>
@@ -16,13 +14,18 @@
 #include <cstring>
 #include <ctime>
 
+#include "egoflow/clock.hpp"
+
 namespace egoflow::v4l2 {
 
 const char* to_string(CaptureStatus s) noexcept {
   switch (s) {
-    case CaptureStatus::ok: return "ok";
-    case CaptureStatus::timeout: return "timeout";
-    case CaptureStatus::device_lost: return "device_lost";
+    case CaptureStatus::ok:
+      return "ok";
+    case CaptureStatus::timeout:
+      return "timeout";
+    case CaptureStatus::device_lost:
+      return "device_lost";
   }
   return "unknown";
 }
@@ -71,18 +74,18 @@ struct Capture::Impl {
   bool streaming = false;
   std::string message;
 
-  std::string what(const char* call) const {
-    return opt.path + ": " + call + " failed: " + std::strerror(errno);
-  }
+  std::string what(const char* call) const { return opt.path + ": " + call + " failed: " + std::strerror(errno); }
   int xioctl(unsigned long request, void* arg) { return dev->ioctl(fd, request, arg); }
 
   void start() {
     fd = dev->open(opt.path.c_str(), O_RDWR | O_NONBLOCK);
     if (fd < 0) throw Error("cannot open " + opt.path + ": " + std::strerror(errno));
     v4l2_capability cap{};
-    if (xioctl(VIDIOC_QUERYCAP, &cap) < 0) throw Error(opt.path + " is not a V4L2 device (VIDIOC_QUERYCAP: " + std::strerror(errno) + ")");
+    if (xioctl(VIDIOC_QUERYCAP, &cap) < 0)
+      throw Error(opt.path + " is not a V4L2 device (VIDIOC_QUERYCAP: " + std::strerror(errno) + ")");
     const std::uint32_t caps = (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
-    if (!(caps & V4L2_CAP_VIDEO_CAPTURE)) throw Error(opt.path + " (" + reinterpret_cast<const char*>(cap.card) + ") is not a video capture device");
+    if (!(caps & V4L2_CAP_VIDEO_CAPTURE))
+      throw Error(opt.path + " (" + reinterpret_cast<const char*>(cap.card) + ") is not a video capture device");
     if (!(caps & V4L2_CAP_STREAMING)) throw Error(opt.path + " does not support streaming I/O");
     negotiate_format();
     set_rate();
@@ -143,7 +146,8 @@ struct Capture::Impl {
     req.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
     req.memory = V4L2_MEMORY_MMAP;
     if (xioctl(VIDIOC_REQBUFS, &req) < 0) throw Error(what("VIDIOC_REQBUFS (memory-mapped streaming)"));
-    if (req.count < 2) throw Error(opt.path + ": the driver granted " + std::to_string(req.count) + " buffer(s); at least 2 are needed");
+    if (req.count < 2)
+      throw Error(opt.path + ": the driver granted " + std::to_string(req.count) + " buffer(s); at least 2 are needed");
     for (std::uint32_t i = 0; i < req.count; ++i) {
       v4l2_buffer b{};
       b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
@@ -180,7 +184,8 @@ struct Capture::Impl {
       return CaptureStatus::timeout;
     }
     if (r < 0 || (p.revents & (POLLERR | POLLHUP | POLLNVAL))) {
-      message = opt.path + ": " + (r < 0 ? std::string("poll failed: ") + std::strerror(errno) : std::string("device error or hang-up"));
+      message = opt.path + ": " +
+                (r < 0 ? std::string("poll failed: ") + std::strerror(errno) : std::string("device error or hang-up"));
       return CaptureStatus::device_lost;
     }
     v4l2_buffer b{};
