@@ -47,7 +47,8 @@ foreach(_cxx GXX CLANGXX)
       string(TOLOWER ${_cxx} _name)
       add_test(NAME core_strict_${_name}_${_simd}
                COMMAND ${EGOFLOW_${_cxx}} -std=c++17 -Wall -Wextra -Wpedantic -Werror ${_def} -I${PROJECT_SOURCE_DIR}/include
-                       -I${PROJECT_BINARY_DIR}/include -isystem ${_eigen_inc} -fsyntax-only ${CMAKE_CURRENT_SOURCE_DIR}/umbrella_check.cpp)
+                       -I${PROJECT_BINARY_DIR}/include -isystem ${_eigen_inc} -c -o ${CMAKE_CURRENT_BINARY_DIR}/core_strict_${_name}_${_simd}.o
+                       ${CMAKE_CURRENT_SOURCE_DIR}/umbrella_check.cpp)
     endforeach()
   endif()
 endforeach()

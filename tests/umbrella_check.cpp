@@ -1,5 +1,5 @@
 // Compiled as its own translation unit: the umbrella header needs nothing before it. CTest also
-// compiles it with g++ and clang++ at -std=c++17 -Wall -Wextra -Wpedantic -Werror, with and
+// compiles it (to an object) with g++ and clang++ at -std=c++17 -Wall -Wextra -Wpedantic -Werror, with and
 // without the vector extensions (core_strict_*): every template of the core instantiated here.
 #include "egoflow/egoflow.hpp"
 template class egoflow::SE2<float>;
@@ -11,10 +11,10 @@ template class egoflow::IntervalFit<double>;
 template class egoflow::EgoMotionEstimator<float>;
 template class egoflow::EgoMotionEstimator<double>;
 
-namespace {
+namespace egoflow_umbrella_check {
 template <class S>
-[[maybe_unused]] void instantiate(egoflow::EgoMotionEstimator<S>& est, const egoflow::MotionFieldView<S>& field,
-                                  const egoflow::InlineVectorFieldView<S>& records, egoflow::FieldFitWorkspace<S>& ws) {
+void instantiate(egoflow::EgoMotionEstimator<S>& est, const egoflow::MotionFieldView<S>& field,
+                 const egoflow::InlineVectorFieldView<S>& records, egoflow::FieldFitWorkspace<S>& ws) {
   est.update(field);
   est.update(records);
   (void)egoflow::fit_field_se2(field, egoflow::RansacOptions{}, ws);
@@ -24,4 +24,4 @@ template void instantiate<float>(egoflow::EgoMotionEstimator<float>&, const egof
                                  const egoflow::InlineVectorFieldView<float>&, egoflow::FieldFitWorkspace<float>&);
 template void instantiate<double>(egoflow::EgoMotionEstimator<double>&, const egoflow::MotionFieldView<double>&,
                                   const egoflow::InlineVectorFieldView<double>&, egoflow::FieldFitWorkspace<double>&);
-}  // namespace
+}  // namespace egoflow_umbrella_check

@@ -97,22 +97,21 @@ class TruncatedNormalMean {
   /// moments() and mass() in one look-up (the same values).
   void moments(float delta, float& c, float& kappa, float& mass) const noexcept {
     const float x = x0_ - delta * dx_;
-    if (x <= 0.0f || x >= float(kSize - 1)) {
-      moments(delta, c, kappa);
+    if (!look_up(x, delta, c, kappa)) {
       mass = 0.0f;
       return;
     }
     const int i = int(x);
     const float f = x - float(i);
-    const float* e = &table_[4 * std::size_t(i)];
-    c = e[0] + f * e[1];
-    kappa = e[2] + f * e[3];
     mass = mass_[std::size_t(i)] + f * (mass_[std::size_t(i) + 1] - mass_[std::size_t(i)]);
   }
   /// z − m and κ (see the top) for a value rounded to r when the prediction is m (delta = m − r).
-  void moments(float delta, float& c, float& kappa) const noexcept {
+  void moments(float delta, float& c, float& kappa) const noexcept { look_up(x0_ - delta * dx_, delta, c, kappa); }
+
+ private:
+  // c and κ at table position x of offset delta; false beyond the table (then from the tails).
+  bool look_up(float x, float delta, float& c, float& kappa) const noexcept {
     // Beyond the table, the tails' asymptote: N(0,1) truncated at a has its mean at a + 1/a − 2/a³.
-    const float x = x0_ - delta * dx_;
     if (x <= 0.0f || x >= float(kSize - 1)) {
       const float a = float((-0.5 * quantum_ - double(delta)) / sigma_);
       // … and its variance at 1/a² − 6/a⁴.
@@ -120,16 +119,16 @@ class TruncatedNormalMean {
       const float inv2 = 1.0f / (edge * edge);
       c = float(sigma_) * (edge + 1.0f / edge - 2.0f * inv2 / edge);
       kappa = std::min(1.0f, 1.0f - inv2 + 6.0f * inv2 * inv2);
-      return;
+      return false;
     }
     const int i = int(x);
     const float f = x - float(i);
     const float* e = &table_[4 * std::size_t(i)];
     c = e[0] + f * e[1];
     kappa = e[2] + f * e[3];
+    return true;
   }
 
- private:
   static constexpr int kSize = 2048;
   static constexpr double kTail = 6.0;
   double sigma_ = 0, quantum_ = 0, lo_ = 0, step_ = 1;
