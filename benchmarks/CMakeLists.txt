@@ -9,9 +9,9 @@ else()
   message(STATUS "egoflow: OpenCV not found, bench_estimator (egoflow vs OpenCV) not built")
 endif()
 
-if(TARGET egoflow_recorded)
+if(TARGET egoflow_runtime)
   add_executable(bench_replay bench_replay.cpp)
-  target_link_libraries(bench_replay PRIVATE egoflow::recorded benchmark::benchmark egoflow_warnings)
+  target_link_libraries(bench_replay PRIVATE egoflow::runtime benchmark::benchmark egoflow_warnings)
   target_compile_definitions(bench_replay PRIVATE EGOFLOW_SAMPLE_DIR="${PROJECT_SOURCE_DIR}/data/sample")
 endif()
 

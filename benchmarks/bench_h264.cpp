@@ -33,11 +33,11 @@ BENCHMARK(BM_decode_plain)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 BENCHMARK(BM_decode_with_vectors)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
 void BM_replay_h264(benchmark::State& state) {
-  egoflow::recorded::ReplayOptions opt;
+  egoflow::runtime::ReplayOptions opt;
   opt.source = "h264";
   opt.source_factory = egoflow::ffmpeg::h264_replay_source();
   std::size_t frames = 0;
-  for (auto _ : state) frames += egoflow::recorded::replay(kSample, opt, [](const egoflow::EgoMotionEstimate&) {}).frames;
+  for (auto _ : state) frames += egoflow::runtime::replay(kSample, opt, [](const egoflow::EgoMotionEstimate&) {}).frames;
   state.counters["frames_per_s"] = benchmark::Counter(double(frames), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_replay_h264)->Unit(benchmark::kMillisecond)->MinTime(2.0);

@@ -35,14 +35,14 @@ void BM_live_vs_replay(benchmark::State& state) {
   if (state.range(0) >= 1) c.udp = "127.0.0.1:9";  // discard
   char tmpl[] = "/tmp/egoflow_bench_live_XXXXXX";
   if (state.range(0) >= 2) c.record_dir = std::string(mkdtemp(tmpl)) + "/rec";
-  egoflow::recorded::ReplayOptions ro;
+  egoflow::runtime::ReplayOptions ro;
   ro.single_precision = true;
   std::atomic<bool> stop{false};
   double live_s = 0, replay_s = 0;
   std::size_t frames = 0;
   for (auto _ : state) {
     const double l = seconds_of([&] { frames += egoflow::live::run(c, stop).pipeline.frames; });
-    const double r = seconds_of([&] { egoflow::recorded::replay(kSample, ro, [](const egoflow::EgoMotionEstimate&) {}); });
+    const double r = seconds_of([&] { egoflow::runtime::replay(kSample, ro, [](const egoflow::EgoMotionEstimate&) {}); });
     live_s += l;
     replay_s += r;
     state.SetIterationTime(l);

@@ -6,17 +6,17 @@
 
 #include <cstdio>
 
-#include "egoflow/recorded/replay.hpp"
+#include "egoflow/runtime/recording_sources.hpp"
 
 namespace {
 const std::string kSample = EGOFLOW_SAMPLE_DIR;
 
 void BM_replay_sample(benchmark::State& state) {
-  egoflow::recorded::ReplayOptions opt;
+  egoflow::runtime::ReplayOptions opt;
   opt.single_precision = state.range(0) != 0;
   std::size_t frames = 0, valid = 0;
   for (auto _ : state) {
-    const auto s = egoflow::recorded::replay(kSample, opt, [&](const egoflow::EgoMotionEstimate& e) { valid += e.valid; });
+    const auto s = egoflow::runtime::replay(kSample, opt, [&](const egoflow::EgoMotionEstimate& e) { valid += e.valid; });
     frames += s.frames;
   }
   state.counters["frames_per_s"] = benchmark::Counter(double(frames), benchmark::Counter::kIsRate);

@@ -1,4 +1,4 @@
-// Example 5 — read the Raspberry Pi encoder's motion vectors from a pipe (core + pi).
+// Example 5 — read the Raspberry Pi encoder's motion vectors from a pipe (core + pi, on the runtime's MotionSource).
 //
 // raspivid writes the encoder's vectors with -x (one block of (cols+1)·rows records
 // {int8 x, int8 y, uint16 sad} per frame); pipe them in and fit each frame:
@@ -22,7 +22,7 @@ int main(int argc, char** argv) {
     const auto source = egoflow::pi::open_raspivid(opt, cam);  // frames stamped on arrival (no -pts)
     const egoflow::InlineVectorLayout layout{cam.width_px, cam.height_px, 16};
     egoflow::FieldFitWorkspace<float> ws(layout.blocks());
-    egoflow::recorded::MotionFrame frame;
+    egoflow::runtime::MotionFrame frame;
     std::size_t frames = 0, fitted = 0;
     while (source->next(frame)) {  // blocks until the encoder's next frame; false at the end
       ++frames;
@@ -38,7 +38,7 @@ int main(int argc, char** argv) {
     for (const auto& w : source->warnings()) std::fprintf(stderr, "warning: %s\n", w.c_str());
     std::printf("%zu frames, %zu fitted\n", frames, fitted);
     return fitted > 0 ? 0 : 1;
-  } catch (const egoflow::recorded::FormatError& err) {
+  } catch (const egoflow::runtime::SourceError& err) {  // names the path that cannot be opened
     std::fprintf(stderr, "%s\n", err.what());
     return 1;
   }

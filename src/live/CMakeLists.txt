@@ -1,7 +1,7 @@
 # egoflow::live — the sensor on the vehicle: device (or file stand-in) sources through the same
 # pipeline as replay, CSV/UDP output, recording. Devices come from whichever backends are built.
 add_library(egoflow_live STATIC config.cpp live.cpp)
-target_link_libraries(egoflow_live PUBLIC egoflow_core egoflow_recorded PRIVATE egoflow_pi Threads::Threads)
+target_link_libraries(egoflow_live PUBLIC egoflow_runtime PRIVATE egoflow_pi Threads::Threads)
 foreach(_c i2c serial gpio)
   if(TARGET egoflow_${_c})
     string(TOUPPER ${_c} _C)

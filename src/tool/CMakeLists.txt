@@ -2,8 +2,8 @@
 # directory, share/egoflow/), so the tool finds its modules and plot scripts the same way in both:
 # relative to its own executable.
 find_package(CLI11 CONFIG REQUIRED)
-if(NOT TARGET egoflow_recorded)
-  message(STATUS "egoflow tool: off (needs the recorded component)")
+if(NOT TARGET egoflow_runtime)
+  message(STATUS "egoflow tool: off (needs the recorded component and the runtime)")
   return()
 endif()
 
@@ -22,7 +22,7 @@ get_filename_component(_build_modules "${_build_bin}/${_rel_MODULE}" ABSOLUTE)
 get_filename_component(_build_scripts "${_build_bin}/${_rel_SCRIPT}" ABSOLUTE)
 
 add_executable(egoflow main.cpp modules.cpp cmd_replay.cpp cmd_limits.cpp cmd_sim.cpp cmd_show.cpp plotting.cpp)
-target_link_libraries(egoflow PRIVATE egoflow::recorded CLI11::CLI11 egoflow_warnings ${CMAKE_DL_LIBS})
+target_link_libraries(egoflow PRIVATE egoflow::runtime egoflow_scoring CLI11::CLI11 egoflow_warnings ${CMAKE_DL_LIBS})
 set_target_properties(egoflow PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${_build_bin})
 if(TARGET egoflow_live)
   target_sources(egoflow PRIVATE cmd_live.cpp)

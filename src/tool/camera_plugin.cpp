@@ -11,8 +11,8 @@ namespace egoflow::tool {
 
 namespace {
 
-std::unique_ptr<recorded::MotionSource> open_camera(const std::string& device, const CameraModel<double>& cam, double origin,
-                                                    const std::string& video, const std::atomic<bool>* stop) {
+std::unique_ptr<runtime::MotionSource> open_camera(const std::string& device, const CameraModel<double>& cam, double origin,
+                                                   const std::string& video, const std::atomic<bool>* stop) {
   v4l2::CaptureOptions co;
   co.path = device;
   co.width_px = cam.width_px;

@@ -4,24 +4,25 @@
 
 #include <cmath>
 #include <cstdio>
-#include <memory>
 #include <string>
 
 #include "commands.hpp"
-#include "egoflow/recorded/replay.hpp"
+#include "egoflow/runtime/recording_sources.hpp"
+#include "egoflow/runtime/sink.hpp"
 #include "modules.hpp"
 #include "plotting.hpp"
+#include "scoring.hpp"
 #include "source_module.hpp"
 
 namespace egoflow::tool {
 
 namespace {
 
-recorded::MotionSourceFactory load_source_module(const std::string& name) {
+runtime::MotionSourceFactory load_source_module(const std::string& name) {
   return module<SourceModule>(name, "--source " + name)->factory();
 }
 
-void print_score(const std::string& name, const recorded::Score& s) {
+void print_score(const std::string& name, const tool::Score& s) {
   std::printf(
       "\n| recording | pairs | valid | mean velocity error (m/s) | std (m/s) | yaw-rate RMS (deg/s) | final position error | "
       "path |\n");
@@ -90,7 +91,7 @@ void add_replay(CLI::App& app) {
   cmd->add_flag("--no-stationary", a->no_stationary, "No stationary detection (velocity held at 0, gyro bias from the gyro)");
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
   cmd->callback([a]() {
-    recorded::ReplayOptions opt;
+    runtime::ReplayOptions opt;
     opt.source = a->source;
     if (a->source != "vectors") {
       opt.source_factory = load_source_module(a->source);
@@ -113,22 +114,17 @@ void add_replay(CLI::App& app) {
     opt.single_precision = a->single;
     opt.fixed_height_m = a->height;
     opt.estimator.model = a->model == "similarity" ? MotionModel::similarity : MotionModel::se2;
-    std::FILE* out = nullptr;
-    std::unique_ptr<std::FILE, int (*)(std::FILE*)> guard(nullptr, &std::fclose);
+    // Outputs: the runtime's sinks (the estimate CSV here), all given every estimate in order.
+    runtime::SinkSet sinks;
     std::string csv = a->output;
     if (csv.empty() && !a->plot.empty()) csv = a->plot + ".csv";
-    if (!csv.empty()) {
-      out = std::fopen(csv.c_str(), "wb");
-      if (!out) throw recorded::FormatError(csv + ": cannot create");
-      guard.reset(out);
-      recorded::write_estimate_header(out);
-    }
-    std::vector<recorded::EstimateRow> rows;
+    if (!csv.empty()) sinks.add(runtime::csv_sink(csv, false));
+    std::vector<tool::EstimateRow> rows;
     const bool tty = !a->quiet && isatty(STDERR_FILENO);
-    const auto summary = recorded::replay(
+    const auto summary = runtime::replay(
         a->dir, opt,
         [&](const EgoMotionEstimate& e) {
-          if (out) recorded::write_estimate_row(out, e);
+          sinks.write(e);
           rows.push_back({e.t_s, e.velocity_mps.x(), e.velocity_mps.y(), e.yaw_rate_rps, e.x_m, e.y_m, e.yaw_rad, e.valid});
         },
         [&](std::size_t done, std::size_t total) {
@@ -141,12 +137,10 @@ void add_replay(CLI::App& app) {
     for (const auto& w : summary.warnings) std::fprintf(stderr, "egoflow: warning: %s\n", w.c_str());
     std::printf("replayed %s: %zu frames, %zu pairs, %zu valid (source %s)\n", a->dir.c_str(), summary.frames, summary.pairs,
                 summary.valid, a->source.c_str());
-    if (out) {
-      std::fflush(out);
-      guard.reset();
-    }
+    sinks.close();
+    if (sinks.errors()) throw runtime::SourceError(csv + ": " + std::to_string(sinks.errors()) + " rows could not be written");
     const std::string truth = a->dir + "/truth.csv";
-    if (recorded::file_exists(truth)) print_score(base_name(a->dir), recorded::score(recorded::read_truth(truth), rows));
+    if (recorded::file_exists(truth)) print_score(base_name(a->dir), tool::score(recorded::read_truth(truth), rows));
     if (!a->plot.empty()) {
       std::vector<std::string> args{csv, a->plot};
       if (recorded::file_exists(truth)) args.insert(args.end(), {"--truth", truth});
@@ -163,7 +157,7 @@ void add_score(CLI::App& app) {
   cmd->add_option("dir", *dir, "Recording directory (with truth.csv)")->required();
   cmd->add_option("estimates", *est, "Estimate CSV from egoflow replay --output")->required();
   cmd->callback([dir, est]() {
-    const auto s = recorded::score(recorded::read_truth(*dir + "/truth.csv"), recorded::read_estimates(*est));
+    const auto s = tool::score(recorded::read_truth(*dir + "/truth.csv"), tool::read_estimates(*est));
     print_score(base_name(*dir), s);
   });
 }

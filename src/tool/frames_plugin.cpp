@@ -3,7 +3,7 @@
 #include "source_module.hpp"
 
 namespace {
-egoflow::recorded::MotionSourceFactory frames_source() { return egoflow::opencv::frames_replay_source(); }
+egoflow::runtime::MotionSourceFactory frames_source() { return egoflow::opencv::frames_replay_source(); }
 }  // namespace
 
 extern "C" __attribute__((visibility("default"))) const void* egoflow_frames_module() {

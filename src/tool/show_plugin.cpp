@@ -12,7 +12,7 @@
 
 #include "egoflow/ffmpeg/replay_source.hpp"
 #include "egoflow/opencv/frame_source.hpp"
-#include "egoflow/recorded/replay.hpp"
+#include "egoflow/runtime/recording_sources.hpp"
 #include "egoflow/solvers/procrustes.hpp"
 #include "show_module.hpp"
 
@@ -38,7 +38,7 @@ bool fit_inliers(const std::vector<MotionVector<float>>& v, const std::vector<st
   return fit_sim2_least_squares(c, nullptr, sx.size(), prev_T_curr);
 }
 
-void draw(cv::Mat& img, const recorded::FieldInspection& fi, double scale, double arrow_scale) {
+void draw(cv::Mat& img, const runtime::FieldInspection& fi, double scale, double arrow_scale) {
   const auto& v = *fi.vectors;
   const auto& in = *fi.inliers;
   auto pt = [&](const Eigen::Vector2d& p) { return cv::Point2d((p.x() + 0.5) * scale - 0.5, (p.y() + 0.5) * scale - 0.5); };
@@ -104,7 +104,7 @@ std::size_t show(const ShowOptions& o) {
   if (o.frame >= 0 && (o.frame < 1 || std::size_t(o.frame) >= times.size()))
     throw std::runtime_error("show: --frame " + std::to_string(o.frame) + " is not a frame pair of " + o.dir + " (1 to " +
                              std::to_string(times.size() - 1) + "; frame 0 has no field)");
-  recorded::ReplayOptions ro;
+  runtime::ReplayOptions ro;
   ro.source = o.source;
   if (o.source == "h264")
     ro.source_factory = ffmpeg::h264_replay_source();
@@ -130,7 +130,7 @@ std::size_t show(const ShowOptions& o) {
     if (!writer.isOpened()) throw std::runtime_error(o.video + ": no video writer opens for this file (try .mp4 or .avi)");
   }
   std::size_t drawn = 0;
-  ro.inspect = [&](const recorded::FieldInspection& fi) {
+  ro.inspect = [&](const runtime::FieldInspection& fi) {
     if (o.frame >= 0 && fi.frame != std::size_t(o.frame)) return;
     double t = 0;
     while (video && decoded <= fi.frame) {
@@ -151,7 +151,7 @@ std::size_t show(const ShowOptions& o) {
     if (o.frame >= 0 && !cv::imwrite(o.png, canvas, {cv::IMWRITE_PNG_COMPRESSION, 9}))
       throw std::runtime_error(o.png + ": cannot write the picture");
   };
-  recorded::replay(o.dir, ro, [](const EgoMotionEstimate&) {});
+  runtime::replay(o.dir, ro, [](const EgoMotionEstimate&) {});
   return drawn;
 }
 

@@ -253,7 +253,7 @@ TEST_CASE("Bad input: missing, not H.264, garbage, truncated", "[ffmpeg][errors]
 }
 
 TEST_CASE("The bundled sample through the h264 source meets the agile-flight targets", "[ffmpeg][e2e]") {
-  recorded::ReplayOptions opt;
+  runtime::ReplayOptions opt;
   opt.source = "h264";
   opt.source_factory = ffmpeg::h264_replay_source();
   testing::check_agile_targets(testing::replay_and_score(std::string(EGOFLOW_TEST_DATA_DIR) + "/sample", opt));

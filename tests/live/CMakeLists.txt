@@ -1,4 +1,4 @@
-egoflow_test(test_live SOURCES test_live.cpp LIBS egoflow_live egoflow_recorded)
+egoflow_test(test_live SOURCES test_live.cpp LIBS egoflow_live egoflow_scoring)
 target_compile_definitions(test_live PRIVATE EGOFLOW_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 if(TARGET egoflow_ffmpeg)
   target_link_libraries(test_live PRIVATE egoflow_ffmpeg)

@@ -19,6 +19,8 @@
 #include <utility>
 
 #include "egoflow/live/live.hpp"
+#include "egoflow/runtime/estimate_csv.hpp"
+#include "scoring.hpp"
 #include "support/recording_writer.hpp"
 
 using namespace egoflow;
@@ -67,8 +69,8 @@ live::LiveConfig stand_ins(const std::string& rec, const std::string& out_csv) {
 std::string replay_csv(const std::string& dir) {
   const std::string out = dir + "/replay_est.csv";
   std::FILE* f = std::fopen(out.c_str(), "wb");
-  recorded::write_estimate_header(f);
-  recorded::replay(dir, {}, [&](const EgoMotionEstimate& e) { recorded::write_estimate_row(f, e); });
+  runtime::write_estimate_header(f);
+  runtime::replay(dir, {}, [&](const EgoMotionEstimate& e) { runtime::write_estimate_row(f, e); });
   std::fclose(f);
   return slurp(out);
 }
@@ -418,17 +420,17 @@ TEST_CASE("live from camera frames through the H.264 encoder; the recording's vi
   // The recording has the stream itself: replaying it through FFmpeg gives the live estimates.
   REQUIRE(recorded::file_exists(dir + "/rec/video.h264"));
   CHECK(recorded::read_frames_pts(dir + "/rec/frames.pts").size() == 40);
-  recorded::ReplayOptions ro;
+  runtime::ReplayOptions ro;
   ro.source = "h264";
   ro.source_factory = ffmpeg::h264_replay_source();
   ro.fixed_height_m = 1.0;
   std::FILE* f = std::fopen((dir + "/replayed.csv").c_str(), "wb");
-  recorded::write_estimate_header(f);
-  recorded::replay(dir + "/rec", ro, [&](const EgoMotionEstimate& e) { recorded::write_estimate_row(f, e); });
+  runtime::write_estimate_header(f);
+  runtime::replay(dir + "/rec", ro, [&](const EgoMotionEstimate& e) { runtime::write_estimate_row(f, e); });
   std::fclose(f);
   CHECK(slurp(dir + "/replayed.csv") == slurp(dir + "/est.csv"));
   // The motion is what was rendered: 0.0087 rad per frame at 30 fps.
-  const auto est = recorded::read_estimates(dir + "/est.csv");
+  const auto est = tool::read_estimates(dir + "/est.csv");
   CHECK(est.back().yaw_rate_rps == Approx(0.0087 * 30).epsilon(0.01));
 }
 #endif

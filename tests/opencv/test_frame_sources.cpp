@@ -8,7 +8,7 @@
 
 #include "egoflow/egoflow.hpp"
 #include "egoflow/opencv/frame_source.hpp"
-#include "egoflow/recorded/replay.hpp"
+#include "egoflow/runtime/recording_sources.hpp"
 #include "support/render.hpp"
 #include "support/replay_score.hpp"
 
@@ -83,7 +83,7 @@ TEST_CASE("Frame source errors name the file and what was expected", "[opencv][f
 }
 
 TEST_CASE("A recording's video through --source frames meets the agile-flight targets", "[opencv][e2e]") {
-  recorded::ReplayOptions opt;
+  runtime::ReplayOptions opt;
   opt.source = "frames";
   opt.source_factory = opencv::frames_replay_source();
   testing::check_agile_targets(testing::replay_and_score(std::string(EGOFLOW_TEST_DATA_DIR) + "/sample", opt));
@@ -94,8 +94,8 @@ TEST_CASE("A recording whose video.h264 is not a video is refused with the file 
   const std::string dir = temp_dir("wrong_size");
   for (const char* f : {"camera.yaml", "frames.pts", "gyro.csv", "range.csv"}) fs::copy(src + "/" + f, dir + "/" + f);
   { std::ofstream(dir + "/video.h264") << std::string(4096, '\x55'); }
-  recorded::ReplayOptions opt;
+  runtime::ReplayOptions opt;
   opt.source = "frames";
   opt.source_factory = opencv::frames_replay_source();
-  CHECK_THROWS_WITH(recorded::replay(dir, opt, [](const EgoMotionEstimate&) {}), Catch::Contains("video.h264"));
+  CHECK_THROWS_WITH(runtime::replay(dir, opt, [](const EgoMotionEstimate&) {}), Catch::Contains("video.h264"));
 }

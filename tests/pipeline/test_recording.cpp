@@ -6,7 +6,9 @@
 #include <fstream>
 #include <string>
 
-#include "egoflow/recorded/replay.hpp"
+#include "egoflow/runtime/estimate_csv.hpp"
+#include "egoflow/runtime/recording_sources.hpp"
+#include "scoring.hpp"
 #include "support/recording_writer.hpp"
 
 using namespace egoflow;
@@ -29,9 +31,9 @@ std::string fresh(const std::string& name, double seconds = 1.0) {
   return dir;
 }
 
-recorded::ReplaySummary run(const std::string& dir, recorded::ReplayOptions opt = {},
-                            std::vector<EgoMotionEstimate>* out = nullptr) {
-  return recorded::replay(dir, opt, [&](const EgoMotionEstimate& e) {
+runtime::RunSummary run(const std::string& dir, runtime::ReplayOptions opt = runtime::ReplayOptions(),
+                        std::vector<EgoMotionEstimate>* out = nullptr) {
+  return runtime::replay(dir, opt, [&](const EgoMotionEstimate& e) {
     if (out) out->push_back(e);
   });
 }
@@ -72,10 +74,10 @@ TEST_CASE("A synthetic recording replays end to end", "[recording]") {
   // Written and read back, then scored against truth.csv.
   const std::string csv = dir + "/est.csv";
   std::FILE* f = std::fopen(csv.c_str(), "wb");
-  recorded::write_estimate_header(f);
-  for (const auto& e : est) recorded::write_estimate_row(f, e);
+  runtime::write_estimate_header(f);
+  for (const auto& e : est) runtime::write_estimate_row(f, e);
   std::fclose(f);
-  const auto s = recorded::score(recorded::read_truth(dir + "/truth.csv"), recorded::read_estimates(csv));
+  const auto s = tool::score(recorded::read_truth(dir + "/truth.csv"), tool::read_estimates(csv));
   CHECK(s.pairs == 60);
   CHECK(s.valid == 60);
   // 2-px records at 0.5 m/s and 1 m, fitted as intervals: measured 0.0011 m/s, 0.016 deg/s and
@@ -99,12 +101,12 @@ TEST_CASE("score() by hand: truth in the interval's middle heading, yaw RMS, fin
   // Mean error 0.03, std √((0.05² + 0.01²)/2 − 0.03²) = 0.02; yaw RMS 0.1 rad/s = 5.729578 deg/s.
   // Final position: truth (0.15, 0.05) from a start at yaw 0, estimate (0.18, 0.01): 0.05 m of a
   // path of 0.1 + 0.05·√2 = 0.170711 m, 29.2893 %.
-  const std::vector<recorded::EstimateRow> est{
+  const std::vector<tool::EstimateRow> est{
       {0.0, 0, 0, 0, 0, 0, 0, false},
       {0.1, 1.025004, -0.059833, 2.1, 0.10, 0.0, 0.21, true},
       {0.2, 0.655240, 0.255821, 3.9, 0.18, 0.01, 0.60, true},
   };
-  const auto s = recorded::score(truth, est);
+  const auto s = tool::score(truth, est);
   CHECK(s.pairs == 3);
   CHECK(s.matched == 2);
   CHECK(s.valid == 2);
@@ -119,7 +121,7 @@ TEST_CASE("score() by hand: truth in the interval's middle heading, yaw RMS, fin
   // Across ±π the middle heading is the mean of the unwrapped yaws (3.1 and 3.1 + 0.083185 = π),
   // not of the wrapped ones (0): the chord (1, 0) reads (−1, 0) there.
   const std::vector<recorded::TruthRow> across{{0.0, 0, 0, 1, 0, 0, 3.1}, {0.1, 0.1, 0, 1, 0, 0, -3.1}};
-  const auto w = recorded::score(across, {{0.1, -1.0, 0.0, 0.831853, 0, 0, 0, true}});
+  const auto w = tool::score(across, {{0.1, -1.0, 0.0, 0.831853, 0, 0, 0, true}});
   CHECK(w.mean_velocity_error_mps < 1e-6);
   CHECK(w.yaw_rate_rms_dps < 1e-4);  // Δψ = 2π − 6.2 = 0.0831853 rad over 0.1 s
 }
@@ -137,9 +139,9 @@ TEST_CASE("The inspection hook shows each pair's field and the fit's inliers", "
       v[at + 1] = char(-40);
     }
   write_file(dir + "/vectors.bin", v);
-  recorded::ReplayOptions opt;
+  runtime::ReplayOptions opt;
   std::size_t calls = 0;
-  opt.inspect = [&](const recorded::FieldInspection& fi) {
+  opt.inspect = [&](const runtime::FieldInspection& fi) {
     ++calls;
     REQUIRE(fi.vectors->size() == 900);
     REQUIRE(fi.inliers->size() == 900);
@@ -209,7 +211,7 @@ TEST_CASE("Range limits are the sensor's: a sonar that reads below 0.30 m", "[re
   for (int i = 0; i < 20; ++i) text += std::to_string(-0.5 + 0.1 * i) + ",0.250\n";
   write_file(dir + "/range.csv", text);
   CHECK(run(dir).valid == 0);
-  recorded::ReplayOptions opt;
+  runtime::ReplayOptions opt;
   opt.estimator.range.min_range_m = 0.10;
   CHECK(run(dir, opt).valid == 30);
   // And the maximum: at 0.25 m a 0.20-m sensor has no echo.
@@ -245,7 +247,7 @@ TEST_CASE("A missing gyro.csv runs uncompensated with a warning; a missing range
   const std::string d2 = fresh("norange");
   std::remove((d2 + "/range.csv").c_str());
   CHECK_THROWS_WITH(run(d2), Contains("range.csv") && Contains("--height"));
-  recorded::ReplayOptions opt;
+  runtime::ReplayOptions opt;
   opt.fixed_height_m = 1.0;
   est.clear();
   CHECK(run(d2, opt, &est).valid == 30);
@@ -255,13 +257,13 @@ TEST_CASE("A missing gyro.csv runs uncompensated with a warning; a missing range
 TEST_CASE("The bundled sample recording meets the accuracy targets", "[recording][e2e]") {
   const std::string dir = std::string(EGOFLOW_TEST_DATA_DIR) + "/sample";
   for (const bool single : {false, true}) {
-    recorded::ReplayOptions opt;
+    runtime::ReplayOptions opt;
     opt.single_precision = single;
-    std::vector<recorded::EstimateRow> rows;
-    const auto sum = recorded::replay(dir, opt, [&](const EgoMotionEstimate& e) {
+    std::vector<tool::EstimateRow> rows;
+    const auto sum = runtime::replay(dir, opt, [&](const EgoMotionEstimate& e) {
       rows.push_back({e.t_s, e.velocity_mps.x(), e.velocity_mps.y(), e.yaw_rate_rps, e.x_m, e.y_m, e.yaw_rad, e.valid});
     });
-    const auto s = recorded::score(recorded::read_truth(dir + "/truth.csv"), rows);
+    const auto s = tool::score(recorded::read_truth(dir + "/truth.csv"), rows);
     INFO((single ? "float" : "double") << ": mean " << s.mean_velocity_error_mps << " yaw " << s.yaw_rate_rms_dps << " pos "
                                        << s.final_position_error_pct() << " %");
     CHECK(sum.pairs == 599);

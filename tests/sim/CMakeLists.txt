@@ -1,2 +1,2 @@
 egoflow_test(test_sim SOURCES test_trajectory.cpp test_render.cpp test_simulator.cpp
-             LIBS egoflow_sim egoflow_ffmpeg egoflow_opencv egoflow_recorded)
+             LIBS egoflow_sim egoflow_ffmpeg egoflow_opencv egoflow_scoring)

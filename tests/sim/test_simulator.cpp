@@ -87,7 +87,7 @@ Tolerance tolerance(const sim::SimOptions& o, const sim::SimSummary& s, double h
 // yaw_dps and position_m: the measured values with a margin below 2× (given at each call).
 void check_score(const testing::ReplayScore& r, Tolerance tol, double yaw_dps, double position_m, double max_invalid = 0.02) {
   tol.yaw_dps = yaw_dps;
-  const recorded::Score& s = r.score;
+  const tool::Score& s = r.score;
   INFO("mean " << s.mean_velocity_error_mps << " (tol " << tol.velocity_mps << ") yaw " << s.yaw_rate_rms_dps << " (tol "
                << tol.yaw_dps << ") pos " << s.final_position_error_m << " of " << s.path_length_m << " invalid "
                << s.invalid_share());
@@ -180,19 +180,19 @@ TEST_CASE("a simulated flight replays through all three motion sources within it
   }
 
   SECTION("vectors.bin (the Pi encoder's 2-px vectors)") {
-    recorded::ReplayOptions ro;
+    runtime::ReplayOptions ro;
     // measured 0.0179 m/s, 0.123 deg/s, 0.009 m
     check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, true), 0.2, 0.015);
   }
   SECTION("video.h264 through FFmpeg") {
-    recorded::ReplayOptions ro;
+    runtime::ReplayOptions ro;
     ro.source = "h264";
     ro.source_factory = ffmpeg::h264_replay_source();
     // measured 0.0043 m/s, 0.124 deg/s, 0.009 m
     check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, false), 0.2, 0.015);
   }
   SECTION("decoded frames through egoflow's block matching") {
-    recorded::ReplayOptions ro;
+    runtime::ReplayOptions ro;
     ro.source = "frames";
     ro.source_factory = opencv::frames_replay_source();
     // measured 0.0044 m/s, 0.137 deg/s, 0.005 m
@@ -246,7 +246,7 @@ TEST_CASE("dropped frames, jitter, brightness change and moving objects", "[sim]
   CHECK(stat((o.out_dir + "/attitude.csv").c_str(), &st) != 0);
   // The objects' blocks disagree with the ground's motion.
   CHECK(s.outlier_share > 0.005);
-  recorded::ReplayOptions ro;
+  runtime::ReplayOptions ro;
   ro.source = "h264";
   ro.source_factory = ffmpeg::h264_replay_source();
   const auto r = testing::replay_and_score(o.out_dir, ro);
@@ -266,9 +266,9 @@ TEST_CASE("the fast agile flight: the Pi vectors' final position within max(1 %,
   o.seed = 3;
   const sim::SimSummary s = sim::simulate(o);
   REQUIRE(s.frames == 451);
-  recorded::ReplayOptions ro;
+  runtime::ReplayOptions ro;
   const auto r = testing::replay_and_score(o.out_dir, ro);
-  const recorded::Score& sc = r.score;
+  const tool::Score& sc = r.score;
   INFO("mean " << sc.mean_velocity_error_mps << " yaw " << sc.yaw_rate_rms_dps << " pos " << sc.final_position_error_m << " m of "
                << sc.path_length_m << " m (" << sc.final_position_error_pct() << " %)");
   CHECK(sc.invalid_share() == 0);
@@ -334,8 +334,8 @@ TEST_CASE("the Pi encoder model: a still scene's vectors carry the Pi's statisti
     CHECK(zero < 0.95);
     // The vectors source bridges the all-zero blocks as intra_frame, never a measured standstill.
     std::size_t vec_intra = 0;
-    recorded::replay(o.out_dir, recorded::ReplayOptions{},
-                     [&](const EgoMotionEstimate& e) { vec_intra += e.status == Status::intra_frame; });
+    runtime::replay(o.out_dir, runtime::ReplayOptions{},
+                    [&](const EgoMotionEstimate& e) { vec_intra += e.status == Status::intra_frame; });
     CHECK(vec_intra == 5);
   }
 }
@@ -346,11 +346,11 @@ struct StillRun {
   double mean_speed_mps = 0, bias_z_rps = 0, stationary_share = 0;
   std::size_t intra = 0, rows = 0;
 };
-StillRun run_still(const std::string& dir, const recorded::ReplayOptions& ro) {
+StillRun run_still(const std::string& dir, const runtime::ReplayOptions& ro) {
   StillRun s;
   double sum = 0;
   std::size_t valid = 0, still = 0;
-  recorded::replay(dir, ro, [&](const EgoMotionEstimate& e) {
+  runtime::replay(dir, ro, [&](const EgoMotionEstimate& e) {
     if (e.status == Status::first_frame) return;
     ++s.rows;
     if (e.status == Status::intra_frame) ++s.intra;
@@ -387,7 +387,7 @@ TEST_CASE("a still camera with the Pi encoder, a person walking through: no moti
   REQUIRE(s.frames == 301);
   for (const char* source : {"vectors", "h264"}) {
     DYNAMIC_SECTION(source) {
-      recorded::ReplayOptions ro;
+      runtime::ReplayOptions ro;
       ro.source = source;
       if (ro.source == "h264") ro.source_factory = ffmpeg::h264_replay_source();
       const StillRun r = run_still(o.out_dir, ro);
@@ -419,12 +419,12 @@ TEST_CASE("a bias-free gyro stays bias-free: heading within 1.5 deg over 30 s of
   const auto truth = recorded::read_truth(o.out_dir + "/truth.csv");
   for (const char* source : {"vectors", "h264"}) {
     DYNAMIC_SECTION(source) {
-      recorded::ReplayOptions ro;
+      runtime::ReplayOptions ro;
       ro.source = source;
       if (ro.source == "h264") ro.source_factory = ffmpeg::h264_replay_source();
       double worst = 0;
       std::size_t k = 0;
-      recorded::replay(o.out_dir, ro, [&](const EgoMotionEstimate& e) {
+      runtime::replay(o.out_dir, ro, [&](const EgoMotionEstimate& e) {
         while (k < truth.size() && truth[k].t_s < e.t_s - 1e-6) ++k;
         if (k >= truth.size() || std::abs(truth[k].t_s - e.t_s) > 1e-6) return;
         worst = std::max(worst, std::abs(std::remainder(e.yaw_rad - (truth[k].yaw_rad - truth.front().yaw_rad), 2 * M_PI)));

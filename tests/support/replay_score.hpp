@@ -5,22 +5,23 @@
 #include <string>
 #include <vector>
 
-#include "egoflow/recorded/replay.hpp"
+#include "egoflow/runtime/recording_sources.hpp"
+#include "scoring.hpp"
 
 namespace egoflow::testing {
 
 struct ReplayScore {
-  recorded::ReplaySummary summary;
-  recorded::Score score;
+  runtime::RunSummary summary;
+  tool::Score score;
 };
 
-inline ReplayScore replay_and_score(const std::string& dir, const recorded::ReplayOptions& opt) {
-  std::vector<recorded::EstimateRow> rows;
+inline ReplayScore replay_and_score(const std::string& dir, const runtime::ReplayOptions& opt) {
+  std::vector<tool::EstimateRow> rows;
   ReplayScore r;
-  r.summary = recorded::replay(dir, opt, [&](const EgoMotionEstimate& e) {
+  r.summary = runtime::replay(dir, opt, [&](const EgoMotionEstimate& e) {
     rows.push_back({e.t_s, e.velocity_mps.x(), e.velocity_mps.y(), e.yaw_rate_rps, e.x_m, e.y_m, e.yaw_rad, e.valid});
   });
-  r.score = recorded::score(recorded::read_truth(dir + "/truth.csv"), rows);
+  r.score = tool::score(recorded::read_truth(dir + "/truth.csv"), rows);
   return r;
 }
 
@@ -28,7 +29,7 @@ inline ReplayScore replay_and_score(const std::string& dir, const recorded::Repl
 /// measured 0.0048 / 0.0044 m/s, 0.052 / 0.054 deg/s, 0.14 / 0.20 % — bounds ~1.4× those (the
 /// position's at 0.38 %), well inside the targets (0.012 m/s, 0.15 deg/s, 1 %).
 inline void check_agile_targets(const ReplayScore& r) {
-  const recorded::Score& s = r.score;
+  const tool::Score& s = r.score;
   INFO("mean " << s.mean_velocity_error_mps << " yaw " << s.yaw_rate_rms_dps << " pos " << s.final_position_error_pct());
   CHECK(r.summary.pairs == 599);
   CHECK(s.invalid_share() == 0);

@@ -8,7 +8,8 @@
 #include <memory>
 
 #include "egoflow/ffmpeg/live_encoder.hpp"
-#include "egoflow/recorded/replay.hpp"
+#include "egoflow/pipeline/camera.hpp"
+#include "egoflow/runtime/source.hpp"
 
 namespace egoflow::ffmpeg {
 
@@ -16,6 +17,6 @@ namespace egoflow::ffmpeg {
 using FrameProvider = std::function<bool(const std::uint8_t*& luma, int& stride, double& t_s)>;
 
 /// Throws Error if no encoder opens.
-std::unique_ptr<recorded::MotionSource> encoding_source(FrameProvider next, const LiveEncoderOptions& opt);
+std::unique_ptr<runtime::MotionSource> encoding_source(FrameProvider next, const LiveEncoderOptions& opt);
 
 }  // namespace egoflow::ffmpeg

@@ -1,6 +1,6 @@
 #pragma once
 // egoflow::live — the sensor on the vehicle: a motion source, the gyro and the range finder run
-// together through the same pipeline as `replay` (recorded::run_pipeline), at frame rate, with the
+// together through the same pipeline as `replay` (runtime::run_pipeline), at frame rate, with the
 // estimate as CSV on stdout and/or UDP, a status line, and an optional recording of everything.
 //
 // Sources are named by URIs (docs/live.md):
@@ -24,7 +24,8 @@
 #include <memory>
 #include <string>
 
-#include "egoflow/recorded/replay.hpp"
+#include "egoflow/runtime/recording_sources.hpp"
+#include "egoflow/runtime/registry.hpp"
 
 namespace egoflow::i2c {
 class Device;
@@ -45,16 +46,16 @@ struct LiveConfig {
   bool pts_on_arrival = true;  ///< raspivid -pts: first frame at its arrival (false: the pts are the sensors' clock)
   GyroConfig gyro;
   std::string range = "none", attitude = "none";
-  bool realtime = false;             ///< pace file stand-ins to their timestamps
-  std::string csv = "stdout";        ///< stdout, none or a file
-  std::string udp = "none";          ///< host:port
-  std::string status = "auto";       ///< auto (on a terminal), on, off
-  std::string record_dir;            ///< write a recording of the run here (empty: none)
-  recorded::ReplayOptions pipeline;  ///< estimator options (camera_R_gyro, time offset, model, fixed height)
+  bool realtime = false;            ///< pace file stand-ins to their timestamps
+  std::string csv = "stdout";       ///< stdout, none or a file
+  std::string udp = "none";         ///< host:port
+  std::string status = "auto";      ///< auto (on a terminal), on, off
+  std::string record_dir;           ///< write a recording of the run here (empty: none)
+  runtime::ReplayOptions pipeline;  ///< estimator options (camera_R_gyro, time offset, model, fixed height)
   /// Opens `camera:` sources: (device, camera model, clock origin, video file to record or "").
   /// The tool fills it from its camera module (V4L2 + FFmpeg); empty: `camera:` is not available.
-  std::function<std::unique_ptr<recorded::MotionSource>(const std::string&, const CameraModel<double>&, double,
-                                                        const std::string&)>
+  std::function<std::unique_ptr<runtime::MotionSource>(const std::string&, const CameraModel<double>&, double,
+                                                       const std::string&)>
       camera_factory;
 };
 
@@ -63,9 +64,24 @@ struct LiveConfig {
 /// for a malformed line, an unknown section or key (listing the known ones), or a bad value.
 LiveConfig read_config(const std::string& path);
 
+/// What the device sources need beyond their URI.
+struct DeviceSettings {
+  GyroConfig gyro;
+  bool pts_on_arrival = true;  ///< raspivid: see LiveConfig
+  decltype(LiveConfig::camera_factory) camera_factory;
+  std::shared_ptr<i2c::Device> i2c_device;  ///< test seam: the i2c-dev calls (default: the system's)
+  bool verbose = false;                     ///< say what was found (the gyro part) on stderr
+};
+
+/// The registry of every source this build has: raspivid:, camera: (with a camera factory),
+/// recording:, i2c:, serial:, pwm: and file: — and those it left out, which then say so.
+runtime::SourceRegistry device_registry(const DeviceSettings& dev);
+
 struct LiveSummary {
-  recorded::ReplaySummary pipeline;
-  std::size_t gyro_samples = 0, range_readings = 0, range_rejected = 0;
+  runtime::RunSummary pipeline;
+  std::size_t gyro_samples = 0;
+  std::size_t range_readings = 0;  ///< readings given to the pipeline (garbled ones too: it rejects them)
+  std::size_t range_rejected = 0;  ///< timeouts (no reading at all) and garbled lines
   std::string gyro_status = "none", range_status = "none";
   std::size_t udp_errors = 0;
 };

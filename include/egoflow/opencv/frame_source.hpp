@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "egoflow/opencv/block_matcher.hpp"
-#include "egoflow/recorded/replay.hpp"
+#include "egoflow/runtime/recording_sources.hpp"
 
 namespace egoflow::opencv {
 
@@ -44,6 +44,6 @@ std::unique_ptr<FrameSource> open_image_sequence(const std::string& pattern_or_d
 
 /// Factory for `egoflow replay DIR --source frames`: decodes DIR/video.h264 (frames.pts as the
 /// clock) and computes each field with a BlockMatcher.
-recorded::MotionSourceFactory frames_replay_source(const BlockMatcherOptions& opt = {});
+runtime::MotionSourceFactory frames_replay_source(const BlockMatcherOptions& opt = {});
 
 }  // namespace egoflow::opencv

@@ -15,7 +15,8 @@
 #include <memory>
 #include <string>
 
-#include "egoflow/recorded/replay.hpp"
+#include "egoflow/pipeline/camera.hpp"
+#include "egoflow/runtime/source.hpp"
 
 namespace egoflow::pi {
 
@@ -29,7 +30,7 @@ struct RaspividOptions {
   bool align_pts_to_arrival = true;
 };
 
-/// Throws recorded::FormatError naming a path that cannot be opened.
-std::unique_ptr<recorded::MotionSource> open_raspivid(const RaspividOptions& opt, const CameraModel<double>& cam);
+/// Throws runtime::SourceError naming a path that cannot be opened.
+std::unique_ptr<runtime::MotionSource> open_raspivid(const RaspividOptions& opt, const CameraModel<double>& cam);
 
 }  // namespace egoflow::pi

@@ -4,15 +4,15 @@ namespace egoflow::ffmpeg {
 
 namespace {
 
-class EncodingSource final : public recorded::MotionSource {
+class EncodingSource final : public runtime::MotionSource {
  public:
   EncodingSource(FrameProvider next, const LiveEncoderOptions& opt) : next_(std::move(next)), enc_(opt) {}
-  bool next(recorded::MotionFrame& out) override {
+  bool next(runtime::MotionFrame& out) override {
     const std::uint8_t* luma = nullptr;
     int stride = 0;
     double t = 0;
     if (!next_(luma, stride, t)) return false;
-    out = recorded::MotionFrame{};
+    out = runtime::MotionFrame{};
     out.t_s = t;
     if (!enc_.push(luma, stride, t, vf_)) {
       // With one reference, no B-frames and zero latency the encoder never holds a frame back.
@@ -41,7 +41,7 @@ class EncodingSource final : public recorded::MotionSource {
 
 }  // namespace
 
-std::unique_ptr<recorded::MotionSource> encoding_source(FrameProvider next, const LiveEncoderOptions& opt) {
+std::unique_ptr<runtime::MotionSource> encoding_source(FrameProvider next, const LiveEncoderOptions& opt) {
   return std::make_unique<EncodingSource>(std::move(next), opt);
 }
 

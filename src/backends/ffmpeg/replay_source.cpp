@@ -3,7 +3,7 @@
 namespace egoflow::ffmpeg {
 
 namespace {
-class H264ReplaySource final : public recorded::MotionSource {
+class H264ReplaySource final : public runtime::MotionSource {
  public:
   H264ReplaySource(const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& times)
       : src_(dir + "/video.h264", [&] {
@@ -17,9 +17,9 @@ class H264ReplaySource final : public recorded::MotionSource {
                                   std::to_string(src_.info().height_px) + " frames, camera.yaml says " +
                                   std::to_string(cam.width_px) + "x" + std::to_string(cam.height_px));
   }
-  bool next(recorded::MotionFrame& out) override {
+  bool next(runtime::MotionFrame& out) override {
     if (!src_.next(frame_)) return false;
-    out = recorded::MotionFrame{};
+    out = runtime::MotionFrame{};
     out.t_s = frame_.t_s;
     if (frame_.status != Status::ok) {
       out.no_field_reason = frame_.status;
@@ -37,9 +37,9 @@ class H264ReplaySource final : public recorded::MotionSource {
 };
 }  // namespace
 
-recorded::MotionSourceFactory h264_replay_source() {
+runtime::MotionSourceFactory h264_replay_source() {
   return [](const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& times) {
-    return std::unique_ptr<recorded::MotionSource>(new H264ReplaySource(dir, cam, times));
+    return std::unique_ptr<runtime::MotionSource>(new H264ReplaySource(dir, cam, times));
   };
 }
 

@@ -4,7 +4,7 @@
 namespace egoflow::opencv {
 
 namespace {
-class FramesReplaySource final : public recorded::MotionSource {
+class FramesReplaySource final : public runtime::MotionSource {
  public:
   FramesReplaySource(const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& times,
                      const BlockMatcherOptions& opt)
@@ -19,7 +19,7 @@ class FramesReplaySource final : public recorded::MotionSource {
     cam_w_ = cam.width_px;
     cam_h_ = cam.height_px;
   }
-  bool next(recorded::MotionFrame& out) override {
+  bool next(runtime::MotionFrame& out) override {
     double t = 0;
     if (!video_->next(grey_, t)) return false;
     if (grey_.cols != cam_w_ || grey_.rows != cam_h_)
@@ -27,7 +27,7 @@ class FramesReplaySource final : public recorded::MotionSource {
                                   "x" + std::to_string(grey_.rows) + ", camera.yaml says " + std::to_string(cam_w_) + "x" +
                                   std::to_string(cam_h_));
     ++index_;
-    out = recorded::MotionFrame{};
+    out = runtime::MotionFrame{};
     out.t_s = t;
     const Status s = matcher_.push(view(grey_), Span<MotionVector<float>>(vectors_));
     if (s != Status::ok) {
@@ -50,9 +50,9 @@ class FramesReplaySource final : public recorded::MotionSource {
 };
 }  // namespace
 
-recorded::MotionSourceFactory frames_replay_source(const BlockMatcherOptions& opt) {
+runtime::MotionSourceFactory frames_replay_source(const BlockMatcherOptions& opt) {
   return [opt](const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& times) {
-    return std::unique_ptr<recorded::MotionSource>(new FramesReplaySource(dir, cam, times, opt));
+    return std::unique_ptr<runtime::MotionSource>(new FramesReplaySource(dir, cam, times, opt));
   };
 }
 

@@ -17,17 +17,17 @@ namespace egoflow::pi {
 
 namespace {
 
-class RaspividSource final : public recorded::MotionSource {
+class RaspividSource final : public runtime::MotionSource {
  public:
   RaspividSource(const RaspividOptions& opt, const CameraModel<double>& cam)
       : opt_(opt), layout_{cam.width_px, cam.height_px, 16}, buf_(layout_.bytes_per_frame()) {
     // FIFOs open without waiting for their writer (raspivid opens them in its own order); the
     // first read of each waits for data instead.
     fd_ = opt.vectors_path == "-" ? 0 : ::open(opt.vectors_path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
-    if (fd_ < 0) throw recorded::FormatError(opt.vectors_path + ": cannot open the vector stream: " + std::strerror(errno));
+    if (fd_ < 0) throw runtime::SourceError(opt.vectors_path + ": cannot open the vector stream: " + std::strerror(errno));
     if (!opt.pts_path.empty()) {
       pts_fd_ = ::open(opt.pts_path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
-      if (pts_fd_ < 0) throw recorded::FormatError(opt.pts_path + ": cannot open the pts stream: " + std::strerror(errno));
+      if (pts_fd_ < 0) throw runtime::SourceError(opt.pts_path + ": cannot open the pts stream: " + std::strerror(errno));
     }
   }
   ~RaspividSource() override {
@@ -38,8 +38,8 @@ class RaspividSource final : public recorded::MotionSource {
       ::close(pts_fd_);
   }
 
-  bool next(recorded::MotionFrame& out) override {
-    out = recorded::MotionFrame{};
+  bool next(runtime::MotionFrame& out) override {
+    out = runtime::MotionFrame{};
     double t = 0;
     if (index_ > 0 || !opt_.pts_path.empty()) {
       // Frame 0 has no vectors; with a pts stream its time comes from there.
@@ -133,7 +133,7 @@ class RaspividSource final : public recorded::MotionSource {
 
 }  // namespace
 
-std::unique_ptr<recorded::MotionSource> open_raspivid(const RaspividOptions& opt, const CameraModel<double>& cam) {
+std::unique_ptr<runtime::MotionSource> open_raspivid(const RaspividOptions& opt, const CameraModel<double>& cam) {
   return std::make_unique<RaspividSource>(opt, cam);
 }
 

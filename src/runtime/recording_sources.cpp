@@ -1,0 +1,181 @@
+#include "egoflow/runtime/recording_sources.hpp"
+
+#include <chrono>
+#include <thread>
+
+#include "egoflow/clock.hpp"
+#include "egoflow/runtime/channel.hpp"
+
+namespace egoflow::runtime {
+
+namespace {
+
+using recorded::FormatError;
+
+GyroSample gyro_of(const std::vector<double>& v) { return GyroSample{v[0], Eigen::Vector3d(v[1], v[2], v[3])}; }
+RangeSample range_of(const std::vector<double>& v) { return RangeSample{v[0], v[1], RangeStatus::good}; }
+AttitudeSample attitude_of(const std::vector<double>& v) { return AttitudeSample{v[0], v[1], v[2]}; }
+
+// A recording's CSV, read on demand.
+template <class Sample, Sample (*Of)(const std::vector<double>&)>
+class CsvStream final : public SampleStream<Sample> {
+ public:
+  CsvStream(const std::string& path, const std::vector<std::string>& header) : r_(path, header) {}
+  Pull next(Sample& out) override {
+    if (!r_.next(row_)) return Pull::end;
+    out = Of(row_);
+    ++health_.samples;
+    return Pull::sample;
+  }
+  StreamHealth health() const override { return health_; }
+
+ private:
+  recorded::CsvReader r_;
+  std::vector<double> row_;
+  StreamHealth health_;
+};
+
+// vectors.bin as a motion source.
+class InlineVectorSource final : public MotionSource {
+ public:
+  InlineVectorSource(const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& times)
+      : times_(times), reader_(dir + "/vectors.bin", InlineVectorLayout{cam.width_px, cam.height_px, 16}) {
+    if (reader_.frames() + 1 != times.size())
+      throw FormatError(dir + "/vectors.bin: holds " + std::to_string(reader_.frames()) +
+                        " frames of vectors but frames.pts lists " + std::to_string(times.size()) +
+                        " frames: expected one block fewer than frames (" + std::to_string(times.size() - 1) + ")");
+  }
+  bool next(MotionFrame& out) override {
+    if (k_ >= times_.size()) return false;
+    out = MotionFrame{};
+    out.t_s = times_[k_];
+    if (k_ == 0)
+      out.no_field_reason = Status::first_frame;
+    else
+      out.inline_records = reader_.next();
+    ++k_;
+    return true;
+  }
+
+ private:
+  std::vector<double> times_;
+  recorded::InlineVectorReader reader_;
+  std::size_t k_ = 0;
+};
+
+void sleep_until(double t_mono, const std::atomic<bool>& stop) {
+  while (!stop) {
+    const double d = t_mono - monotonic_s();
+    if (d <= 0) return;
+    std::this_thread::sleep_for(std::chrono::duration<double>(std::min(d, 0.05)));
+  }
+}
+
+// A motion source delivered at its own frame times (a paced stand-in camera).
+class PacedMotion final : public MotionSource {
+ public:
+  PacedMotion(std::unique_ptr<MotionSource> inner, std::function<double(double)> wall_of)
+      : inner_(std::move(inner)), wall_of_(std::move(wall_of)) {}
+  bool next(MotionFrame& out) override {
+    if (!inner_->next(out)) return false;
+    sleep_until(wall_of_(out.t_s), never_);
+    return true;
+  }
+  std::vector<std::string> warnings() const override { return inner_->warnings(); }
+
+ private:
+  std::unique_ptr<MotionSource> inner_;
+  std::function<double(double)> wall_of_;
+  std::atomic<bool> never_{false};  // a paced wait is at most one frame interval
+};
+
+// A sensor file as a device-like stream: its own thread, on demand or paced.
+template <class Sample>
+std::unique_ptr<SampleStream<Sample>> file_stand_in(std::unique_ptr<SampleStream<Sample>> file, double wait_s,
+                                                    const OpenContext& ctx, const std::function<void(const Sample&)>& hook) {
+  const bool realtime = ctx.realtime;
+  auto wall_of = ctx.wall_of;
+  // Shared so the producer lambda (copied into a std::function) can own the reader.
+  std::shared_ptr<SampleStream<Sample>> reader(std::move(file));
+  return std::make_unique<ThreadedStream<Sample>>(
+      realtime, wait_s, hook, [reader, realtime, wall_of](SampleChannel<Sample>& ch, const std::atomic<bool>& stop) {
+        ch.set_status("ok");
+        Sample s;
+        while (!stop && reader->next(s) == Pull::sample) {
+          if (realtime) sleep_until(wall_of(s.t_s), stop);
+          ch.push(s);
+        }
+        ch.set_status(stop ? "stopped" : "end of file");
+      });
+}
+
+}  // namespace
+
+std::unique_ptr<MotionSource> vectors_source(const std::string& dir, const CameraModel<double>& cam,
+                                             const std::vector<double>& frame_times_s) {
+  return std::make_unique<InlineVectorSource>(dir, cam, frame_times_s);
+}
+
+std::unique_ptr<GyroStream> gyro_file(const std::string& path) {
+  return std::make_unique<CsvStream<GyroSample, gyro_of>>(path, recorded::gyro_header());
+}
+std::unique_ptr<RangeStream> range_file(const std::string& path) {
+  return std::make_unique<CsvStream<RangeSample, range_of>>(path, recorded::range_header());
+}
+std::unique_ptr<AttitudeStream> attitude_file(const std::string& path) {
+  return std::make_unique<CsvStream<AttitudeSample, attitude_of>>(path, recorded::attitude_header());
+}
+
+void add_recording_stand_ins(SourceRegistry& reg) {
+  reg.motion.add("recording", "recording:DIR", [](const std::string& dir, const OpenContext& ctx, const auto&) {
+    if (!ctx.camera) throw SourceError("motion source 'recording:" + dir + "': no camera model");
+    std::unique_ptr<MotionSource> m = vectors_source(dir, *ctx.camera, recorded::read_frames_pts(dir + "/frames.pts"));
+    if (ctx.realtime) m = std::make_unique<PacedMotion>(std::move(m), ctx.wall_of);
+    return m;
+  });
+  // The pipeline waits up to 50 ms for a paced gyro (it must cover the interval), not for the others.
+  reg.gyro.add("file", "file:PATH", [](const std::string& path, const OpenContext& ctx, const auto& hook) {
+    return file_stand_in<GyroSample>(gyro_file(path), 0.05, ctx, hook);
+  });
+  reg.range.add("file", "file:PATH", [](const std::string& path, const OpenContext& ctx, const auto& hook) {
+    return file_stand_in<RangeSample>(range_file(path), 0.0, ctx, hook);
+  });
+  reg.attitude.add("file", "file:PATH", [](const std::string& path, const OpenContext& ctx, const auto& hook) {
+    return file_stand_in<AttitudeSample>(attitude_file(path), 0.0, ctx, hook);
+  });
+}
+
+RunSummary replay(const std::string& dir, const ReplayOptions& opt, const EstimateCallback& on_estimate,
+                  const ProgressCallback& progress) {
+  using recorded::file_exists;
+  const CameraModel<double> cam = recorded::read_camera_yaml(dir + "/camera.yaml");
+  const std::vector<double> times = recorded::read_frames_pts(dir + "/frames.pts");
+  PipelineSources src;
+  src.expected_frames = times.size();
+  if (opt.source == "vectors")
+    src.motion = vectors_source(dir, cam, times);
+  else if (opt.source_factory)
+    src.motion = opt.source_factory(dir, cam, times);
+  else
+    throw FormatError("unknown motion source '" + opt.source + "' (this build has: vectors)");
+  std::vector<std::string> warnings;
+  const std::string g = dir + "/gyro.csv", r = dir + "/range.csv", a = dir + "/attitude.csv";
+  if (opt.use_gyro && file_exists(g))
+    src.gyro = gyro_file(g);
+  else
+    warnings.push_back(opt.use_gyro ? "no gyro.csv: rotation is not compensated (flag gyro_uncompensated)"
+                                    : "gyro disabled: rotation is not compensated");
+  if (opt.fixed_height_m <= 0) {
+    if (!file_exists(r)) throw FormatError(r + ": missing (give --height to run with a fixed height)");
+    src.range = range_file(r);
+  }
+  if (opt.use_attitude && file_exists(a))
+    src.attitude = attitude_file(a);
+  else
+    warnings.push_back("no attitude source: tilt from the gyro relative to a level start (flag attitude_from_gyro)");
+  RunSummary s = run_pipeline(cam, std::move(src), opt, on_estimate, progress);
+  s.warnings.insert(s.warnings.begin(), warnings.begin(), warnings.end());
+  return s;
+}
+
+}  // namespace egoflow::runtime

@@ -1,0 +1,1 @@
+egoflow_test(test_runtime SOURCES test_runtime.cpp LIBS egoflow::runtime)
