@@ -20,3 +20,11 @@ if(TARGET egoflow_ffmpeg)
            COMMAND fuzz_h264 -runs=2000 -max_len=65536 -seed=1 -rss_limit_mb=1024 ${CMAKE_CURRENT_BINARY_DIR}/corpus_h264
                    ${CMAKE_CURRENT_SOURCE_DIR}/corpus_h264)
 endif()
+
+if(TARGET egoflow_mavlink)
+  egoflow_fuzzer(fuzz_mavlink fuzz_mavlink.cpp egoflow::mavlink)
+  file(MAKE_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR}/corpus_mavlink)
+  add_test(NAME fuzz_mavlink_smoke
+           COMMAND fuzz_mavlink -runs=50000 -max_len=2048 -seed=1 ${CMAKE_CURRENT_BINARY_DIR}/corpus_mavlink
+                   ${CMAKE_CURRENT_SOURCE_DIR}/corpus_mavlink)
+endif()

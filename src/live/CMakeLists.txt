@@ -2,7 +2,7 @@
 # pipeline as replay, CSV/UDP output, recording. Devices come from whichever backends are built.
 add_library(egoflow_live STATIC config.cpp live.cpp)
 target_link_libraries(egoflow_live PUBLIC egoflow_runtime PRIVATE egoflow_pi Threads::Threads)
-foreach(_c i2c serial gpio)
+foreach(_c i2c serial gpio mavlink)
   if(TARGET egoflow_${_c})
     string(TOUPPER ${_c} _C)
     target_link_libraries(egoflow_live PRIVATE egoflow_${_c})

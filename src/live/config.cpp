@@ -84,7 +84,7 @@ const std::map<std::string, std::vector<std::string>>& known_keys() {
       {"gyro", {"source", "rate_hz", "bandwidth_hz", "full_scale_dps", "calibrate_s", "camera_R_gyro", "time_offset_s"}},
       {"range", {"source", "min_m", "max_m"}},
       {"attitude", {"source"}},
-      {"output", {"csv", "udp", "status"}},
+      {"output", {"csv", "udp", "status", "mavlink", "mavlink_profile"}},
       {"record", {"dir"}},
       {"estimator", {"model", "fixed_height_m", "float"}},
   };
@@ -178,6 +178,11 @@ LiveConfig read_config(const std::string& path) {
   c.csv = r.str("output.csv", c.csv);
   c.udp = r.str("output.udp", c.udp);
   c.status = r.str("output.status", c.status);
+  c.mavlink = r.str("output.mavlink", c.mavlink);
+  c.mavlink_profile = r.str("output.mavlink_profile", c.mavlink_profile);
+  if (c.mavlink_profile != "px4" && c.mavlink_profile != "ardupilot" && c.mavlink_profile != "all")
+    throw r.error(r.at("output.mavlink_profile"),
+                  "mavlink_profile: expected px4, ardupilot or all, found '" + c.mavlink_profile + "'");
   if (c.status != "auto" && c.status != "on" && c.status != "off")
     throw r.error(r.at("output.status"), "status: expected auto, on or off, found '" + c.status + "'");
   c.record_dir = r.str("record.dir", "");

@@ -19,6 +19,9 @@
 #ifdef EGOFLOW_LIVE_HAVE_GPIO
 #include "egoflow/gpio/pulse_width.hpp"
 #endif
+#ifdef EGOFLOW_LIVE_HAVE_MAVLINK
+#include "egoflow/mavlink/sink.hpp"
+#endif
 #include "egoflow/clock.hpp"
 #include "egoflow/constants.hpp"
 #include "egoflow/pi/raspivid.hpp"
@@ -344,6 +347,17 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
     auto u = runtime::udp_sink(cfg.udp);
     udp = u.get();
     sinks.add(std::move(u));
+  }
+  if (cfg.mavlink != "none" && !cfg.mavlink.empty()) {
+#ifdef EGOFLOW_LIVE_HAVE_MAVLINK
+    mavlink::SinkOptions mo;
+    mo.profile = mavlink::parse_profile(cfg.mavlink_profile);
+    mo.range_min_m = cfg.pipeline.estimator.range.min_range_m;
+    mo.range_max_m = cfg.pipeline.estimator.range.max_range_m;
+    sinks.add(mavlink::mavlink_sink(mavlink::open_link(cfg.mavlink), mo));
+#else
+    throw SourceError("output mavlink '" + cfg.mavlink + "': this build has no mavlink component");
+#endif
   }
   if (on_estimate) sinks.add(std::make_unique<CallbackSink>(on_estimate));
   if (cfg.status == "on" || (cfg.status == "auto" && isatty(STDERR_FILENO)))

@@ -53,7 +53,7 @@ void report(const live::LiveSummary& s, const std::string& record_dir) {
 
 void add_live(CLI::App& app) {
   struct Args {
-    std::string config, record, csv, udp, status;
+    std::string config, record, csv, udp, status, mavlink, mavlink_profile;
   };
   auto a = std::make_shared<Args>();
   auto* cmd = app.add_subcommand("live", "Run the sensor: motion source + gyro + range through the pipeline at frame rate");
@@ -63,11 +63,19 @@ void add_live(CLI::App& app) {
   cmd->add_option("--csv", a->csv, "Estimate CSV: stdout, none or a file (overrides output.csv)");
   cmd->add_option("--udp", a->udp, "Send each row to host:port (overrides output.udp)");
   cmd->add_option("--status", a->status, "Status line on stderr: auto, on, off")->check(CLI::IsMember({"auto", "on", "off"}));
+  cmd->add_option(
+      "--mavlink", a->mavlink,
+      "MAVLink to the autopilot: udp:HOST:PORT, udpin:HOST:PORT, serial:DEV:BAUD or file:PATH (overrides output.mavlink)");
+  cmd->add_option("--mavlink-profile", a->mavlink_profile,
+                  "Messages for px4, ardupilot or all (overrides output.mavlink_profile)")
+      ->check(CLI::IsMember({"px4", "ardupilot", "all"}));
   cmd->callback([a]() {
     live::LiveConfig cfg = live::read_config(a->config);
     if (!a->record.empty()) cfg.record_dir = a->record;
     if (!a->csv.empty()) cfg.csv = a->csv;
     if (!a->udp.empty()) cfg.udp = a->udp;
+    if (!a->mavlink.empty()) cfg.mavlink = a->mavlink;
+    if (!a->mavlink_profile.empty()) cfg.mavlink_profile = a->mavlink_profile;
     if (!a->status.empty()) cfg.status = a->status;
     add_camera_factory(cfg);
     install_signal_handlers();

@@ -9,6 +9,9 @@
 #include "commands.hpp"
 #include "egoflow/runtime/recording_sources.hpp"
 #include "egoflow/runtime/sink.hpp"
+#ifdef EGOFLOW_TOOL_MAVLINK
+#include "egoflow/mavlink/sink.hpp"
+#endif
 #include "modules.hpp"
 #include "plotting.hpp"
 #include "scoring.hpp"
@@ -44,7 +47,7 @@ std::string base_name(std::string dir) {
 void add_replay(CLI::App& app) {
   auto* cmd = app.add_subcommand("replay", "Run the pipeline over a recording directory");
   struct Args {
-    std::string dir, output, plot, source = "vectors", model = "se2";
+    std::string dir, output, plot, source = "vectors", model = "se2", mavlink, mavlink_profile = "all";
     double height = 0;
     bool no_gyro = false, no_attitude = false, single = false, quiet = false, no_dequantise = false, no_ground_tilt = false;
     double vector_sigma = -1, slope_sigma = -1, yaw_sigma_floor = -1;
@@ -89,6 +92,12 @@ void add_replay(CLI::App& app) {
   cmd->add_flag("--no-plain-fit-guard", a->no_guard,
                 "Keep the interval/tilt fit even where it stays inside the plain least-squares fit's 99 % region");
   cmd->add_flag("--no-stationary", a->no_stationary, "No stationary detection (velocity held at 0, gyro bias from the gyro)");
+  cmd->add_option(
+      "--mavlink", a->mavlink,
+      "Also send the estimates as MAVLink: udp:HOST:PORT, udpin:HOST:PORT, serial:DEV:BAUD or file:PATH (docs/mavlink.md)");
+  cmd->add_option("--mavlink-profile", a->mavlink_profile, "MAVLink messages for px4, ardupilot or all")
+      ->check(CLI::IsMember({"px4", "ardupilot", "all"}))
+      ->capture_default_str();
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
   cmd->callback([a]() {
     runtime::ReplayOptions opt;
@@ -119,6 +128,17 @@ void add_replay(CLI::App& app) {
     std::string csv = a->output;
     if (csv.empty() && !a->plot.empty()) csv = a->plot + ".csv";
     if (!csv.empty()) sinks.add(runtime::csv_sink(csv, false));
+    if (!a->mavlink.empty()) {
+#ifdef EGOFLOW_TOOL_MAVLINK
+      mavlink::SinkOptions mo;
+      mo.profile = mavlink::parse_profile(a->mavlink_profile);
+      mo.range_min_m = a->range_min;
+      mo.range_max_m = a->range_max;
+      sinks.add(mavlink::mavlink_sink(mavlink::open_link(a->mavlink), mo));
+#else
+      throw runtime::SourceError("--mavlink: this build has no mavlink component");
+#endif
+    }
     std::vector<tool::EstimateRow> rows;
     const bool tty = !a->quiet && isatty(STDERR_FILENO);
     const auto summary = runtime::replay(
@@ -138,7 +158,7 @@ void add_replay(CLI::App& app) {
     std::printf("replayed %s: %zu frames, %zu pairs, %zu valid (source %s)\n", a->dir.c_str(), summary.frames, summary.pairs,
                 summary.valid, a->source.c_str());
     sinks.close();
-    if (sinks.errors()) throw runtime::SourceError(csv + ": " + std::to_string(sinks.errors()) + " rows could not be written");
+    if (sinks.errors()) std::fprintf(stderr, "egoflow: warning: %zu estimates could not be delivered\n", sinks.errors());
     const std::string truth = a->dir + "/truth.csv";
     if (recorded::file_exists(truth)) print_score(base_name(a->dir), tool::score(recorded::read_truth(truth), rows));
     if (!a->plot.empty()) {

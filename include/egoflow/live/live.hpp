@@ -46,12 +46,14 @@ struct LiveConfig {
   bool pts_on_arrival = true;  ///< raspivid -pts: first frame at its arrival (false: the pts are the sensors' clock)
   GyroConfig gyro;
   std::string range = "none", attitude = "none";
-  bool realtime = false;            ///< pace file stand-ins to their timestamps
-  std::string csv = "stdout";       ///< stdout, none or a file
-  std::string udp = "none";         ///< host:port
-  std::string status = "auto";      ///< auto (on a terminal), on, off
-  std::string record_dir;           ///< write a recording of the run here (empty: none)
-  runtime::ReplayOptions pipeline;  ///< estimator options (camera_R_gyro, time offset, model, fixed height)
+  bool realtime = false;                ///< pace file stand-ins to their timestamps
+  std::string csv = "stdout";           ///< stdout, none or a file
+  std::string udp = "none";             ///< host:port
+  std::string mavlink = "none";         ///< MAVLink link URI (docs/mavlink.md), or none
+  std::string mavlink_profile = "all";  ///< px4, ardupilot or all
+  std::string status = "auto";          ///< auto (on a terminal), on, off
+  std::string record_dir;               ///< write a recording of the run here (empty: none)
+  runtime::ReplayOptions pipeline;      ///< estimator options (camera_R_gyro, time offset, model, fixed height)
   /// Opens `camera:` sources: (device, camera model, clock origin, video file to record or "").
   /// The tool fills it from its camera module (V4L2 + FFmpeg); empty: `camera:` is not available.
   std::function<std::unique_ptr<runtime::MotionSource>(const std::string&, const CameraModel<double>&, double,

@@ -192,6 +192,9 @@ struct EgoMotionEstimate {
   double yaw_rate_rps = 0;  ///< fused
   double vision_yaw_rate_rps = 0;
   double gyro_yaw_rate_rps = 0;
+  /// The gyro's rotation over the interval (bias-corrected, camera axes, rotation vector in rad);
+  /// zero with flag_gyro_uncompensated. MAVLink's integrated_x/y/zgyro come from it.
+  Eigen::Vector3d gyro_delta_rad = Eigen::Vector3d::Zero();
   Eigen::Matrix2d velocity_cov = Eigen::Matrix2d::Zero();
   double height_m = 0;
   std::uint8_t quality = 0;  ///< 0 (unusable) … 255; see EgoMotionEstimator::quality()
@@ -388,6 +391,9 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     if (!gyro_ok) {
       prev_q_cur.setIdentity();
       e.flags |= flag_gyro_uncompensated;
+    } else {
+      const Eigen::AngleAxisd aa(prev_q_cur);
+      e.gyro_delta_rad = aa.angle() * aa.axis();
     }
     // 2. attitude: propagate, then correct towards the source
     const Eigen::Matrix3d R_prev = R_wc_;

@@ -1,0 +1,414 @@
+#include "egoflow/mavlink/sink.hpp"
+
+#include <fcntl.h>
+#include <netdb.h>
+#include <sys/socket.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+#include "egoflow/clock.hpp"
+#include "egoflow/pipeline/rotation.hpp"
+#include "egoflow/runtime/registry.hpp"
+
+namespace egoflow::mavlink {
+
+using runtime::SourceError;
+
+namespace {
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+constexpr std::uint8_t kMavFrameBodyFrd = 12, kMavFrameLocalFrd = 20, kMavEstimatorTypeVio = 3;
+constexpr std::uint8_t kMavTypeOnboardController = 18, kMavAutopilotInvalid = 8, kMavStateActive = 4;
+constexpr std::uint8_t kMavDistanceSensorUltrasound = 1, kMavSensorRotationPitch270 = 25;
+}  // namespace
+
+Profile parse_profile(const std::string& s) {
+  if (s == "px4") return Profile::px4;
+  if (s == "ardupilot") return Profile::ardupilot;
+  if (s == "all") return Profile::all;
+  throw SourceError("mavlink profile '" + s + "': expected px4, ardupilot or all");
+}
+
+FlowReport make_report(const EgoMotionEstimate& e, const Eigen::Matrix3d& camera_R_body) {
+  FlowReport r;
+  r.valid = e.valid;
+  r.time_usec = std::uint64_t(std::llround(std::max(0.0, e.t_s) * 1e6));
+  r.integration_time_us = std::uint32_t(std::llround(std::max(0.0, e.dt_s) * 1e6));
+  // The estimate's velocity is on the level camera axes in the interval's middle heading; the
+  // camera's own axes are the level ones tilted by the attitude used (camera → level = Ry·Rx).
+  const Eigen::Matrix3d level_R_camera = rotation_from_rpy(e.roll_rad, e.pitch_rad, 0.0);
+  const Eigen::Matrix3d body_R_camera = camera_R_body.transpose();
+  const Eigen::Vector3d v_level(e.velocity_mps.x(), e.velocity_mps.y(), e.vz_mps);
+  const Eigen::Vector3d v_body = body_R_camera * level_R_camera.transpose() * v_level;
+  Eigen::Matrix3d cov_level = Eigen::Matrix3d::Zero();
+  cov_level.topLeftCorner<2, 2>() = e.velocity_cov;
+  cov_level(2, 2) = 0.25;  // vz is the height filter's; its variance is not modelled: 0.5 m/s σ
+  const Eigen::Matrix3d M = body_R_camera * level_R_camera.transpose();
+  r.velocity_body_mps = v_body.cast<float>();
+  r.velocity_cov_body = (M * cov_level * M.transpose()).cast<float>();
+  // NED: the level body axes turned by the heading (ours, 0 at the start; both yaw about down).
+  const double psi_mid = e.yaw_rad - 0.5 * e.yaw_rate_rps * e.dt_s;
+  const Eigen::Matrix3d N = rot_z(psi_mid) * body_R_camera;
+  r.velocity_ned_mps = (N * v_level).cast<float>();
+  r.velocity_cov_ned = (N * cov_level * N.transpose()).cast<float>();
+  r.yaw_rate_rps = float(e.yaw_rate_rps);
+  const double cos_tilt = std::cos(e.roll_rad) * std::cos(e.pitch_rad);
+  const double d = e.height_m / std::max(0.1, cos_tilt);
+  r.distance_m = float(d);
+  const bool gyro = !(e.flags & flag_gyro_uncompensated);
+  const Eigen::Vector3d g = body_R_camera * e.gyro_delta_rad;
+  r.gyro_x = gyro ? float(g.x()) : kNaN;
+  r.gyro_y = gyro ? float(g.y()) : kNaN;
+  r.gyro_z = gyro ? float(g.z()) : kNaN;
+  // Flow about the body axes (PX4's sign): moving +x gives +y flow, moving +y gives −x flow, and a
+  // rotation adds itself. Without a gyro only the translational part is known.
+  const double dt = e.dt_s;
+  const double rx = gyro ? g.x() : 0.0, ry = gyro ? g.y() : 0.0;
+  r.integrated_x = d > 0 ? float(rx - v_body.y() * dt / d) : 0.0f;
+  r.integrated_y = d > 0 ? float(ry + v_body.x() * dt / d) : 0.0f;
+  r.quality = e.valid ? std::max<std::uint8_t>(1, e.quality) : 0;
+  r.quality_pct = std::uint8_t(std::lround(100.0 * r.quality / 255.0));
+  if (e.valid && r.quality_pct == 0) r.quality_pct = 1;
+  return r;
+}
+
+Payload pack_optical_flow_rad(const FlowReport& r, std::uint8_t sensor_id) {
+  Payload p;
+  p.size = payload_length(msg::optical_flow_rad);
+  p.put<std::uint64_t>(0, r.time_usec);
+  p.put<std::uint32_t>(8, r.integration_time_us);
+  p.put<float>(12, r.valid ? r.integrated_x : 0.0f);
+  p.put<float>(16, r.valid ? r.integrated_y : 0.0f);
+  p.put<float>(20, r.gyro_x);
+  p.put<float>(24, r.gyro_y);
+  p.put<float>(28, r.gyro_z);
+  p.put<std::uint32_t>(32, 0);  // time since the distance was sampled: not known here
+  p.put<float>(36, r.distance_m > 0 ? r.distance_m : -1.0f);
+  p.put<std::int16_t>(40, 0);  // temperature (cdegC): the L3GD20H's is not carried
+  p.put<std::uint8_t>(42, sensor_id);
+  p.put<std::uint8_t>(43, r.quality);
+  return p;
+}
+
+Payload pack_optical_flow(const FlowReport& r, std::uint8_t sensor_id) {
+  Payload p;
+  p.size = payload_length(msg::optical_flow);
+  const float dt = float(r.integration_time_us) * 1e-6f;
+  p.put<std::uint64_t>(0, r.time_usec);
+  p.put<float>(8, r.valid ? r.velocity_body_mps.x() : 0.0f);
+  p.put<float>(12, r.valid ? r.velocity_body_mps.y() : 0.0f);
+  p.put<float>(16, r.distance_m > 0 ? r.distance_m : -1.0f);
+  p.put<std::int16_t>(20, 0);  // flow_x/y in dpix: ArduPilot does not convert them; the rates are used
+  p.put<std::int16_t>(22, 0);
+  p.put<std::uint8_t>(24, sensor_id);
+  p.put<std::uint8_t>(25, r.quality);
+  p.put<float>(26, r.valid && dt > 0 ? r.integrated_x / dt : 0.0f);
+  p.put<float>(30, r.valid && dt > 0 ? r.integrated_y / dt : 0.0f);
+  return p;
+}
+
+Payload pack_distance_sensor(std::uint32_t time_boot_ms, double distance_m, double min_m, double max_m, std::uint8_t quality_pct,
+                             std::uint8_t id) {
+  auto cm = [](double m) { return std::uint16_t(std::clamp(std::lround(m * 100.0), 0L, 65535L)); };
+  Payload p;
+  p.size = payload_length(msg::distance_sensor);
+  p.put<std::uint32_t>(0, time_boot_ms);
+  p.put<std::uint16_t>(4, cm(min_m));
+  p.put<std::uint16_t>(6, cm(max_m));
+  p.put<std::uint16_t>(8, cm(distance_m));
+  p.put<std::uint8_t>(10, kMavDistanceSensorUltrasound);
+  p.put<std::uint8_t>(11, id);
+  p.put<std::uint8_t>(12, kMavSensorRotationPitch270);  // downward
+  p.put<std::uint8_t>(13, 255);                         // covariance unknown
+  p.put<float>(14, 0.0f);
+  p.put<float>(18, 0.0f);
+  p.put<float>(22, 0.0f);  // quaternion[0] = 0: no orientation quaternion (the orientation field holds)
+  p.put<std::uint8_t>(38, quality_pct);
+  return p;
+}
+
+Payload pack_odometry(const FlowReport& r, std::uint8_t reset_counter) {
+  Payload p;
+  p.size = payload_length(msg::odometry);
+  p.put<std::uint64_t>(0, r.time_usec);
+  for (int i = 0; i < 3; ++i) p.put<float>(8 + 4 * std::size_t(i), kNaN);  // no position
+  p.put<float>(20, kNaN);                                                  // no orientation (q[0] NaN)
+  for (int i = 1; i < 4; ++i) p.put<float>(20 + 4 * std::size_t(i), 0.0f);
+  p.put<float>(36, r.valid ? r.velocity_body_mps.x() : kNaN);
+  p.put<float>(40, r.valid ? r.velocity_body_mps.y() : kNaN);
+  p.put<float>(44, r.valid ? r.velocity_body_mps.z() : kNaN);
+  p.put<float>(48, kNaN);
+  p.put<float>(52, kNaN);
+  p.put<float>(56, r.valid ? r.yaw_rate_rps : kNaN);
+  p.put<float>(60, kNaN);  // pose covariance unknown
+  for (int i = 1; i < 21; ++i) p.put<float>(60 + 4 * std::size_t(i), 0.0f);
+  // Velocity covariance: the upper triangle of the 6×6 (vx vy vz roll- pitch- yawspeed), row-major.
+  std::size_t k = 0;
+  for (int row = 0; row < 6; ++row)
+    for (int col = row; col < 6; ++col, ++k) {
+      float v = 0.0f;
+      if (row < 3 && col < 3)
+        v = r.velocity_cov_body(row, col);
+      else if (row == col)
+        v = kNaN;  // the rates' variances are not estimated
+      p.put<float>(144 + 4 * k, r.valid ? v : kNaN);
+    }
+  p.put<std::uint8_t>(228, kMavFrameLocalFrd);
+  p.put<std::uint8_t>(229, kMavFrameBodyFrd);
+  p.put<std::uint8_t>(230, reset_counter);
+  p.put<std::uint8_t>(231, kMavEstimatorTypeVio);
+  p.put<std::int8_t>(232, std::int8_t(r.valid ? r.quality_pct : 0));
+  return p;
+}
+
+Payload pack_vision_speed_estimate(const FlowReport& r, std::uint8_t reset_counter) {
+  Payload p;
+  p.size = payload_length(msg::vision_speed_estimate);
+  p.put<std::uint64_t>(0, r.time_usec);
+  p.put<float>(8, r.valid ? r.velocity_ned_mps.x() : kNaN);
+  p.put<float>(12, r.valid ? r.velocity_ned_mps.y() : kNaN);
+  p.put<float>(16, r.valid ? r.velocity_ned_mps.z() : kNaN);
+  // Covariance (row-major 3×3) in NED, turned by the same rotation as the velocity.
+  for (int i = 0; i < 9; ++i) p.put<float>(20 + 4 * std::size_t(i), r.valid ? r.velocity_cov_ned(i / 3, i % 3) : kNaN);
+  p.put<std::uint8_t>(56, reset_counter);
+  return p;
+}
+
+Payload pack_heartbeat() {
+  Payload p;
+  p.size = payload_length(msg::heartbeat);
+  p.put<std::uint32_t>(0, 0);
+  p.put<std::uint8_t>(4, kMavTypeOnboardController);
+  p.put<std::uint8_t>(5, kMavAutopilotInvalid);
+  p.put<std::uint8_t>(6, 0);
+  p.put<std::uint8_t>(7, kMavStateActive);
+  p.put<std::uint8_t>(8, 3);  // MAVLink version
+  return p;
+}
+
+Payload pack_timesync(std::int64_t tc1, std::int64_t ts1) {
+  Payload p;
+  p.size = payload_length(msg::timesync);
+  p.put<std::int64_t>(0, tc1);
+  p.put<std::int64_t>(8, ts1);
+  return p;
+}
+
+// ------------------------------------------------------------------------------------ links
+
+namespace {
+
+class UdpLink final : public Link {
+ public:
+  UdpLink(const std::string& uri, const std::string& hostport, bool listen) : listen_(listen) {
+    const auto c = hostport.rfind(':');
+    if (c == std::string::npos) throw SourceError("mavlink '" + uri + "': expected HOST:PORT");
+    addrinfo hints{};
+    hints.ai_family = AF_UNSPEC;
+    hints.ai_socktype = SOCK_DGRAM;
+    if (listen) hints.ai_flags = AI_PASSIVE;
+    addrinfo* res = nullptr;
+    const std::string host = hostport.substr(0, c);
+    const int rc = getaddrinfo(host.empty() ? nullptr : host.c_str(), hostport.substr(c + 1).c_str(), &hints, &res);
+    if (rc != 0 || !res) throw SourceError("mavlink '" + uri + "': " + gai_strerror(rc));
+    fd_ = ::socket(res->ai_family, SOCK_DGRAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);
+    if (fd_ < 0) {
+      freeaddrinfo(res);
+      throw SourceError("mavlink '" + uri + "': socket: " + std::strerror(errno));
+    }
+    if (listen) {
+      const int one = 1;
+      ::setsockopt(fd_, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
+      if (::bind(fd_, res->ai_addr, res->ai_addrlen) != 0) {
+        const std::string why = std::strerror(errno);
+        freeaddrinfo(res);
+        ::close(fd_);
+        throw SourceError("mavlink '" + uri + "': bind: " + why);
+      }
+    } else {
+      std::memcpy(&peer_, res->ai_addr, res->ai_addrlen);
+      peer_len_ = res->ai_addrlen;
+    }
+    freeaddrinfo(res);
+  }
+  ~UdpLink() override { ::close(fd_); }
+  bool send(const std::uint8_t* p, std::size_t n) override {
+    if (peer_len_ == 0) return false;  // udpin: nobody has spoken yet
+    return ::sendto(fd_, p, n, MSG_DONTWAIT, reinterpret_cast<const sockaddr*>(&peer_), peer_len_) == ssize_t(n);
+  }
+  std::size_t receive(std::uint8_t* p, std::size_t n) override {
+    sockaddr_storage from{};
+    socklen_t len = sizeof from;
+    const ssize_t got = ::recvfrom(fd_, p, n, MSG_DONTWAIT, reinterpret_cast<sockaddr*>(&from), &len);
+    if (got <= 0) return 0;
+    if (listen_) {  // reply to whoever sent last (what MAVProxy and mavlink-router do)
+      peer_ = from;
+      peer_len_ = len;
+    }
+    return std::size_t(got);
+  }
+
+ private:
+  int fd_ = -1;
+  bool listen_;
+  sockaddr_storage peer_{};
+  socklen_t peer_len_ = 0;
+};
+
+speed_t baud_constant(long baud) {
+  switch (baud) {
+    case 57600:
+      return B57600;
+    case 115200:
+      return B115200;
+    case 230400:
+      return B230400;
+    case 460800:
+      return B460800;
+    case 500000:
+      return B500000;
+    case 576000:
+      return B576000;
+    case 921600:
+      return B921600;
+    default:
+      return 0;
+  }
+}
+
+class FdLink final : public Link {
+ public:
+  explicit FdLink(int fd, bool readable) : fd_(fd), readable_(readable) {}
+  ~FdLink() override { ::close(fd_); }
+  bool send(const std::uint8_t* p, std::size_t n) override {
+    std::size_t done = 0;
+    while (done < n) {
+      const ssize_t w = ::write(fd_, p + done, n - done);
+      if (w < 0 && errno == EINTR) continue;
+      if (w <= 0) return false;  // a full serial buffer drops the frame rather than stall the pipeline
+      done += std::size_t(w);
+    }
+    return true;
+  }
+  std::size_t receive(std::uint8_t* p, std::size_t n) override {
+    if (!readable_) return 0;
+    const ssize_t got = ::read(fd_, p, n);
+    return got > 0 ? std::size_t(got) : 0;
+  }
+
+ private:
+  int fd_;
+  bool readable_;
+};
+
+}  // namespace
+
+std::unique_ptr<Link> open_link(const std::string& uri) {
+  const auto [scheme, rest] = runtime::split_uri(uri);
+  if (scheme == "udp") return std::make_unique<UdpLink>(uri, rest, false);
+  if (scheme == "udpin") return std::make_unique<UdpLink>(uri, rest, true);
+  if (scheme == "file") {
+    const int fd = ::open(rest.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd < 0) throw SourceError("mavlink '" + uri + "': " + rest + ": cannot create (" + std::strerror(errno) + ")");
+    return std::make_unique<FdLink>(fd, false);
+  }
+  if (scheme == "serial") {
+    const auto c = rest.rfind(':');
+    const std::string dev = c == std::string::npos ? rest : rest.substr(0, c);
+    const long baud = c == std::string::npos ? 57600 : std::strtol(rest.substr(c + 1).c_str(), nullptr, 10);
+    const speed_t speed = baud_constant(baud);
+    if (!speed) throw SourceError("mavlink '" + uri + "': baud " + std::to_string(baud) + ": expected 57600–921600");
+    const int fd = ::open(dev.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
+    if (fd < 0) throw SourceError("mavlink '" + uri + "': " + dev + ": cannot open (" + std::strerror(errno) + ")");
+    termios t{};
+    if (::tcgetattr(fd, &t) != 0) {
+      ::close(fd);
+      throw SourceError("mavlink '" + uri + "': " + dev + ": not a serial port");
+    }
+    ::cfmakeraw(&t);  // 8N1, no flow control, no echo
+    t.c_cflag |= CLOCAL | CREAD;
+    t.c_cflag &= ~tcflag_t(CRTSCTS | CSTOPB | PARENB);
+    ::cfsetispeed(&t, speed);
+    ::cfsetospeed(&t, speed);
+    ::tcsetattr(fd, TCSANOW, &t);
+    return std::make_unique<FdLink>(fd, true);
+  }
+  throw SourceError("mavlink '" + uri + "': expected udp:HOST:PORT, udpin:HOST:PORT, serial:DEV:BAUD or file:PATH");
+}
+
+// ------------------------------------------------------------------------------------ the sink
+
+namespace {
+
+class MavlinkSink final : public runtime::Sink {
+ public:
+  MavlinkSink(std::unique_ptr<Link> link, const SinkOptions& opt) : link_(std::move(link)), opt_(opt) {}
+  void write(const EgoMotionEstimate& e) override {
+    poll_incoming();
+    // HEARTBEAT once a second of the sensor's clock (so a replay's stream is the same every run).
+    if (!heartbeat_sent_ || std::abs(e.t_s - last_heartbeat_s_) >= 1.0) {
+      send(msg::heartbeat, pack_heartbeat());
+      last_heartbeat_s_ = e.t_s;
+      heartbeat_sent_ = true;
+    }
+    FlowReport r = make_report(e, opt_.camera_R_body);
+    r.time_usec = std::uint64_t(std::int64_t(r.time_usec) + offset_us_);
+    const bool px4 = opt_.profile != Profile::ardupilot, ardu = opt_.profile != Profile::px4;
+    if (px4) send(msg::optical_flow_rad, pack_optical_flow_rad(r, opt_.sensor_id));
+    if (ardu) send(msg::optical_flow, pack_optical_flow(r, opt_.sensor_id));
+    if (opt_.send_distance && e.height_m > 0) {
+      const bool good =
+          e.status != Status::no_range && e.status != Status::range_stale && e.status != Status::range_out_of_bounds;
+      send(msg::distance_sensor, pack_distance_sensor(std::uint32_t(r.time_usec / 1000), r.distance_m, opt_.range_min_m,
+                                                      opt_.range_max_m, good ? 100 : 1, opt_.sensor_id));
+    }
+    if (px4) send(msg::odometry, pack_odometry(r, 0));
+    if (ardu) send(msg::vision_speed_estimate, pack_vision_speed_estimate(r, 0));
+  }
+  std::size_t errors() const override { return errors_; }
+
+ private:
+  void send(std::uint32_t id, const Payload& p) {
+    std::uint8_t frame[kMaxFrame];
+    const std::uint8_t sysid = std::uint8_t(opt_.system_id >= 0 ? opt_.system_id : autopilot_sysid_ > 0 ? autopilot_sysid_ : 1);
+    const std::size_t n = encode_v2(frame, seq_++, sysid, opt_.component_id, id, p);
+    if (!link_->send(frame, n)) ++errors_;
+  }
+  // What the autopilot says: its system id (HEARTBEAT) and TIMESYNC requests, answered with our
+  // clock (the estimate's, in ns) so it can map our times onto its own.
+  void poll_incoming() {
+    std::uint8_t buf[2048];
+    for (int i = 0; i < 16; ++i) {
+      const std::size_t n = link_->receive(buf, sizeof buf);
+      if (n == 0) return;
+      parser_.feed(buf, n, [&](const Packet& pk) {
+        if (pk.msgid == msg::heartbeat && pk.compid == 1 && autopilot_sysid_ < 0) autopilot_sysid_ = pk.sysid;
+        if (pk.msgid == msg::timesync && pk.payload.get<std::int64_t>(0) == 0) {
+          const std::int64_t now_ns = std::int64_t(monotonic_s() * 1e9);
+          send(msg::timesync, pack_timesync(now_ns, pk.payload.get<std::int64_t>(8)));
+        }
+      });
+    }
+  }
+  std::unique_ptr<Link> link_;
+  SinkOptions opt_;
+  Parser parser_;
+  std::uint8_t seq_ = 0;
+  int autopilot_sysid_ = -1;
+  bool heartbeat_sent_ = false;
+  double last_heartbeat_s_ = 0;
+  std::int64_t offset_us_ = 0;
+  std::size_t errors_ = 0;
+};
+
+}  // namespace
+
+std::unique_ptr<runtime::Sink> mavlink_sink(std::unique_ptr<Link> link, const SinkOptions& opt) {
+  return std::make_unique<MavlinkSink>(std::move(link), opt);
+}
+
+}  // namespace egoflow::mavlink

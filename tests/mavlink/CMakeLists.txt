@@ -1,0 +1,15 @@
+egoflow_test(test_mavlink SOURCES test_mavlink.cpp LIBS egoflow::mavlink)
+# The stream of a replayed flight decoded by an independent implementation (node-mavlink from npm,
+# installed by scripts/install-deps.sh): zero CRC errors, every value through the documented
+# conversions. A machine without node or the package fails this test; it never skips.
+set(EGOFLOW_NODE_MODULES "$ENV{HOME}/.cache/egoflow/node/node_modules" CACHE PATH "node_modules holding node-mavlink")
+find_program(EGOFLOW_NODE NAMES node nodejs)
+if(TARGET egoflow)
+  set(_out ${CMAKE_CURRENT_BINARY_DIR})
+  foreach(_profile all px4 ardupilot)
+    add_test(NAME mavlink_node_decode_${_profile}
+             COMMAND sh -c "\"$0\" replay \"$1\" -q -o \"$2/est_$4.csv\" --mavlink \"file:$2/stream_$4.mav\" --mavlink-profile $4 >/dev/null && NODE_PATH=\"$3\" \"$5\" \"$6\" \"$2/stream_$4.mav\" \"$2/est_$4.csv\" $4"
+                     $<TARGET_FILE:egoflow> ${PROJECT_SOURCE_DIR}/data/sample ${_out} ${EGOFLOW_NODE_MODULES} ${_profile}
+                     ${EGOFLOW_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/check_stream.cjs)
+  endforeach()
+endif()

@@ -1,0 +1,229 @@
+// MAVLink framing (hand-checked bytes), the parser's handling of bad input, the flow's signs on
+// synthetic flights through the estimator, and the sink's side of the link (system id, TIMESYNC).
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <vector>
+
+#include "egoflow/mavlink/protocol.hpp"
+#include "egoflow/mavlink/sink.hpp"
+#include "egoflow/runtime/recording_sources.hpp"
+#include "support/recording_writer.hpp"
+
+using namespace egoflow;
+using namespace egoflow::mavlink;
+
+namespace {
+
+std::vector<std::uint8_t> frame_of(std::uint8_t seq, std::uint32_t id, const Payload& p, std::uint8_t sysid = 1) {
+  std::vector<std::uint8_t> f(kMaxFrame);
+  f.resize(encode_v2(f.data(), seq, sysid, 191, id, p));
+  return f;
+}
+
+std::vector<Packet> parse(const std::vector<std::uint8_t>& bytes, ParseStats* stats = nullptr, std::size_t chunk = 7) {
+  Parser parser;
+  std::vector<Packet> out;
+  for (std::size_t i = 0; i < bytes.size(); i += chunk)
+    parser.feed(bytes.data() + i, std::min(chunk, bytes.size() - i), [&](const Packet& p) { out.push_back(p); });
+  if (stats) *stats = parser.stats();
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("MAVLink 2 frames, byte for byte", "[mavlink]") {
+  const std::uint8_t check[] = {'1', '2', '3', '4', '5', '6', '7', '8', '9'};
+  CHECK(crc_x25(check, sizeof check) == 0x6F91);  // CRC-16/MCRF4XX's check value
+  CHECK(crc_extra(msg::heartbeat) == 50);
+  CHECK(crc_extra(msg::optical_flow) == 175);
+  CHECK(crc_extra(msg::vision_speed_estimate) == 208);
+  CHECK(crc_extra(msg::optical_flow_rad) == 138);
+  CHECK(crc_extra(msg::distance_sensor) == 85);
+  CHECK(crc_extra(msg::odometry) == 91);
+  CHECK(crc_extra(12345) == -1);
+  // Worked by hand (header, little-endian payload, X.25 over bytes 1… plus CRC_EXTRA).
+  CHECK(frame_of(0, msg::heartbeat, pack_heartbeat()) == std::vector<std::uint8_t>{0xFD, 0x09, 0x00, 0x00, 0x00, 0x01, 0xBF,
+                                                                                   0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+                                                                                   0x12, 0x08, 0x00, 0x04, 0x03, 0xAE, 0xC6});
+  // TIMESYNC with ts1 = 0: MAVLink 2 drops the payload's 14 trailing zero bytes.
+  CHECK(frame_of(5, msg::timesync, pack_timesync(123456789, 0)) == std::vector<std::uint8_t>{0xFD, 0x04, 0x00, 0x00, 0x05, 0x01,
+                                                                                             0xBF, 0x6F, 0x00, 0x00, 0x15, 0xCD,
+                                                                                             0x5B, 0x07, 0x31, 0x7D});
+  const std::vector<std::uint8_t> ds = frame_of(7, msg::distance_sensor, pack_distance_sensor(1000, 1.23, 0.30, 5.00, 100, 0));
+  const std::vector<std::uint8_t> ds_head{0xFD, 0x27, 0x00, 0x00, 0x07, 0x01, 0xBF, 0x84, 0x00, 0x00, 0xE8, 0x03,
+                                          0x00, 0x00, 0x1E, 0x00, 0xF4, 0x01, 0x7B, 0x00, 0x01, 0x00, 0x19, 0xFF};
+  REQUIRE(ds.size() == 10 + 39 + 2);
+  CHECK(std::vector<std::uint8_t>(ds.begin(), ds.begin() + 24) == ds_head);
+  CHECK(ds[48] == 100);  // signal_quality, the last extension field
+  CHECK(ds[49] == 0xC7);
+  CHECK(ds[50] == 0x7A);
+}
+
+TEST_CASE("the parser: good frames back, bad input counted and skipped", "[mavlink][parser]") {
+  FlowReport r;
+  r.time_usec = 1234567;
+  r.integration_time_us = 33333;
+  r.integrated_x = 0.01f;
+  r.integrated_y = -0.02f;
+  r.distance_m = 1.5f;
+  r.quality = 200;
+  r.valid = true;
+  std::vector<std::uint8_t> bytes;
+  auto add = [&](const std::vector<std::uint8_t>& f) { bytes.insert(bytes.end(), f.begin(), f.end()); };
+  add({0x00, 0x13, 0xFD});  // garbage, and a lone start byte
+  add(frame_of(1, msg::optical_flow_rad, pack_optical_flow_rad(r, 3)));
+  std::vector<std::uint8_t> bad = frame_of(2, msg::odometry, pack_odometry(r, 0));
+  bad[20] ^= 0x40;  // a flipped bit: CRC error
+  add(bad);
+  add({0xFE, 0x09, 0x00, 0x01, 0x01, 0x00, 0, 0, 0, 0, 0x12, 0x08, 0, 4, 3, 0, 0});  // a MAVLink 1 heartbeat (bad CRC too)
+  std::vector<std::uint8_t> v1{0xFE, 0x09, 0x07, 0x01, 0x01, 0x00, 0, 0, 0, 0, 0x12, 0x08, 0, 4, 3};
+  std::uint16_t crc = crc_accumulate(50, crc_x25(v1.data() + 1, v1.size() - 1));
+  v1.push_back(std::uint8_t(crc & 0xFF));
+  v1.push_back(std::uint8_t(crc >> 8));
+  add(v1);  // a good MAVLink 1 frame: counted, skipped
+  Payload unknown;
+  unknown.size = 4;
+  unknown.put<std::uint32_t>(0, 0xDEADBEEF);
+  add(frame_of(3, 60000, unknown));  // a message this module does not know
+  add(frame_of(4, msg::heartbeat, pack_heartbeat(), 42));
+  std::vector<std::uint8_t> cut = frame_of(5, msg::heartbeat, pack_heartbeat());
+  cut.resize(cut.size() - 3);  // a truncated frame at the end
+  add(cut);
+  for (std::size_t chunk : {std::size_t(1), std::size_t(7), bytes.size()}) {
+    ParseStats st;
+    const std::vector<Packet> got = parse(bytes, &st, chunk);
+    REQUIRE(got.size() == 2);
+    CHECK(got[0].msgid == msg::optical_flow_rad);
+    CHECK(got[0].payload.get<std::uint64_t>(0) == 1234567);
+    CHECK(got[0].payload.get<float>(12) == 0.01f);
+    CHECK(got[0].payload.get<float>(16) == -0.02f);
+    CHECK(got[0].payload.get<std::uint8_t>(42) == 3);
+    CHECK(got[0].payload.get<std::uint8_t>(43) == 200);
+    CHECK(got[1].msgid == msg::heartbeat);
+    CHECK(got[1].sysid == 42);
+    CHECK(st.crc_errors >= 2);  // the damaged ODOMETRY and the bad MAVLink 1 frame
+    CHECK(st.v1_frames == 1);
+    CHECK(st.unknown == 1);
+    CHECK(st.skipped_bytes >= 2);
+  }
+}
+
+TEST_CASE("the flow's signs follow PX4's convention on forward, rightward and yawing flights", "[mavlink][e2e]") {
+  // Camera world: x image right, y image down, z down; the default mount puts the image's up
+  // to the vehicle's front, so forward is −y and rightward +x.
+  struct Case {
+    const char* name;
+    Eigen::Vector2d v_world;
+    double yaw_rate;
+  };
+  const Case cases[] = {{"forward", {0.0, -0.6}, 0.0}, {"rightward", {0.6, 0.0}, 0.0}, {"yawing", {0.0, 0.0}, 0.5}};
+  for (const Case& c : cases) {
+    INFO(c.name);
+    const std::string dir = testing::make_temp_dir(std::string("mavlink_") + c.name);
+    testing::write_recording(
+        dir,
+        [&](double t) {
+          testing::Pose p;
+          p.centre_w = Eigen::Vector3d(c.v_world.x() * t, c.v_world.y() * t, -1.5);
+          p.yaw = c.yaw_rate * t;
+          return p;
+        },
+        2.0);
+    std::vector<FlowReport> reports;
+    const runtime::ReplayOptions opt;
+    runtime::replay(dir, opt, [&](const EgoMotionEstimate& e) {
+      if (e.valid) reports.push_back(make_report(e, SinkOptions{}.camera_R_body));
+    });
+    REQUIRE(reports.size() > 50);
+    double ix = 0, iy = 0, gz = 0, vx = 0, vy = 0;
+    for (const FlowReport& r : reports) {
+      ix += r.integrated_x - r.gyro_x;
+      iy += r.integrated_y - r.gyro_y;
+      gz += r.gyro_z;
+      vx += r.velocity_body_mps.x();
+      vy += r.velocity_body_mps.y();
+    }
+    const double n = double(reports.size()), dt = 1.0 / 30, h = 1.5;
+    // The rounded, noise-free field reads the speed within ~15 % (a uniform rounding no filter can
+    // undo); the signs and the flow's relation to the velocity are what is checked here.
+    if (std::string(c.name) == "forward") {
+      CHECK(vx / n == Approx(0.6).epsilon(0.15));
+      CHECK(std::abs(vy / n) < 0.01);
+      CHECK(iy / n == Approx(vx / n * dt / h).epsilon(0.01));  // moving +x gives +integrated_y
+      CHECK(std::abs(ix / n) < 0.02 * 0.6 * dt / h);
+    } else if (std::string(c.name) == "rightward") {
+      CHECK(vy / n == Approx(0.6).epsilon(0.15));
+      CHECK(std::abs(vx / n) < 0.01);
+      CHECK(ix / n == Approx(-vy / n * dt / h).epsilon(0.01));  // moving +y gives −integrated_x
+      CHECK(std::abs(iy / n) < 0.02 * 0.6 * dt / h);
+    } else {
+      CHECK(gz / n == Approx(0.5 * dt).epsilon(0.02));  // yawing right: +z about body down
+      CHECK(std::abs(vx / n) < 0.01);
+      CHECK(std::abs(vy / n) < 0.01);
+    }
+  }
+}
+
+TEST_CASE("the sink takes the autopilot's system id and answers its TIMESYNC", "[mavlink][link]") {
+  // The autopilot's end: a UDP socket that talks first (udpin replies to whoever sent last).
+  const int ap = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  REQUIRE(::bind(ap, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
+  // Find a free port for the sink by binding and releasing one.
+  const int probe = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in s{};
+  s.sin_family = AF_INET;
+  s.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  REQUIRE(::bind(probe, reinterpret_cast<sockaddr*>(&s), sizeof s) == 0);
+  socklen_t len = sizeof s;
+  ::getsockname(probe, reinterpret_cast<sockaddr*>(&s), &len);
+  ::close(probe);
+  auto sink = mavlink_sink(open_link("udpin:127.0.0.1:" + std::to_string(ntohs(s.sin_port))), SinkOptions{});
+  auto say = [&](std::uint32_t id, const Payload& p, std::uint8_t compid) {
+    std::vector<std::uint8_t> f(kMaxFrame);
+    f.resize(encode_v2(f.data(), 0, 7, compid, id, p));
+    ::sendto(ap, f.data(), f.size(), 0, reinterpret_cast<sockaddr*>(&s), sizeof s);
+  };
+  say(msg::heartbeat, pack_heartbeat(), 1);
+  say(msg::timesync, pack_timesync(0, 555000), 1);
+  EgoMotionEstimate e;
+  e.t_s = 0.5;
+  e.dt_s = 1.0 / 30;
+  e.height_m = 1.2;
+  e.valid = true;
+  e.quality = 200;
+  usleep(20000);
+  sink->write(e);
+  std::vector<Packet> got;
+  Parser parser;
+  std::uint8_t buf[2048];
+  for (int i = 0; i < 50; ++i) {
+    const ssize_t n = ::recv(ap, buf, sizeof buf, MSG_DONTWAIT);
+    if (n > 0)
+      parser.feed(buf, std::size_t(n), [&](const Packet& p) { got.push_back(p); });
+    else
+      usleep(2000);
+  }
+  ::close(ap);
+  REQUIRE(!got.empty());
+  bool timesync = false, flow = false;
+  for (const Packet& p : got) {
+    CHECK(p.sysid == 7);  // the autopilot's system id, heard in its HEARTBEAT
+    CHECK(p.compid == 191);
+    if (p.msgid == msg::timesync) {
+      timesync = true;
+      CHECK(p.payload.get<std::int64_t>(8) == 555000);  // ts1 echoed
+      CHECK(p.payload.get<std::int64_t>(0) > 0);        // tc1: our clock
+    }
+    flow = flow || p.msgid == msg::optical_flow_rad;
+  }
+  CHECK(timesync);
+  CHECK(flow);
+  CHECK(sink->errors() == 0);
+}
