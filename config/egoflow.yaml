@@ -34,6 +34,7 @@ output:
   udp: none                               # e.g. 192.168.1.10:14600: one CSV line per frame
   mavlink: none                           # serial:/dev/ttyAMA0:921600, udp:HOST:PORT, udpin:0.0.0.0:14550, file:PATH
   mavlink_profile: all                    # px4, ardupilot or all (docs/mavlink.md)
+                                          # gyro/range/attitude source "mavlink": the autopilot's, on this link
   status: auto                            # a status line on a terminal
 
 record:

@@ -20,6 +20,7 @@
 #include "egoflow/gpio/pulse_width.hpp"
 #endif
 #ifdef EGOFLOW_LIVE_HAVE_MAVLINK
+#include "egoflow/mavlink/connection.hpp"
 #include "egoflow/mavlink/sink.hpp"
 #endif
 #include "egoflow/clock.hpp"
@@ -112,6 +113,64 @@ std::pair<std::shared_ptr<gpio::HrlvPulseWidth>, std::shared_ptr<gpio::HrlvTrigg
   if (parts.size() > 2) trig = std::make_shared<gpio::HrlvTrigger>(gpio::open_output(parts[0], unsigned(std::stoul(parts[2]))));
   return {pw, trig};
 }
+#endif
+
+#ifdef EGOFLOW_LIVE_HAVE_MAVLINK
+// The autopilot's samples of one kind from the shared link: a device channel fed by the link's
+// reader thread, with the link's state in its health (no heartbeat, stale, rate too low).
+template <class Sample>
+class LinkStream final : public runtime::SampleStream<Sample> {
+ public:
+  using Subscribe = void (mavlink::Connection::*)(std::function<void(const Sample&)>);
+  LinkStream(std::shared_ptr<mavlink::Connection> link, Subscribe subscribe, double wait_s, double min_rate_hz,
+             std::function<void(const Sample&)> hook)
+      : link_(std::move(link)), subscribe_(subscribe), min_rate_hz_(min_rate_hz), state_(std::make_shared<State>(wait_s)) {
+    state_->channel.on_push(std::move(hook));
+    ((*link_).*subscribe_)([st = state_](const Sample& s) {
+      if (!std::isfinite(s.t_s)) return;
+      {
+        std::lock_guard<std::mutex> l(st->m);
+        if (st->n++ == 0) st->t_first = s.t_s;
+        st->t_last = s.t_s;
+      }
+      st->channel.push(s);
+    });
+  }
+  ~LinkStream() override { ((*link_).*subscribe_)(nullptr); }
+  runtime::Pull next(Sample& out) override { return state_->channel.next(out); }
+  runtime::StreamHealth health() const override {
+    runtime::StreamHealth h = state_->channel.health();
+    const mavlink::LinkHealth lh = link_->health();
+    std::lock_guard<std::mutex> l(state_->m);
+    h.rate_hz =
+        state_->n > 1 && state_->t_last > state_->t_first ? double(state_->n - 1) / (state_->t_last - state_->t_first) : 0;
+    const double now = link_->now_s();
+    if (lh.autopilot_sysid < 0)
+      h.status = "no heartbeat";
+    else if (state_->n == 0)
+      h.status = "no samples from the autopilot";
+    else if (now - state_->t_last > 0.5)
+      h.status = "stale (last sample " + std::to_string(now - state_->t_last).substr(0, 4) + " s ago)";
+    else if (state_->n > 20 && h.rate_hz < min_rate_hz_)
+      h.status = "rate too low (" + std::to_string(int(h.rate_hz)) + " Hz)";
+    else
+      h.status = "ok";
+    return h;
+  }
+
+ private:
+  struct State {
+    explicit State(double wait_s) : channel(true, wait_s) {}
+    runtime::SampleChannel<Sample> channel;
+    std::mutex m;
+    std::size_t n = 0;
+    double t_first = 0, t_last = 0;
+  };
+  std::shared_ptr<mavlink::Connection> link_;
+  Subscribe subscribe_;
+  double min_rate_hz_;
+  std::shared_ptr<State> state_;
+};
 #endif
 
 // Frames from a motion source, recorded as they pass.
@@ -230,6 +289,31 @@ runtime::SourceRegistry device_registry(const DeviceSettings& dev) {
   else
     reg.motion.add_missing("camera", "camera:DEVICE", "this build has no camera module (v4l2 + ffmpeg)");
   runtime::add_recording_stand_ins(reg);
+#ifdef EGOFLOW_LIVE_HAVE_MAVLINK
+  // The autopilot as a sensor, on the link of the MAVLink output. The gyro must cover every
+  // frame interval: at least twice the frame rate.
+  if (dev.mavlink) {
+    auto link = dev.mavlink;
+    const double fps = dev.fps > 0 ? dev.fps : 30;
+    reg.gyro.add("mavlink", "mavlink", [link, fps](const std::string&, const runtime::OpenContext&, const auto& hook) {
+      return std::make_unique<LinkStream<GyroSample>>(link, &mavlink::Connection::on_gyro, 0.05, 2 * fps, hook);
+    });
+    reg.attitude.add("mavlink", "mavlink", [link](const std::string&, const runtime::OpenContext&, const auto& hook) {
+      return std::make_unique<LinkStream<AttitudeSample>>(link, &mavlink::Connection::on_attitude, 0.0, 5.0, hook);
+    });
+    reg.range.add("mavlink", "mavlink", [link](const std::string&, const runtime::OpenContext&, const auto& hook) {
+      return std::make_unique<LinkStream<RangeSample>>(link, &mavlink::Connection::on_range, 0.0, 2.0, hook);
+    });
+  } else {
+    reg.gyro.add_missing("mavlink", "mavlink", "needs the MAVLink link (output.mavlink or --mavlink)");
+    reg.attitude.add_missing("mavlink", "mavlink", "needs the MAVLink link (output.mavlink or --mavlink)");
+    reg.range.add_missing("mavlink", "mavlink", "needs the MAVLink link (output.mavlink or --mavlink)");
+  }
+#else
+  reg.gyro.add_missing("mavlink", "mavlink", "this build has no mavlink component");
+  reg.attitude.add_missing("mavlink", "mavlink", "this build has no mavlink component");
+  reg.range.add_missing("mavlink", "mavlink", "this build has no mavlink component");
+#endif
 
 #ifdef EGOFLOW_LIVE_HAVE_I2C
   reg.gyro.add("i2c", "i2c:BUS[:ADDRESS]", [dev](const std::string& rest, const runtime::OpenContext& ctx, const auto& hook) {
@@ -300,6 +384,32 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
   dev.gyro = cfg.gyro;
   dev.pts_on_arrival = cfg.pts_on_arrival;
   dev.camera_factory = cfg.camera_factory;
+  dev.fps = cam.fps;
+  runtime::PipelineOptions popt = cfg.pipeline;
+  const bool from_autopilot = cfg.gyro.source == "mavlink" || cfg.attitude == "mavlink" || cfg.range == "mavlink";
+  const bool mavlink_out = cfg.mavlink != "none" && !cfg.mavlink.empty();
+#ifdef EGOFLOW_LIVE_HAVE_MAVLINK
+  std::shared_ptr<mavlink::Connection> link;
+  mavlink::SinkOptions mo;
+  if (mavlink_out) {
+    mo.profile = mavlink::parse_profile(cfg.mavlink_profile);
+    mo.range_min_m = cfg.pipeline.estimator.range.min_range_m;
+    mo.range_max_m = cfg.pipeline.estimator.range.max_range_m;
+    mo.send_distance = cfg.range != "mavlink";  // never echo the autopilot's own range back to it
+    mavlink::ConnectionOptions co;
+    co.camera_R_body = mo.camera_R_body;
+    co.clock_origin_s = ctx.clock_origin_s;
+    link = std::make_shared<mavlink::Connection>(mavlink::open_link(cfg.mavlink), co);
+    if (from_autopilot) link->start_reader();
+    dev.mavlink = link;
+  }
+  // The link's samples are in the camera's axes already (through camera_R_body).
+  if (cfg.gyro.source == "mavlink") popt.estimator.camera_R_gyro.setIdentity();
+  if (cfg.attitude == "mavlink") popt.estimator.attitude.body_R_camera.setIdentity();
+#else
+  if (mavlink_out) throw SourceError("output mavlink '" + cfg.mavlink + "': this build has no mavlink component");
+#endif
+  (void)from_autopilot;
   const runtime::SourceRegistry reg = device_registry(dev);
   std::unique_ptr<recorded::RecordingWriter> rec;
   if (!cfg.record_dir.empty()) rec = std::make_unique<recorded::RecordingWriter>(cfg.record_dir, cam);
@@ -348,17 +458,9 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
     udp = u.get();
     sinks.add(std::move(u));
   }
-  if (cfg.mavlink != "none" && !cfg.mavlink.empty()) {
 #ifdef EGOFLOW_LIVE_HAVE_MAVLINK
-    mavlink::SinkOptions mo;
-    mo.profile = mavlink::parse_profile(cfg.mavlink_profile);
-    mo.range_min_m = cfg.pipeline.estimator.range.min_range_m;
-    mo.range_max_m = cfg.pipeline.estimator.range.max_range_m;
-    sinks.add(mavlink::mavlink_sink(mavlink::open_link(cfg.mavlink), mo));
-#else
-    throw SourceError("output mavlink '" + cfg.mavlink + "': this build has no mavlink component");
+  if (link) sinks.add(mavlink::mavlink_sink(link, mo));
 #endif
-  }
   if (on_estimate) sinks.add(std::make_unique<CallbackSink>(on_estimate));
   if (cfg.status == "on" || (cfg.status == "auto" && isatty(STDERR_FILENO)))
     sinks.add(std::make_unique<StatusLine>(gyro.get(), range.get()));
@@ -370,7 +472,7 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
   if (range) src.range = std::make_unique<runtime::BorrowedStream<RangeSample>>(*range);
   if (attitude) src.attitude = std::make_unique<runtime::BorrowedStream<AttitudeSample>>(*attitude);
   summary.pipeline = runtime::run_pipeline(
-      cam, std::move(src), cfg.pipeline, [&](const EgoMotionEstimate& e) { sinks.write(e); }, {}, &stop);
+      cam, std::move(src), popt, [&](const EgoMotionEstimate& e) { sinks.write(e); }, {}, &stop);
   summary.udp_errors = udp ? udp->errors() : 0;
   runtime::StreamHealth none;
   none.status = "none";
@@ -386,6 +488,9 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
   summary.range_rejected = rh.rejected;
   summary.gyro_status = gh.status;
   summary.range_status = rh.status;
+#ifdef EGOFLOW_LIVE_HAVE_MAVLINK
+  if (link) summary.mavlink_status = mavlink::describe(link->health(), link->now_s());
+#endif
   return summary;
 }
 

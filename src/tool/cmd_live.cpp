@@ -46,6 +46,7 @@ void report(const live::LiveSummary& s, const std::string& record_dir) {
                s.range_rejected, s.range_status.c_str(), g_stop ? "; stopped by signal" : "");
   for (const auto& w : s.pipeline.warnings) std::fprintf(stderr, "egoflow: warning: %s\n", w.c_str());
   if (s.udp_errors) std::fprintf(stderr, "egoflow: warning: %zu UDP datagrams could not be sent\n", s.udp_errors);
+  if (s.mavlink_status != "none") std::fprintf(stderr, "egoflow live: mavlink %s\n", s.mavlink_status.c_str());
   if (!record_dir.empty()) std::fprintf(stderr, "recording written to %s\n", record_dir.c_str());
 }
 

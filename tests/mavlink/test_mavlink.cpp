@@ -212,18 +212,19 @@ TEST_CASE("the sink takes the autopilot's system id and answers its TIMESYNC", "
   }
   ::close(ap);
   REQUIRE(!got.empty());
-  bool timesync = false, flow = false;
+  bool timesync = false, asked = false, flow = false;
   for (const Packet& p : got) {
     CHECK(p.sysid == 7);  // the autopilot's system id, heard in its HEARTBEAT
     CHECK(p.compid == 191);
-    if (p.msgid == msg::timesync) {
+    if (p.msgid == msg::timesync && p.payload.get<std::int64_t>(0) != 0) {
       timesync = true;
-      CHECK(p.payload.get<std::int64_t>(8) == 555000);  // ts1 echoed
-      CHECK(p.payload.get<std::int64_t>(0) > 0);        // tc1: our clock
+      CHECK(p.payload.get<std::int64_t>(8) == 555000);  // the answer: ts1 echoed, tc1 our clock
     }
+    if (p.msgid == msg::timesync && p.payload.get<std::int64_t>(0) == 0) asked = true;  // and our own request
     flow = flow || p.msgid == msg::optical_flow_rad;
   }
   CHECK(timesync);
+  CHECK(asked);
   CHECK(flow);
   CHECK(sink->errors() == 0);
 }

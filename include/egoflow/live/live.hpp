@@ -13,6 +13,7 @@
 //             pwm:CHIP:LINE[:TRIGGER]  HRLV-EZ4 pulse width through libgpiod (and its trigger pin)
 //             file:PATH                a range.csv
 //   attitude  file:PATH                an attitude.csv (an autopilot's roll/pitch)
+//   gyro, range, attitude  mavlink     the autopilot's, on the MAVLink output's link (docs/mavlink.md)
 //   any       none
 // Device sensors run in their own threads; file stand-ins either deliver as fast as the pipeline
 // takes them (then a live run and the replay of its recording agree exactly) or, with
@@ -29,6 +30,9 @@
 
 namespace egoflow::i2c {
 class Device;
+}
+namespace egoflow::mavlink {
+class Connection;
 }
 
 namespace egoflow::live {
@@ -71,8 +75,10 @@ struct DeviceSettings {
   GyroConfig gyro;
   bool pts_on_arrival = true;  ///< raspivid: see LiveConfig
   decltype(LiveConfig::camera_factory) camera_factory;
-  std::shared_ptr<i2c::Device> i2c_device;  ///< test seam: the i2c-dev calls (default: the system's)
-  bool verbose = false;                     ///< say what was found (the gyro part) on stderr
+  std::shared_ptr<i2c::Device> i2c_device;       ///< test seam: the i2c-dev calls (default: the system's)
+  bool verbose = false;                          ///< say what was found (the gyro part) on stderr
+  std::shared_ptr<mavlink::Connection> mavlink;  ///< the autopilot's link: `mavlink` gyro, attitude, range
+  double fps = 30;                               ///< the camera's: a link gyro must give twice this
 };
 
 /// The registry of every source this build has: raspivid:, camera: (with a camera factory),
@@ -86,6 +92,7 @@ struct LiveSummary {
   std::size_t range_rejected = 0;  ///< timeouts (no reading at all) and garbled lines
   std::string gyro_status = "none", range_status = "none";
   std::size_t udp_errors = 0;
+  std::string mavlink_status = "none";  ///< the link: heartbeat, timesync, what the parser skipped
 };
 
 /// Runs until the motion source ends or *stop becomes true (Ctrl-C, SIGTERM); every file it

@@ -1,6 +1,6 @@
 # egoflow::mavlink — MAVLink 2 framing written here (no MAVLink library is packaged for Debian),
 # the estimate as an autopilot's flow/velocity/distance messages (a runtime sink), the links.
-add_library(egoflow_mavlink STATIC protocol.cpp sink.cpp)
+add_library(egoflow_mavlink STATIC protocol.cpp sink.cpp connection.cpp)
 target_link_libraries(egoflow_mavlink PUBLIC egoflow_runtime)
 egoflow_private_flags(egoflow_mavlink)
 egoflow_register_component(mavlink egoflow_mavlink)

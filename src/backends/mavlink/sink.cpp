@@ -12,6 +12,7 @@
 #include <limits>
 
 #include "egoflow/clock.hpp"
+#include "egoflow/mavlink/connection.hpp"
 #include "egoflow/pipeline/rotation.hpp"
 #include "egoflow/runtime/registry.hpp"
 
@@ -346,17 +347,16 @@ namespace {
 
 class MavlinkSink final : public runtime::Sink {
  public:
-  MavlinkSink(std::unique_ptr<Link> link, const SinkOptions& opt) : link_(std::move(link)), opt_(opt) {}
+  MavlinkSink(std::shared_ptr<Connection> c, const SinkOptions& opt) : conn_(std::move(c)), opt_(opt) {}
   void write(const EgoMotionEstimate& e) override {
-    poll_incoming();
+    if (!conn_->reading()) conn_->poll();  // without a reader thread, the sink reads what the autopilot said
     // HEARTBEAT once a second of the sensor's clock (so a replay's stream is the same every run).
     if (!heartbeat_sent_ || std::abs(e.t_s - last_heartbeat_s_) >= 1.0) {
       send(msg::heartbeat, pack_heartbeat());
       last_heartbeat_s_ = e.t_s;
       heartbeat_sent_ = true;
     }
-    FlowReport r = make_report(e, opt_.camera_R_body);
-    r.time_usec = std::uint64_t(std::int64_t(r.time_usec) + offset_us_);
+    const FlowReport r = make_report(e, opt_.camera_R_body);
     const bool px4 = opt_.profile != Profile::ardupilot, ardu = opt_.profile != Profile::px4;
     if (px4) send(msg::optical_flow_rad, pack_optical_flow_rad(r, opt_.sensor_id));
     if (ardu) send(msg::optical_flow, pack_optical_flow(r, opt_.sensor_id));
@@ -372,43 +372,27 @@ class MavlinkSink final : public runtime::Sink {
   std::size_t errors() const override { return errors_; }
 
  private:
-  void send(std::uint32_t id, const Payload& p) {
-    std::uint8_t frame[kMaxFrame];
-    const std::uint8_t sysid = std::uint8_t(opt_.system_id >= 0 ? opt_.system_id : autopilot_sysid_ > 0 ? autopilot_sysid_ : 1);
-    const std::size_t n = encode_v2(frame, seq_++, sysid, opt_.component_id, id, p);
-    if (!link_->send(frame, n)) ++errors_;
-  }
-  // What the autopilot says: its system id (HEARTBEAT) and TIMESYNC requests, answered with our
-  // clock (the estimate's, in ns) so it can map our times onto its own.
-  void poll_incoming() {
-    std::uint8_t buf[2048];
-    for (int i = 0; i < 16; ++i) {
-      const std::size_t n = link_->receive(buf, sizeof buf);
-      if (n == 0) return;
-      parser_.feed(buf, n, [&](const Packet& pk) {
-        if (pk.msgid == msg::heartbeat && pk.compid == 1 && autopilot_sysid_ < 0) autopilot_sysid_ = pk.sysid;
-        if (pk.msgid == msg::timesync && pk.payload.get<std::int64_t>(0) == 0) {
-          const std::int64_t now_ns = std::int64_t(monotonic_s() * 1e9);
-          send(msg::timesync, pack_timesync(now_ns, pk.payload.get<std::int64_t>(8)));
-        }
-      });
-    }
-  }
-  std::unique_ptr<Link> link_;
+  void send(std::uint32_t id, const Payload& p) { errors_ += !conn_->send(id, p); }
+  std::shared_ptr<Connection> conn_;
   SinkOptions opt_;
-  Parser parser_;
-  std::uint8_t seq_ = 0;
-  int autopilot_sysid_ = -1;
   bool heartbeat_sent_ = false;
   double last_heartbeat_s_ = 0;
-  std::int64_t offset_us_ = 0;
   std::size_t errors_ = 0;
 };
 
 }  // namespace
 
 std::unique_ptr<runtime::Sink> mavlink_sink(std::unique_ptr<Link> link, const SinkOptions& opt) {
-  return std::make_unique<MavlinkSink>(std::move(link), opt);
+  ConnectionOptions co;
+  co.system_id = opt.system_id;
+  co.component_id = opt.component_id;
+  co.camera_R_body = opt.camera_R_body;
+  co.clock_origin_s = monotonic_s();
+  return std::make_unique<MavlinkSink>(std::make_shared<Connection>(std::move(link), co), opt);
+}
+
+std::unique_ptr<runtime::Sink> mavlink_sink(std::shared_ptr<Connection> connection, const SinkOptions& opt) {
+  return std::make_unique<MavlinkSink>(std::move(connection), opt);
 }
 
 }  // namespace egoflow::mavlink

@@ -1,0 +1,92 @@
+#pragma once
+// One MAVLink link to the autopilot, shared by the sink (what egoflow sends) and the sources (what
+// it takes from the autopilot: gyro, attitude, range). It answers and sends TIMESYNC, learns the
+// autopilot's system id from its HEARTBEAT, and turns the autopilot's messages into typed samples
+// on the sensor clock (CLOCK_MONOTONIC − clock_origin_s), in the camera's axes:
+//   gyro      HIGHRES_IMU (105), SCALED_IMU (26, mrad/s) or ATTITUDE (30) rates, whichever comes first
+//   attitude  ATTITUDE (30) or ATTITUDE_QUATERNION (31): roll and pitch in the estimator's convention
+//   range     DISTANCE_SENSOR (132) facing down (orientation 25); others are counted and ignored
+// A message's own time is mapped through the TIMESYNC offset once one exchange has completed;
+// before that, samples are stamped on arrival.
+#include <Eigen/Core>
+#include <atomic>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include "egoflow/mavlink/protocol.hpp"
+#include "egoflow/mavlink/sink.hpp"
+#include "egoflow/pipeline/samples.hpp"
+
+namespace egoflow::mavlink {
+
+struct ConnectionOptions {
+  int system_id = -1;               ///< −1: the autopilot's once heard, else 1
+  std::uint8_t component_id = 191;  ///< MAV_COMP_ID_ONBOARD_COMPUTER
+  Eigen::Matrix3d camera_R_body = SinkOptions{}.camera_R_body;
+  double clock_origin_s = 0;       ///< the sensor clock is CLOCK_MONOTONIC − this
+  double timesync_period_s = 1.0;  ///< how often egoflow asks the autopilot's time
+};
+
+/// How the link is doing (for the status line and the summary).
+struct LinkHealth {
+  int autopilot_sysid = -1;           ///< −1: no HEARTBEAT heard
+  double last_heartbeat_s = -1;       ///< sensor clock; −1: never
+  bool synced = false;                ///< a TIMESYNC exchange has completed
+  double offset_s = 0;                ///< autopilot clock − sensor clock
+  std::size_t offset_jumps = 0;       ///< the offset moved by more than 10 ms at once (a reboot, a reset)
+  std::size_t wrong_orientation = 0;  ///< DISTANCE_SENSOR messages not facing down
+  std::size_t send_errors = 0;
+  ParseStats parse;
+};
+/// "ok", or what is wrong, in words; then the parser's counts when anything bad was met.
+std::string describe(const LinkHealth& h, double now_s);
+
+class Connection {
+ public:
+  Connection(std::unique_ptr<Link> link, const ConnectionOptions& opt);
+  ~Connection();
+  Connection(const Connection&) = delete;
+  Connection& operator=(const Connection&) = delete;
+
+  /// Reads the link in a thread of its own from now on (sources need that); otherwise poll().
+  void start_reader();
+  /// Processes what has arrived and sends a TIMESYNC request when one is due.
+  void poll();
+  bool reading() const noexcept { return reader_.joinable(); }
+  /// Frames and sends one message (thread-safe); false when the link refused it.
+  bool send(std::uint32_t msgid, const Payload& p);
+
+  /// Sample sinks, called from whichever thread reads the link (empty: not wanted).
+  void on_gyro(std::function<void(const GyroSample&)> f);
+  void on_attitude(std::function<void(const AttitudeSample&)> f);
+  void on_range(std::function<void(const RangeSample&)> f);
+
+  LinkHealth health() const;
+  /// The sensor clock now.
+  double now_s() const;
+
+ private:
+  void handle(const Packet& p, double arrival_s);
+  double local_time(double remote_s, double arrival_s) const;
+  std::unique_ptr<Link> link_;
+  ConnectionOptions opt_;
+  mutable std::mutex m_;  // link writes, the callbacks, the health
+  Parser parser_;
+  std::uint8_t seq_ = 0;
+  LinkHealth health_;
+  double last_request_s_ = -1e9;
+  int gyro_kind_ = -1;  // the first gyro-carrying message seen wins
+  std::function<void(const GyroSample&)> gyro_;
+  std::function<void(const AttitudeSample&)> attitude_;
+  std::function<void(const RangeSample&)> range_;
+  std::atomic<bool> stop_{false};
+  std::thread reader_;
+};
+
+/// The sink over a shared connection (the sources may use it too).
+std::unique_ptr<runtime::Sink> mavlink_sink(std::shared_ptr<Connection> connection, const SinkOptions& opt);
+
+}  // namespace egoflow::mavlink

@@ -1,0 +1,254 @@
+// A fake autopilot on UDP: HEARTBEAT, answers to TIMESYNC, and a recording's gyro, attitude and
+// range as HIGHRES_IMU, ATTITUDE and DISTANCE_SENSOR (framed with egoflow's own MAVLink code),
+// plus junk; `egoflow live` takes them as its sensors while the recording plays as the camera.
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <catch2/catch.hpp>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <iterator>
+#include <thread>
+
+#include "egoflow/clock.hpp"
+#include "egoflow/live/live.hpp"
+#include "egoflow/mavlink/protocol.hpp"
+#include "egoflow/mavlink/sink.hpp"
+#include "egoflow/pipeline/rotation.hpp"
+#include "egoflow/runtime/estimate_csv.hpp"
+#include "support/recording_writer.hpp"
+
+using namespace egoflow;
+using namespace egoflow::mavlink;
+
+namespace {
+
+const testing::Trajectory kLinkFlight = [](double t) {
+  testing::Pose p;
+  p.centre_w = Eigen::Vector3d(0.4 * t, 0.1 * std::sin(t), -1.2 - 0.1 * t);
+  p.yaw = 0.2 * t;
+  p.roll = 0.03 * std::sin(2 * kPi * t);
+  p.pitch = 0.02 * std::cos(1.5 * t);
+  return p;
+};
+
+std::vector<std::vector<double>> rows(const std::string& path, const std::vector<std::string>& header) {
+  recorded::CsvReader r(path, header);
+  std::vector<std::vector<double>> out;
+  for (std::vector<double> v; r.next(v);) out.push_back(v);
+  return out;
+}
+
+int free_udp_port() {
+  const int s = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ::bind(s, reinterpret_cast<sockaddr*>(&a), sizeof a);
+  socklen_t len = sizeof a;
+  ::getsockname(s, reinterpret_cast<sockaddr*>(&a), &len);
+  ::close(s);
+  return ntohs(a.sin_port);
+}
+
+// Plays a recording's sensors as an autopilot would send them, on its own clock (which starts
+// with the live run), until stop_after_s.
+struct FakeAutopilot {
+  FakeAutopilot(std::string d, int port) : dir(std::move(d)), egoflow_port(port) {}
+  std::string dir;
+  int egoflow_port;
+  double stop_after_s = 1e9;
+  bool junk = true;
+  std::atomic<bool> stop{false};
+  std::size_t timesync_answers = 0;
+  std::thread thread;
+
+  void start(double origin) {
+    thread = std::thread([this, origin] { run(origin); });
+  }
+  void run(double origin) {
+    const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+    sockaddr_in to{};
+    to.sin_family = AF_INET;
+    to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    to.sin_port = htons(std::uint16_t(egoflow_port));
+    std::uint8_t seq = 0;
+    auto send = [&](std::uint32_t id, const Payload& p) {
+      std::uint8_t f[kMaxFrame];
+      const std::size_t n = encode_v2(f, seq++, 1, 1, id, p);
+      ::sendto(fd, f, n, 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+    };
+    const Eigen::Matrix3d C = SinkOptions{}.camera_R_body;  // body → camera
+    const auto gyro = rows(dir + "/gyro.csv", recorded::gyro_header());
+    const auto att = rows(dir + "/attitude.csv", recorded::attitude_header());
+    const auto range = rows(dir + "/range.csv", recorded::range_header());
+    std::size_t g = 0, a = 0, r = 0;
+    double last_beat = -0.95;  // the first at t = 0.05 s: after the live run has opened its socket
+    Parser parser;
+    bool junk_sent = !junk;
+    while (!stop) {
+      const double t = monotonic_s() - origin;  // the autopilot's clock
+      if (t > stop_after_s) break;
+      if (t - last_beat >= 1.0) {
+        send(msg::heartbeat, pack_heartbeat());
+        last_beat = t;
+      }
+      std::uint8_t buf[2048];
+      const ssize_t n = ::recv(fd, buf, sizeof buf, MSG_DONTWAIT);
+      if (n > 0)
+        parser.feed(buf, std::size_t(n), [&](const Packet& p) {
+          if (p.msgid == msg::timesync && p.payload.get<std::int64_t>(0) == 0) {
+            send(msg::timesync, pack_timesync(std::int64_t(t * 1e9), p.payload.get<std::int64_t>(8)));
+            ++timesync_answers;
+          }
+        });
+      for (; g < gyro.size() && gyro[g][0] <= t; ++g) {
+        if (gyro[g][0] < 0) continue;
+        const Eigen::Vector3d w = C.transpose() * Eigen::Vector3d(gyro[g][1], gyro[g][2], gyro[g][3]);
+        Payload p;
+        p.size = payload_length(msg::highres_imu);
+        p.put<std::uint64_t>(0, std::uint64_t(std::llround(gyro[g][0] * 1e6)));
+        p.put<float>(20, float(w.x()));
+        p.put<float>(24, float(w.y()));
+        p.put<float>(28, float(w.z()));
+        send(msg::highres_imu, p);
+      }
+      for (; a < att.size() && att[a][0] <= t; ++a) {
+        if (att[a][0] < 0) continue;
+        // The camera's roll/pitch (the recording's convention) as the vehicle's NED roll/pitch.
+        const Eigen::Matrix3d R = C.transpose() * rotation_from_rpy(att[a][1], att[a][2], 0.0) * C;
+        Payload p;
+        p.size = payload_length(msg::attitude);
+        p.put<std::uint32_t>(0, std::uint32_t(std::llround(att[a][0] * 1e3)));
+        p.put<float>(4, float(std::atan2(R(2, 1), R(2, 2))));
+        p.put<float>(8, float(std::asin(-R(2, 0))));
+        send(msg::attitude, p);
+      }
+      for (; r < range.size() && range[r][0] <= t; ++r) {
+        if (range[r][0] < 0) continue;
+        send(msg::distance_sensor,
+             pack_distance_sensor(std::uint32_t(std::llround(range[r][0] * 1e3)), range[r][1], 0.3, 5.0, 100, 0));
+      }
+      if (!junk_sent && t > 0.5) {  // garbage, a damaged frame, MAVLink 1, an unknown message
+        const std::uint8_t garbage[] = {0x55, 0xAA, 0x00, 0xFD, 0x02};
+        ::sendto(fd, garbage, sizeof garbage, 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+        std::uint8_t f[kMaxFrame];
+        std::size_t k = encode_v2(f, 0, 1, 1, msg::heartbeat, pack_heartbeat());
+        f[12] ^= 0x10;
+        ::sendto(fd, f, k, 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+        const std::uint8_t v1[] = {0xFE, 0x09, 0x07, 0x01, 0x01, 0x00, 0, 0, 0, 0, 0x12, 0x08, 0, 4, 3, 0x0B, 0x61};
+        ::sendto(fd, v1, sizeof v1, 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+        Payload u;
+        u.size = 3;
+        u.put<std::uint8_t>(0, 9);
+        k = encode_v2(f, 0, 1, 1, 50000, u);
+        ::sendto(fd, f, k, 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+        junk_sent = true;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+    ::close(fd);
+  }
+};
+
+std::vector<std::vector<double>> estimates(const std::string& csv) {
+  recorded::NamedCsv t = recorded::read_csv_by_name(csv, {"t_s", "vx_mps", "vy_mps", "yaw_rate_rps", "valid"});
+  return t.rows;
+}
+
+}  // namespace
+
+TEST_CASE("the autopilot as gyro, attitude and range over MAVLink: the same estimates as from the files", "[live][mavlink]") {
+  const std::string rec = testing::make_temp_dir("live_mav");
+  testing::write_recording(rec, kLinkFlight, 3.0);
+  const std::string out = testing::make_temp_dir("live_mav_out");
+  FakeAutopilot ap(rec, free_udp_port());
+  live::LiveConfig c;
+  c.motion = "recording:" + rec;
+  c.realtime = true;  // the camera plays at its own pace, as the autopilot's samples do
+  c.gyro.source = c.attitude = c.range = "mavlink";
+  c.mavlink = "udpin:127.0.0.1:" + std::to_string(ap.egoflow_port);
+  c.csv = out + "/est.csv";
+  c.status = "off";
+  std::atomic<bool> stop{false};
+  ap.start(monotonic_s());
+  const live::LiveSummary s = live::run(c, stop);
+  ap.stop = true;
+  ap.thread.join();
+  INFO("gyro " << s.gyro_status << ", range " << s.range_status << ", link " << s.mavlink_status);
+  CHECK(s.pipeline.frames == 91);
+  CHECK(s.gyro_samples > 500);  // 200 Hz for 3 s
+  CHECK(s.range_readings >= 25);
+  CHECK(ap.timesync_answers >= 2);
+  // The junk was met, counted and skipped.
+  CHECK_THAT(s.mavlink_status, Catch::Contains("1 MAVLink 1 frames") && Catch::Contains("1 unknown messages"));
+  CHECK_THAT(s.mavlink_status, !Catch::Contains(" 0 CRC errors"));
+
+  // The same recording through its files, the range at DISTANCE_SENSOR's resolution (whole cm).
+  {
+    const auto rr = rows(rec + "/range.csv", recorded::range_header());
+    std::FILE* rf = std::fopen((rec + "/range.csv").c_str(), "wb");
+    std::fprintf(rf, "t_s,range_m\n");
+    for (const auto& v : rr) std::fprintf(rf, "%.6f,%.2f\n", v[0], v[1]);
+    std::fclose(rf);
+  }
+  const std::string ref = out + "/ref.csv";
+  std::FILE* f = std::fopen(ref.c_str(), "wb");
+  runtime::write_estimate_header(f);
+  const runtime::ReplayOptions opt;
+  runtime::replay(rec, opt, [&](const EgoMotionEstimate& e) { runtime::write_estimate_row(f, e); });
+  std::fclose(f);
+  const auto a = estimates(c.csv), b = estimates(ref);
+  REQUIRE(a.size() == b.size());
+  double sum = 0, worst = 0, yaw = 0;
+  std::size_t n = 0, valid_live = 0;
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    // The fake autopilot sends nothing before its t = 0 while the files hold 0.5 s more: the
+    // attitude filter starts later and settles within ~0.8 s (measured); compare after 1 s.
+    if (a[k][0] < 1.0) continue;
+    valid_live += a[k][4] != 0;
+    if (a[k][4] == 0 || b[k][4] == 0) continue;
+    const double d = std::hypot(a[k][1] - b[k][1], a[k][2] - b[k][2]);
+    sum += d;
+    worst = std::max(worst, d);
+    yaw = std::max(yaw, std::abs(a[k][3] - b[k][3]));
+    ++n;
+  }
+  INFO("mean " << sum / double(n) << " worst " << worst << " yaw " << yaw << " over " << n);
+  CHECK(valid_live >= 58);
+  CHECK(n >= 58);
+  // What remains (measured 1.6 mm/s mean, 4.6 mm/s worst, bounds ~2× those): float rates and
+  // angles, the attitude's millisecond stamps, the TIMESYNC offset's sub-millisecond error.
+  CHECK(sum / double(n) < 0.003);
+  CHECK(worst < 0.010);
+  CHECK(yaw < 0.002);
+}
+
+TEST_CASE("an autopilot that goes silent: the run goes on and says so", "[live][mavlink]") {
+  const std::string rec = testing::make_temp_dir("live_mav_silent");
+  testing::write_recording(rec, kLinkFlight, 2.0);
+  FakeAutopilot ap(rec, free_udp_port());
+  ap.stop_after_s = 1.0;
+  ap.junk = false;
+  live::LiveConfig c;
+  c.motion = "recording:" + rec;
+  c.realtime = true;
+  c.gyro.source = c.range = "mavlink";
+  c.mavlink = "udpin:127.0.0.1:" + std::to_string(ap.egoflow_port);
+  c.csv = testing::make_temp_dir("live_mav_silent_out") + "/est.csv";
+  c.status = "off";
+  std::atomic<bool> stop{false};
+  ap.start(monotonic_s());
+  const live::LiveSummary s = live::run(c, stop);
+  ap.thread.join();
+  CHECK(s.pipeline.frames == 61);  // every frame still processed
+  CHECK_THAT(s.gyro_status, Catch::Contains("stale"));
+  CHECK_THAT(s.range_status, Catch::Contains("stale"));
+  const auto est = estimates(c.csv);
+  std::size_t late_valid = 0;
+  for (const auto& e : est) late_valid += e[0] > 1.6 && e[4] != 0;
+  CHECK(late_valid == 0);  // no gyro, no range: no estimate claims to be valid
+}
