@@ -356,7 +356,10 @@ class MavlinkSink final : public runtime::Sink {
       last_heartbeat_s_ = e.t_s;
       heartbeat_sent_ = true;
     }
-    const FlowReport r = make_report(e, opt_.camera_R_body);
+    FlowReport r = make_report(e, opt_.camera_R_body);
+    // On the autopilot's clock once a TIMESYNC exchange has given the offset (else the sensor's).
+    const LinkHealth h = conn_->health();
+    if (h.synced) r.time_usec = std::uint64_t(std::max<std::int64_t>(0, std::llround((e.t_s + h.offset_s) * 1e6)));
     const bool px4 = opt_.profile != Profile::ardupilot, ardu = opt_.profile != Profile::px4;
     if (px4) send(msg::optical_flow_rad, pack_optical_flow_rad(r, opt_.sensor_id));
     if (ardu) send(msg::optical_flow, pack_optical_flow(r, opt_.sensor_id));
