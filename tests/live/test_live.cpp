@@ -22,6 +22,7 @@
 #include "egoflow/runtime/estimate_csv.hpp"
 #include "scoring.hpp"
 #include "support/recording_writer.hpp"
+#include "support/udp.hpp"
 
 using namespace egoflow;
 
@@ -160,13 +161,10 @@ TEST_CASE("Ctrl-C during a paced run closes a complete recording", "[live]") {
 
 TEST_CASE("UDP output: one datagram per frame pair, the CSV row", "[live]") {
   const std::string rec = recording("live_udp", 1.0);
-  const int sock = ::socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  REQUIRE(::bind(sock, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
-  socklen_t len = sizeof a;
-  REQUIRE(getsockname(sock, reinterpret_cast<sockaddr*>(&a), &len) == 0);
+  const testing::LoopbackSocket rx = testing::bind_loopback_udp();
+  REQUIRE(rx.fd >= 0);
+  const int sock = rx.fd;
+  const sockaddr_in a = rx.addr;
   int big = 1 << 20;
   setsockopt(sock, SOL_SOCKET, SO_RCVBUF, &big, sizeof big);
   live::LiveConfig c = stand_ins(rec, "none");

@@ -20,6 +20,7 @@
 #include "egoflow/pipeline/rotation.hpp"
 #include "egoflow/runtime/estimate_csv.hpp"
 #include "support/recording_writer.hpp"
+#include "support/udp.hpp"
 
 using namespace egoflow;
 using namespace egoflow::mavlink;
@@ -40,18 +41,6 @@ std::vector<std::vector<double>> rows(const std::string& path, const std::vector
   std::vector<std::vector<double>> out;
   for (std::vector<double> v; r.next(v);) out.push_back(v);
   return out;
-}
-
-int free_udp_port() {
-  const int s = ::socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  ::bind(s, reinterpret_cast<sockaddr*>(&a), sizeof a);
-  socklen_t len = sizeof a;
-  ::getsockname(s, reinterpret_cast<sockaddr*>(&a), &len);
-  ::close(s);
-  return ntohs(a.sin_port);
 }
 
 // Plays a recording's sensors as an autopilot would send them, on its own clock (which starts
@@ -165,7 +154,7 @@ TEST_CASE("the autopilot as gyro, attitude and range over MAVLink: the same esti
   const std::string rec = testing::make_temp_dir("live_mav");
   testing::write_recording(rec, kLinkFlight, 3.0);
   const std::string out = testing::make_temp_dir("live_mav_out");
-  FakeAutopilot ap(rec, free_udp_port());
+  FakeAutopilot ap(rec, testing::free_udp_port());
   live::LiveConfig c;
   c.motion = "recording:" + rec;
   c.realtime = true;  // the camera plays at its own pace, as the autopilot's samples do
@@ -230,7 +219,7 @@ TEST_CASE("the autopilot as gyro, attitude and range over MAVLink: the same esti
 TEST_CASE("an autopilot that goes silent: the run goes on and says so", "[live][mavlink]") {
   const std::string rec = testing::make_temp_dir("live_mav_silent");
   testing::write_recording(rec, kLinkFlight, 2.0);
-  FakeAutopilot ap(rec, free_udp_port());
+  FakeAutopilot ap(rec, testing::free_udp_port());
   ap.stop_after_s = 1.0;
   ap.junk = false;
   live::LiveConfig c;

@@ -12,6 +12,7 @@
 #include "egoflow/mavlink/sink.hpp"
 #include "egoflow/runtime/recording_sources.hpp"
 #include "support/recording_writer.hpp"
+#include "support/udp.hpp"
 
 using namespace egoflow;
 using namespace egoflow::mavlink;
@@ -170,21 +171,13 @@ TEST_CASE("the flow's signs follow PX4's convention on forward, rightward and ya
 
 TEST_CASE("the sink takes the autopilot's system id and answers its TIMESYNC", "[mavlink][link]") {
   // The autopilot's end: a UDP socket that talks first (udpin replies to whoever sent last).
-  const int ap = ::socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  REQUIRE(::bind(ap, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
-  // Find a free port for the sink by binding and releasing one.
-  const int probe = ::socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in s{};
-  s.sin_family = AF_INET;
-  s.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  REQUIRE(::bind(probe, reinterpret_cast<sockaddr*>(&s), sizeof s) == 0);
-  socklen_t len = sizeof s;
-  ::getsockname(probe, reinterpret_cast<sockaddr*>(&s), &len);
-  ::close(probe);
-  auto sink = mavlink_sink(open_link("udpin:127.0.0.1:" + std::to_string(ntohs(s.sin_port))), SinkOptions{});
+  const testing::LoopbackSocket autopilot = testing::bind_loopback_udp();
+  REQUIRE(autopilot.fd >= 0);
+  const int ap = autopilot.fd;
+  const int sink_port = testing::free_udp_port();
+  auto sink = mavlink_sink(open_link("udpin:127.0.0.1:" + std::to_string(sink_port)), SinkOptions{});
+  sockaddr_in s = autopilot.addr;
+  s.sin_port = htons(std::uint16_t(sink_port));
   auto say = [&](std::uint32_t id, const Payload& p, std::uint8_t compid) {
     std::vector<std::uint8_t> f(kMaxFrame);
     f.resize(encode_v2(f.data(), 0, 7, compid, id, p));

@@ -16,6 +16,7 @@
 #include "egoflow/runtime/registry.hpp"
 #include "egoflow/runtime/sink.hpp"
 #include "support/recording_writer.hpp"
+#include "support/udp.hpp"
 
 using namespace egoflow;
 using Catch::Contains;
@@ -190,14 +191,10 @@ TEST_CASE("sinks: the CSV file, UDP datagrams and the errors of a bad URI", "[ru
   CHECK_THROWS_WITH(runtime::open_sink("udp:localhost"), Contains("expected host:port"));
 
   // UDP: one datagram per estimate, the CSV row.
-  const int rx = ::socket(AF_INET, SOCK_DGRAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  REQUIRE(::bind(rx, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0);
-  socklen_t len = sizeof a;
-  REQUIRE(::getsockname(rx, reinterpret_cast<sockaddr*>(&a), &len) == 0);
-  auto udp = runtime::open_sink("udp:127.0.0.1:" + std::to_string(ntohs(a.sin_port)));
+  const testing::LoopbackSocket sock = testing::bind_loopback_udp();
+  REQUIRE(sock.fd >= 0);
+  const int rx = sock.fd;
+  auto udp = runtime::open_sink("udp:127.0.0.1:" + std::to_string(sock.port()));
   runtime::SinkSet set;
   set.add(std::move(udp));
   set.write(e);
