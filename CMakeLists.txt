@@ -108,35 +108,37 @@ if(EGOFLOW_INSTALL)
   # The core's headers, and each built component's own: a header of a component that was not
   # built is not installed.
   file(GLOB _core_headers ${PROJECT_SOURCE_DIR}/include/egoflow/*.hpp)
-  install(FILES ${_core_headers} ${PROJECT_BINARY_DIR}/include/egoflow/version.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow)
+  install(FILES ${_core_headers} ${PROJECT_BINARY_DIR}/include/egoflow/version.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow
+          COMPONENT dev)
   foreach(_dir detail field geometry pipeline robust solvers sonar)
-    install(DIRECTORY include/egoflow/${_dir} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow)
+    install(DIRECTORY include/egoflow/${_dir} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow COMPONENT dev)
   endforeach()
   foreach(_target IN LISTS EGOFLOW_EXPORT_TARGETS)
     string(REGEX REPLACE "^egoflow_" "" _component ${_target})
     if(IS_DIRECTORY ${PROJECT_SOURCE_DIR}/include/egoflow/${_component})
-      install(DIRECTORY include/egoflow/${_component} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow)
+      install(DIRECTORY include/egoflow/${_component} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow COMPONENT dev)
     endif()
   endforeach()
   install(TARGETS egoflow_core ${EGOFLOW_EXPORT_TARGETS} EXPORT egoflowTargets
-          ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
-          LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
-          RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}
+          ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT dev
+          LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT dev
+          RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT dev
           INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
   set(EGOFLOW_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/egoflow)
-  install(EXPORT egoflowTargets NAMESPACE egoflow:: DESTINATION ${EGOFLOW_CMAKE_DIR})
+  install(EXPORT egoflowTargets NAMESPACE egoflow:: DESTINATION ${EGOFLOW_CMAKE_DIR} COMPONENT dev)
   string(REPLACE ";" " " EGOFLOW_COMPONENTS_STR "${EGOFLOW_COMPONENTS}")
   configure_package_config_file(cmake/egoflowConfig.cmake.in
     ${PROJECT_BINARY_DIR}/egoflowConfig.cmake INSTALL_DESTINATION ${EGOFLOW_CMAKE_DIR})
   write_basic_package_version_file(${PROJECT_BINARY_DIR}/egoflowConfigVersion.cmake
     COMPATIBILITY SameMinorVersion)
   install(FILES ${PROJECT_BINARY_DIR}/egoflowConfig.cmake ${PROJECT_BINARY_DIR}/egoflowConfigVersion.cmake
-          DESTINATION ${EGOFLOW_CMAKE_DIR})
+          DESTINATION ${EGOFLOW_CMAKE_DIR} COMPONENT dev)
   # Relocatable: the prefix is found relative to the installed .pc file.
   file(RELATIVE_PATH EGOFLOW_PC_TO_PREFIX "/${CMAKE_INSTALL_LIBDIR}/pkgconfig" "/")
   string(REGEX REPLACE "/$" "" EGOFLOW_PC_TO_PREFIX "${EGOFLOW_PC_TO_PREFIX}")
   configure_file(cmake/egoflow.pc.in ${PROJECT_BINARY_DIR}/egoflow.pc @ONLY)
-  install(FILES ${PROJECT_BINARY_DIR}/egoflow.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig)
+  install(FILES ${PROJECT_BINARY_DIR}/egoflow.pc DESTINATION ${CMAKE_INSTALL_LIBDIR}/pkgconfig COMPONENT dev)
+  include(cmake/Packaging.cmake)
 endif()
 
 message(STATUS "egoflow ${PROJECT_VERSION}: components ${EGOFLOW_COMPONENTS}")

@@ -11,4 +11,8 @@ raspivid -md 4 -roi 0.1244,0,0.7512,1 -w 480 -h 480 -fps 30 -t 0 -g 100000 -pf b
          -o /dev/null -x "$RUN/vectors" -pts "$RUN/pts" &
 CAMERA=$!
 trap 'kill $CAMERA 2>/dev/null' EXIT
-egoflow live --config "$CONFIG" "$@"
+# The egoflow installed beside this script (any prefix), else the one on PATH.
+HERE=$(dirname "$(readlink -f "$0")")
+EGOFLOW=egoflow
+[ -x "$HERE/egoflow" ] && EGOFLOW="$HERE/egoflow"
+"$EGOFLOW" live --config "$CONFIG" "$@"

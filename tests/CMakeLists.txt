@@ -109,6 +109,20 @@ if(EGOFLOW_INSTALL)
     set_tests_properties(packaging_installed_tool PROPERTIES FIXTURES_REQUIRED egoflow_installed
                          PASS_REGULAR_EXPRESSION "\\| sample \\| 599 \\| 599 \\|")
   endif()
+  # ... also from another place (nothing compiled-in), with --plot, sim and show.
+  if(TARGET egoflow_h264_plugin AND TARGET egoflow_sim_plugin AND TARGET egoflow_show_plugin)
+    add_test(NAME packaging_relocated_tool
+             COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/packaging/relocated_tool.sh ${_prefix} ${PROJECT_SOURCE_DIR}/data/sample
+                     ${CMAKE_CURRENT_BINARY_DIR}/relocated)
+    set_tests_properties(packaging_relocated_tool PROPERTIES FIXTURES_REQUIRED egoflow_installed)
+  endif()
+  # The Debian packages (CPack), checked without installing them.
+  find_program(EGOFLOW_DPKG_DEB dpkg-deb)
+  if(EGOFLOW_DPKG_DEB AND TARGET egoflow_h264_plugin)
+    add_test(NAME packaging_deb
+             COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/packaging/check_deb.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR}/data/sample
+                     ${CMAKE_CURRENT_BINARY_DIR}/deb)
+  endif()
   # The examples, each built as a user builds it (examples/CMakeLists.txt against the install), then run.
   if(EGOFLOW_BUILD_EXAMPLES)
     set(_ex ${CMAKE_CURRENT_BINARY_DIR}/examples)

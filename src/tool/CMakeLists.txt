@@ -78,7 +78,16 @@ if(EGOFLOW_INSTALL)
     install(TARGETS ${_modules} LIBRARY DESTINATION ${EGOFLOW_MODULE_DIR} COMPONENT tool)
   endif()
   install(FILES plot.py limits_plot.py DESTINATION ${EGOFLOW_SCRIPT_DIR} COMPONENT tool)
+  # The launch script beside the tool (the unit runs it), the unit with this install's paths, the
+  # example configuration.
+  install(PROGRAMS ${PROJECT_SOURCE_DIR}/config/egoflow-pi.sh DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT tool)
+  # The unit names the launch script by its installed path, known only at install time (cmake
+  # --install --prefix, CPack's /usr): written then.
+  install(CODE "set(CMAKE_INSTALL_FULL_BINDIR \"\${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_BINDIR}\")
+    configure_file(\"${PROJECT_SOURCE_DIR}/config/egoflow.service.in\" \"${PROJECT_BINARY_DIR}/egoflow.service\" @ONLY)"
+    COMPONENT tool)
+  install(FILES ${PROJECT_BINARY_DIR}/egoflow.service DESTINATION lib/systemd/system COMPONENT tool)
   install(FILES ${PROJECT_SOURCE_DIR}/config/egoflow.yaml ${PROJECT_SOURCE_DIR}/config/egoflow-pi.sh
-                ${PROJECT_SOURCE_DIR}/config/egoflow.service
+                ${PROJECT_BINARY_DIR}/egoflow.service
           DESTINATION ${CMAKE_INSTALL_DATADIR}/egoflow/config COMPONENT tool)
 endif()
