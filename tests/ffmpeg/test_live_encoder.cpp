@@ -60,3 +60,61 @@ TEST_CASE("Live encoding: clear errors", "[ffmpeg][live][errors]") {
   o.record_path = "/nonexistent/dir/x.h264";
   CHECK_THROWS_WITH(ffmpeg::LiveEncoder(o), Contains("/nonexistent/dir/x.h264"));
 }
+
+TEST_CASE("An encoder that holds frames back: every field still comes with its own frame's time", "[ffmpeg][live]") {
+  // Each frame moves by its own amount (2 + 0.25·k px), so a field shows which frame it belongs to.
+  const int w = 256, h = 192, frames = 12;
+  auto run = [&](int hold, bool lookahead) {
+    ffmpeg::LiveEncoderOptions o;
+    o.width_px = w;
+    o.height_px = h;
+    o.hold_frames = hold;
+    o.zerolatency = !lookahead;
+    if (lookahead) o.encoder = "libx264";
+    ffmpeg::LiveEncoder enc(o);
+    std::vector<ffmpeg::VectorFrame> got;
+    ffmpeg::VectorFrame f;
+    double x = 0;
+    std::size_t held = 0;
+    for (int k = 0; k < frames; ++k) {
+      x += 2.0 + 0.25 * k;
+      const auto img = render_luma(w, h, Sim2d(1.0, 0.0, Eigen::Vector2d(x, 0.0)));
+      if (!enc.push(img.data(), w, 0.5 + k / 30.0, f))
+        ++held;
+      else
+        got.push_back(f);
+      while (enc.pop(f)) got.push_back(f);
+    }
+    enc.flush();
+    while (enc.pop(f)) got.push_back(f);
+    return std::make_pair(got, held);
+  };
+  const auto [direct, direct_held] = run(0, false);
+  const auto [delayed, delayed_held] = run(3, false);
+  CHECK(direct_held == 0);
+  CHECK(delayed_held == 3);  // the first three pushes gave nothing back
+  REQUIRE(direct.size() == std::size_t(frames));
+  REQUIRE(delayed.size() == std::size_t(frames));
+  for (int k = 0; k < frames; ++k) {
+    INFO("frame " << k);
+    CHECK(delayed[std::size_t(k)].index == k);
+    CHECK(delayed[std::size_t(k)].t_s == 0.5 + k / 30.0);  // shifted by nothing
+    CHECK(delayed[std::size_t(k)].vectors.size() == direct[std::size_t(k)].vectors.size());
+    for (std::size_t i = 0; i < std::min(delayed[std::size_t(k)].vectors.size(), direct[std::size_t(k)].vectors.size()); ++i)
+      CHECK(delayed[std::size_t(k)].vectors[i].displacement_px == direct[std::size_t(k)].vectors[i].displacement_px);
+  }
+  // libx264 with its lookahead really holds frames; each field still shows its frame's motion.
+  const auto [look, look_held] = run(0, true);
+  CHECK(look_held > 0);
+  REQUIRE(look.size() == std::size_t(frames));
+  for (int k = 1; k < frames; ++k) {
+    INFO("frame " << k);
+    const auto& f = look[std::size_t(k)];
+    CHECK(f.t_s == 0.5 + k / 30.0);
+    if (f.vectors.empty()) continue;
+    FieldFitWorkspace<float> ws(f.vectors.size());
+    const auto r = fit_field_se2(MotionFieldView<float>(f.vectors.data(), f.vectors.size(), f.t_s), RansacOptions{}, ws);
+    REQUIRE(r.ok());
+    CHECK(r.model.translation().x() == Approx(2.0 + 0.25 * k).margin(0.3));
+  }
+}

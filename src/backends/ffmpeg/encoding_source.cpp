@@ -7,18 +7,27 @@ namespace {
 class EncodingSource final : public runtime::MotionSource {
  public:
   EncodingSource(FrameProvider next, const LiveEncoderOptions& opt) : next_(std::move(next)), enc_(opt) {}
+  // One frame per call, in the camera's order, each with its own time: a field the encoder gave
+  // back late still belongs to the frame it was taken at.
   bool next(runtime::MotionFrame& out) override {
-    const std::uint8_t* luma = nullptr;
-    int stride = 0;
-    double t = 0;
-    if (!next_(luma, stride, t)) return false;
+    while (!enc_.pop(vf_)) {
+      if (ended_) return false;
+      const std::uint8_t* luma = nullptr;
+      int stride = 0;
+      double t = 0;
+      if (!next_(luma, stride, t)) {
+        ended_ = true;
+        enc_.flush();
+        continue;
+      }
+      if (enc_.push(luma, stride, t, vf_)) break;
+    }
     out = runtime::MotionFrame{};
-    out.t_s = t;
-    if (!enc_.push(luma, stride, t, vf_)) {
-      // With one reference, no B-frames and zero latency the encoder never holds a frame back.
-      warnings_.push_back(enc_.encoder() + " held back the frame at " + std::to_string(t) + " s");
-      out.no_field_reason = Status::no_consensus;
-    } else if (index_ == 0) {
+    out.t_s = vf_.t_s;
+    if (vf_.status == Status::bad_time) {
+      warnings_.push_back(enc_.encoder() + " gave back a frame it was never given (pts " + std::to_string(vf_.index) + ")");
+      out.no_field_reason = Status::bad_time;
+    } else if (vf_.index == 0) {
       out.no_field_reason = Status::first_frame;
     } else if (vf_.status != Status::ok || vf_.vectors.empty()) {
       out.no_field_reason = vf_.status != Status::ok ? vf_.status : Status::no_consensus;  // an intra frame
@@ -26,7 +35,6 @@ class EncodingSource final : public runtime::MotionSource {
       out.vectors = vf_.vectors.data();
       out.count = vf_.vectors.size();
     }
-    ++index_;
     return true;
   }
   std::vector<std::string> warnings() const override { return warnings_; }
@@ -35,7 +43,7 @@ class EncodingSource final : public runtime::MotionSource {
   FrameProvider next_;
   LiveEncoder enc_;
   VectorFrame vf_;
-  std::size_t index_ = 0;
+  bool ended_ = false;
   std::vector<std::string> warnings_;
 };
 

@@ -8,6 +8,7 @@ extern "C" {
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <deque>
 
 #include "internal.hpp"
 
@@ -22,8 +23,12 @@ struct LiveEncoder::Impl {
   AVFrame* decoded = nullptr;
   AVPacket* pkt = nullptr;
   std::FILE* record = nullptr;
-  std::int64_t next_pts = 0, out_index = 0;
-  std::vector<double> pending_t;  // times of frames sent to the encoder, in order
+  std::int64_t next_pts = 0;
+  std::deque<std::pair<std::int64_t, double>> pending;  // (pts, t) of frames in the encoder, in order
+  std::deque<std::vector<std::uint8_t>> held;           // hold_frames: copies waiting for the encoder
+  std::deque<double> held_t;
+  std::deque<VectorFrame> ready;  // decoded fields not yet taken
+  bool flushed = false;
 
   ~Impl() {
     if (record) std::fclose(record);
@@ -50,7 +55,7 @@ struct LiveEncoder::Impl {
     c->gop_size = opt.intra_period > 0 ? opt.intra_period : 1 << 30;
     if (which == "libx264") {
       av_opt_set(c->priv_data, "preset", opt.x264_preset.c_str(), 0);
-      av_opt_set(c->priv_data, "tune", "zerolatency", 0);
+      if (opt.zerolatency) av_opt_set(c->priv_data, "tune", "zerolatency", 0);
       av_opt_set(c->priv_data, "crf", std::to_string(opt.crf).c_str(), 0);
       std::string params = opt.x264_params;
       params += opt.intra_period > 0 ? ":keyint=" + std::to_string(opt.intra_period) : ":keyint=infinite";
@@ -108,32 +113,89 @@ struct LiveEncoder::Impl {
   }
 
   bool push(const std::uint8_t* luma, int stride, double t_s, VectorFrame& out) {
+    if (opt.hold_frames > 0) {
+      held.emplace_back(std::size_t(opt.width_px) * std::size_t(opt.height_px));
+      for (int y = 0; y < opt.height_px; ++y)
+        std::memcpy(held.back().data() + std::size_t(y) * std::size_t(opt.width_px), luma + std::ptrdiff_t(y) * stride,
+                    std::size_t(opt.width_px));
+      held_t.push_back(t_s);
+      if (int(held.size()) > opt.hold_frames) {
+        encode(held.front().data(), opt.width_px, held_t.front());
+        held.pop_front();
+        held_t.pop_front();
+      }
+    } else {
+      encode(luma, stride, t_s);
+    }
+    return pop(out);
+  }
+
+  bool pop(VectorFrame& out) {
+    if (ready.empty()) return false;
+    std::swap(out, ready.front());
+    ready.pop_front();
+    return true;
+  }
+
+  void flush() {
+    if (flushed) return;
+    while (!held.empty()) {
+      encode(held.front().data(), opt.width_px, held_t.front());
+      held.pop_front();
+      held_t.pop_front();
+    }
+    flushed = true;
+    avcodec_send_frame(enc, nullptr);  // drain: the encoder gives back every frame it holds
+    drain();
+  }
+
+  void encode(const std::uint8_t* luma, int stride, double t_s) {
+    if (flushed) throw Error(name + ": frame pushed after flush");
     if (av_frame_make_writable(in) < 0) throw Error("live encoder: frame buffer not writable");
     for (int y = 0; y < opt.height_px; ++y)
       std::memcpy(in->data[0] + y * in->linesize[0], luma + std::ptrdiff_t(y) * stride, std::size_t(opt.width_px));
     in->pts = next_pts++;
-    pending_t.push_back(t_s);
-    int err = avcodec_send_frame(enc, in);
+    pending.emplace_back(in->pts, t_s);
+    const int err = avcodec_send_frame(enc, in);
     if (err < 0) throw Error(name + ": encode failed: " + detail::av_error(err));
-    bool got = false;
+    drain();
+  }
+
+  // Every packet the encoder has, through the decoder; every field it yields, stamped with the
+  // time of the frame whose pts it carries.
+  void drain() {
+    int err;
     while ((err = avcodec_receive_packet(enc, pkt)) == 0) {
       if (record) std::fwrite(pkt->data, 1, std::size_t(pkt->size), record);
-      if (avcodec_send_packet(dec, pkt) >= 0) {
-        while (avcodec_receive_frame(dec, decoded) == 0) {
-          out.index = out_index++;
-          out.t_s = pending_t.empty() ? t_s : pending_t.front();
-          if (!pending_t.empty()) pending_t.erase(pending_t.begin());
-          out.picture_type = av_get_picture_type_char(decoded->pict_type);
-          out.vectors.clear();
-          out.status = Status::ok;
-          detail::fill_vectors(decoded, opt.width_px, opt.height_px, out);
-          av_frame_unref(decoded);
-          got = true;
-        }
-      }
+      if (avcodec_send_packet(dec, pkt) >= 0) receive_decoded();
       av_packet_unref(pkt);
     }
-    return got;
+    if (flushed) {
+      avcodec_send_packet(dec, nullptr);
+      receive_decoded();
+    }
+  }
+
+  void receive_decoded() {
+    while (avcodec_receive_frame(dec, decoded) == 0) {
+      const std::int64_t pts = decoded->best_effort_timestamp != AV_NOPTS_VALUE ? decoded->best_effort_timestamp : decoded->pts;
+      // Frames leave in their order (one reference, no B-frames): the pts names which one.
+      while (!pending.empty() && pts != AV_NOPTS_VALUE && pending.front().first < pts) pending.pop_front();
+      VectorFrame f;
+      if (!pending.empty() && (pts == AV_NOPTS_VALUE || pending.front().first == pts)) {
+        f.index = pending.front().first;
+        f.t_s = pending.front().second;
+        pending.pop_front();
+      } else {
+        f.index = pts;
+        f.t_s = NAN;
+        f.status = Status::bad_time;  // a pts the encoder never saw: no interval to pair it with
+      }
+      f.picture_type = av_get_picture_type_char(decoded->pict_type);
+      if (f.status == Status::ok) detail::fill_vectors(decoded, opt.width_px, opt.height_px, f);
+      av_frame_unref(decoded);
+      ready.push_back(std::move(f));
+    }
   }
 };
 
@@ -146,5 +208,7 @@ const std::string& LiveEncoder::encoder() const noexcept { return impl_->name; }
 bool LiveEncoder::push(const std::uint8_t* luma, int stride, double t_s, VectorFrame& out) {
   return impl_->push(luma, stride, t_s, out);
 }
+bool LiveEncoder::pop(VectorFrame& out) { return impl_->pop(out); }
+void LiveEncoder::flush() { impl_->flush(); }
 
 }  // namespace egoflow::ffmpeg
