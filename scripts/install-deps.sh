@@ -6,7 +6,8 @@ pkgs=(build-essential cmake pkg-config git
       libeigen3-dev catch2 libcli11-dev libbenchmark-dev
       libopencv-dev libgpiod-dev
       libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libx264-dev
-      linux-libc-dev python3-matplotlib clang libclang-rt-14-dev clang-format)
+      linux-libc-dev python3-matplotlib clang libclang-rt-14-dev clang-format
+      pybind11-dev python3-dev python3-numpy python3-pytest)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -16,7 +16,7 @@ cmake --build build-fuzz -j"$jobs"
 ctest --test-dir build-fuzz --output-on-failure --no-tests=error
 if [ "${EGOFLOW_SANITIZE_TESTS:-1}" != 0 ]; then
   cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEGOFLOW_SANITIZE=ON \
-        -DEGOFLOW_BUILD_BENCHMARKS=OFF -DEGOFLOW_INSTALL=OFF
+        -DEGOFLOW_BUILD_BENCHMARKS=OFF -DEGOFLOW_INSTALL=OFF -DEGOFLOW_WITH_PYTHON=OFF
   cmake --build build-asan -j"$jobs"
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
     ctest --test-dir build-asan --output-on-failure --no-tests=error -j"$jobs"

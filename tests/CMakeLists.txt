@@ -26,7 +26,7 @@ if(EGOFLOW_CLANG_FORMAT)
   file(GLOB_RECURSE _formatted CONFIGURE_DEPENDS
        ${PROJECT_SOURCE_DIR}/include/*.hpp ${PROJECT_SOURCE_DIR}/src/*.cpp ${PROJECT_SOURCE_DIR}/src/*.hpp
        ${PROJECT_SOURCE_DIR}/tests/*.cpp ${PROJECT_SOURCE_DIR}/tests/*.hpp ${PROJECT_SOURCE_DIR}/examples/*.cpp
-       ${PROJECT_SOURCE_DIR}/benchmarks/*.cpp ${PROJECT_SOURCE_DIR}/fuzz/*.cpp)
+       ${PROJECT_SOURCE_DIR}/benchmarks/*.cpp ${PROJECT_SOURCE_DIR}/fuzz/*.cpp ${PROJECT_SOURCE_DIR}/python/*.cpp)
   add_test(NAME format_check COMMAND ${EGOFLOW_CLANG_FORMAT} --dry-run --Werror ${_formatted})
 endif()
 

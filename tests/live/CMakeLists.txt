@@ -9,6 +9,10 @@ if(TARGET egoflow_i2c)
   target_compile_definitions(test_live PRIVATE EGOFLOW_TEST_HAVE_I2C)
 endif()
 if(TARGET egoflow_mavlink)
-  target_sources(test_live PRIVATE test_live_mavlink.cpp)
-  target_link_libraries(test_live PRIVATE egoflow_mavlink)
+  # Real-time runs against a fake autopilot whose values are compared: alone, not beside a
+  # CPU-heavy test (a starved sensor thread would only make frames invalid, but fewer to compare).
+  add_executable(test_live_mavlink test_live_mavlink.cpp)
+  target_include_directories(test_live_mavlink PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+  target_link_libraries(test_live_mavlink PRIVATE egoflow_live egoflow_mavlink egoflow_catch_main egoflow_warnings)
+  catch_discover_tests(test_live_mavlink TEST_PREFIX "test_live_mavlink: " PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 endif()
