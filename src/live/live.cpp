@@ -386,7 +386,8 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
   dev.camera_factory = cfg.camera_factory;
   dev.fps = cam.fps;
   runtime::PipelineOptions popt = cfg.pipeline;
-  const bool from_autopilot = cfg.gyro.source == "mavlink" || cfg.attitude == "mavlink" || cfg.range == "mavlink";
+  [[maybe_unused]] const bool from_autopilot =
+      cfg.gyro.source == "mavlink" || cfg.attitude == "mavlink" || cfg.range == "mavlink";
   const bool mavlink_out = cfg.mavlink != "none" && !cfg.mavlink.empty();
 #ifdef EGOFLOW_LIVE_HAVE_MAVLINK
   std::shared_ptr<mavlink::Connection> link;
@@ -409,7 +410,6 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
 #else
   if (mavlink_out) throw SourceError("output mavlink '" + cfg.mavlink + "': this build has no mavlink component");
 #endif
-  (void)from_autopilot;
   const runtime::SourceRegistry reg = device_registry(dev);
   std::unique_ptr<recorded::RecordingWriter> rec;
   if (!cfg.record_dir.empty()) rec = std::make_unique<recorded::RecordingWriter>(cfg.record_dir, cam);

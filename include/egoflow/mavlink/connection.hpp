@@ -70,6 +70,7 @@ class Connection {
 
  private:
   void handle(const Packet& p, double arrival_s);
+  bool send_locked(std::uint32_t msgid, const Payload& p);  // with m_ held
   double local_time(double remote_s, double arrival_s) const;
   std::unique_ptr<Link> link_;
   ConnectionOptions opt_;

@@ -78,8 +78,12 @@ void Connection::poll() {
 }
 
 bool Connection::send(std::uint32_t msgid, const Payload& p) {
-  std::uint8_t frame[kMaxFrame];
   std::lock_guard<std::mutex> l(m_);
+  return send_locked(msgid, p);
+}
+
+bool Connection::send_locked(std::uint32_t msgid, const Payload& p) {
+  std::uint8_t frame[kMaxFrame];
   const int sys = opt_.system_id >= 0 ? opt_.system_id : health_.autopilot_sysid >= 0 ? health_.autopilot_sysid : 1;
   const std::size_t n = encode_v2(frame, seq_++, std::uint8_t(sys), opt_.component_id, msgid, p);
   const bool ok = link_->send(frame, n);
@@ -122,12 +126,8 @@ void Connection::handle(const Packet& p, double arrival) {
       return;
     case msg::timesync: {
       const std::int64_t tc1 = d.get<std::int64_t>(0), ts1 = d.get<std::int64_t>(8);
-      if (tc1 == 0) {  // the autopilot asks our time: answer (unlocked send below would re-lock)
-        Payload r = pack_timesync(std::int64_t(std::llround(arrival * 1e9)), ts1);
-        std::uint8_t frame[kMaxFrame];
-        const int sys = opt_.system_id >= 0 ? opt_.system_id : health_.autopilot_sysid >= 0 ? health_.autopilot_sysid : 1;
-        const std::size_t n = encode_v2(frame, seq_++, std::uint8_t(sys), opt_.component_id, msg::timesync, r);
-        health_.send_errors += !link_->send(frame, n);
+      if (tc1 == 0) {  // the autopilot asks our time: answer
+        send_locked(msg::timesync, pack_timesync(std::int64_t(std::llround(arrival * 1e9)), ts1));
         return;
       }
       // The answer to our request: ts1 is our time when we asked, tc1 the autopilot's on answering.
