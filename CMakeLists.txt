@@ -145,4 +145,12 @@ if(EGOFLOW_INSTALL)
   include(cmake/Packaging.cmake)
 endif()
 
+# A named part of the build as one target (scripts/cross.sh: the emulated CI subset), so that make
+# builds it in parallel rather than goal after goal.
+set(EGOFLOW_BUILD_SUBSET "" CACHE STRING "Targets the aggregate target egoflow_subset builds (;-separated)")
+if(EGOFLOW_BUILD_SUBSET)
+  add_custom_target(egoflow_subset)
+  add_dependencies(egoflow_subset ${EGOFLOW_BUILD_SUBSET})
+endif()
+
 message(STATUS "egoflow ${PROJECT_VERSION}: components ${EGOFLOW_COMPONENTS}")

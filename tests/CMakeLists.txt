@@ -4,6 +4,8 @@ include(Catch)
 add_library(egoflow_catch_main STATIC catch_main.cpp)
 target_link_libraries(egoflow_catch_main PUBLIC Catch2::Catch2)
 
+# Per-test time limit; the emulated ARM runs (scripts/cross.sh) raise it: qemu is 5-20x slower.
+set(EGOFLOW_TEST_TIMEOUT_S 600 CACHE STRING "ctest time limit of each Catch2 test case, s")
 # egoflow_test(<name> SOURCES ... [LIBS ...])
 function(egoflow_test name)
   cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
@@ -11,8 +13,23 @@ function(egoflow_test name)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/tests ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(${name} PRIVATE egoflow::core egoflow_catch_main egoflow_warnings ${T_LIBS})
   target_compile_definitions(${name} PRIVATE EGOFLOW_TEST_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
-  catch_discover_tests(${name} TEST_PREFIX "${name}: " PROPERTIES TIMEOUT 600)
+  # -w NoTests: a name that matches no test case fails (a ";" in a name once split it into two that matched nothing).
+  catch_discover_tests(${name} TEST_PREFIX "${name}: " EXTRA_ARGS -w NoTests PROPERTIES TIMEOUT ${EGOFLOW_TEST_TIMEOUT_S})
 endfunction()
+
+# Tests that run the tool from a script (cmake -P, sh) call EGOFLOW_TEST_TOOL: the tool itself, or in a
+# cross build a wrapper that runs it under the emulator (ctest prefixes CMAKE_CROSSCOMPILING_EMULATOR
+# onto a test's own COMMAND only).
+if(TARGET egoflow)
+  if(CMAKE_CROSSCOMPILING AND CMAKE_CROSSCOMPILING_EMULATOR)
+    list(JOIN CMAKE_CROSSCOMPILING_EMULATOR "\" \"" _emu)
+    set(EGOFLOW_TEST_TOOL ${PROJECT_BINARY_DIR}/egoflow-emulated)
+    file(GENERATE OUTPUT ${EGOFLOW_TEST_TOOL} CONTENT "#!/bin/sh\nexec \"${_emu}\" \"$<TARGET_FILE:egoflow>\" \"$@\"\n"
+         FILE_PERMISSIONS OWNER_READ OWNER_WRITE OWNER_EXECUTE GROUP_READ GROUP_EXECUTE WORLD_READ WORLD_EXECUTE)
+  else()
+    set(EGOFLOW_TEST_TOOL $<TARGET_FILE:egoflow>)
+  endif()
+endif()
 
 egoflow_test(test_core SOURCES test_geometry.cpp test_ransac.cpp test_tilted_ground.cpp test_encoder_noise.cpp test_interval_fit.cpp)
 # The RANSAC tests again on the scalar fallback of the vector-extension loops.

@@ -182,7 +182,7 @@ TEST_CASE("The paper's mode draws exactly 210 samples", "[ransac]") {
   CHECK((res.model.translation() - truth.translation()).norm() < 0.2);
 }
 
-TEST_CASE("Same seed, same result; different seed, same answer", "[ransac]") {
+TEST_CASE("Same seed, same result, different seed, same answer", "[ransac]") {
   FieldSpec spec;
   spec.noise_px = 1.0;
   spec.outlier_ratio = 0.6;
@@ -315,7 +315,7 @@ std::vector<Eigen::Vector2d> translation_data(std::size_t n, double outliers, st
 }
 }  // namespace
 
-TEST_CASE("A policy with no optional hook runs; its covariance is unknown (NaN), never zero", "[ransac]") {
+TEST_CASE("A policy with no optional hook runs, its covariance is unknown (NaN), never zero", "[ransac]") {
   const auto data = translation_data(400, 0.4, seed_from("hookless"));
   TranslationOnly est;
   est.d = &data;

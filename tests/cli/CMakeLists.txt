@@ -7,8 +7,13 @@ if(EGOFLOW_SANITIZE)
 else()
   set(_max_kb 10240)
 endif()
-add_test(NAME cli_replay_vectors_memory
-         COMMAND run_limited ${_max_kb} $<TARGET_FILE:egoflow> replay ${_sample} -q -o ${CMAKE_CURRENT_BINARY_DIR}/est.csv)
+if(CMAKE_CROSSCOMPILING)
+  # Under the emulator the resident memory would be qemu's: the same run without the limit.
+  add_test(NAME cli_replay_vectors_memory COMMAND egoflow replay ${_sample} -q -o ${CMAKE_CURRENT_BINARY_DIR}/est.csv)
+else()
+  add_test(NAME cli_replay_vectors_memory
+           COMMAND run_limited ${_max_kb} $<TARGET_FILE:egoflow> replay ${_sample} -q -o ${CMAKE_CURRENT_BINARY_DIR}/est.csv)
+endif()
 # Exit code decides (run_limited fails over the limit); the output is checked by cli_score.
 set_tests_properties(cli_replay_vectors_memory PROPERTIES FIXTURES_SETUP cli_estimates)
 # egoflow_check_row(NAME ROW r PAIRS n MAX_MEAN m/s MAX_YAW deg/s MAX_POS_PCT % COMMAND ...): the
@@ -24,7 +29,7 @@ endfunction()
 # issue 17) — bounds ≈ 1.3×, the
 # position at the issue's 1 % target.
 egoflow_check_row(cli_score ROW sample PAIRS 599 MAX_MEAN 0.0112 MAX_YAW 0.095 MAX_POS_PCT 1.0
-                  COMMAND $<TARGET_FILE:egoflow> score ${_sample} ${CMAKE_CURRENT_BINARY_DIR}/est.csv)
+                  COMMAND ${EGOFLOW_TEST_TOOL} score ${_sample} ${CMAKE_CURRENT_BINARY_DIR}/est.csv)
 set_tests_properties(cli_score PROPERTIES FIXTURES_REQUIRED cli_estimates)
 add_test(NAME cli_limits COMMAND egoflow limits --fps 30 --height 1)
 set_tests_properties(cli_limits PROPERTIES PASS_REGULAR_EXPRESSION "\\| 1\\.00 \\| 0\\.0566 / 3\\.62")
@@ -40,11 +45,11 @@ function(egoflow_expect_exit name)
                                 -DWITHIN_S=${X_WITHIN_S} -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
 endfunction()
 egoflow_expect_exit(cli_missing_dir_exits_2 EXIT 2 EXPECT "/nonexistent/recording"
-                    COMMAND $<TARGET_FILE:egoflow> replay /nonexistent/recording)
+                    COMMAND ${EGOFLOW_TEST_TOOL} replay /nonexistent/recording)
 if(TARGET egoflow_ffmpeg)
   # measured 0.0048 m/s, 0.052 deg/s, 0.19 %
   egoflow_check_row(cli_replay_h264 ROW sample PAIRS 599 MAX_MEAN 0.0063 MAX_YAW 0.070 MAX_POS_PCT 0.38
-                    COMMAND $<TARGET_FILE:egoflow> replay ${_sample} --source h264 -q)
+                    COMMAND ${EGOFLOW_TEST_TOOL} replay ${_sample} --source h264 -q)
 endif()
 # Pictures (matplotlib scripts).
 add_test(NAME cli_replay_plot COMMAND egoflow replay ${_sample} -q --plot ${CMAKE_CURRENT_BINARY_DIR}/replay.png)
@@ -66,7 +71,7 @@ if(TARGET egoflow_sim_plugin)
   # the learnt sigma (0.33 px on this 2-s hover, 0.25 fixed before) gives back part of the rounding bias
   # (0.0066 m/s with --fixed-vector-sigma). Bound ~1.3x.
   egoflow_check_row(cli_sim_replay ROW sim_hover PAIRS 60 MAX_MEAN 0.0125 MAX_YAW 0.25 MAX_POS_PCT 2.5
-                    COMMAND $<TARGET_FILE:egoflow> replay ${_sim} -q)
+                    COMMAND ${EGOFLOW_TEST_TOOL} replay ${_sim} -q)
   set_tests_properties(cli_sim_replay PROPERTIES FIXTURES_REQUIRED cli_sim)
   add_test(NAME cli_sim_bad_texture COMMAND egoflow sim --texture /nonexistent/ground.png --out ${CMAKE_CURRENT_BINARY_DIR}/sim_bad)
   set_tests_properties(cli_sim_bad_texture PROPERTIES PASS_REGULAR_EXPRESSION "/nonexistent/ground.png: cannot open")
@@ -101,7 +106,7 @@ if(TARGET egoflow_live)
   add_test(NAME cli_live_equals_replay
            COMMAND ${CMAKE_COMMAND} -E compare_files ${CMAKE_CURRENT_BINARY_DIR}/live.csv ${CMAKE_CURRENT_BINARY_DIR}/live_rec_est.csv)
   set_tests_properties(cli_live_equals_replay PROPERTIES FIXTURES_REQUIRED cli_live_replayed)
-  add_test(NAME cli_sigterm_closes_recording COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/sigterm.sh $<TARGET_FILE:egoflow> ${_sample}
+  add_test(NAME cli_sigterm_closes_recording COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/sigterm.sh ${EGOFLOW_TEST_TOOL} ${_sample}
                                                      ${CMAKE_CURRENT_BINARY_DIR}/sigterm)
   set_tests_properties(cli_sigterm_closes_recording PROPERTIES PASS_REGULAR_EXPRESSION "recording replays: [0-9]+ frames")
   add_test(NAME cli_sensors_gyro_file COMMAND egoflow sensors --gyro file:${_sample}/gyro.csv --count 3)
@@ -110,13 +115,13 @@ if(TARGET egoflow_live)
   set_tests_properties(cli_sensors_range_file PROPERTIES PASS_REGULAR_EXPRESSION "t_s,range_m,status\n.*,good\n.*,good\n")
   # Bring-up that ends: a fault it cannot get past exits 2 within 3 s with the device's message.
   egoflow_expect_exit(cli_sensors_no_i2c_bus EXIT 2 EXPECT "/dev/i2c-nonexistent: no such I2C bus" WITHIN_S 3
-                      COMMAND $<TARGET_FILE:egoflow> sensors --gyro i2c:/dev/i2c-nonexistent:0x6b --count 1)
+                      COMMAND ${EGOFLOW_TEST_TOOL} sensors --gyro i2c:/dev/i2c-nonexistent:0x6b --count 1)
   egoflow_expect_exit(cli_sensors_bus_not_a_device EXIT 2 EXPECT "gyro: /: cannot open: Is a directory" WITHIN_S 3
-                      COMMAND $<TARGET_FILE:egoflow> sensors --gyro i2c:/ --count 1)
+                      COMMAND ${EGOFLOW_TEST_TOOL} sensors --gyro i2c:/ --count 1)
   egoflow_expect_exit(cli_sensors_no_serial_port EXIT 2 EXPECT "/dev/ttyNONEXISTENT: cannot open" WITHIN_S 3
-                      COMMAND $<TARGET_FILE:egoflow> sensors --range serial:/dev/ttyNONEXISTENT --count 1)
+                      COMMAND ${EGOFLOW_TEST_TOOL} sensors --range serial:/dev/ttyNONEXISTENT --count 1)
   egoflow_expect_exit(cli_sensors_serial_not_a_tty EXIT 2 EXPECT "not a serial port" WITHIN_S 3
-                      COMMAND $<TARGET_FILE:egoflow> sensors --range serial:${CMAKE_CURRENT_SOURCE_DIR}/check_png.cmake --count 1)
+                      COMMAND ${EGOFLOW_TEST_TOOL} sensors --range serial:${CMAKE_CURRENT_SOURCE_DIR}/check_png.cmake --count 1)
   add_test(NAME cli_live_bad_config COMMAND egoflow live -c ${CMAKE_CURRENT_SOURCE_DIR}/check_png.cmake)
   set_tests_properties(cli_live_bad_config PROPERTIES PASS_REGULAR_EXPRESSION "check_png.cmake:2: expected .key: value.")
 endif()

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <fstream>
 #include <thread>
+#include <type_traits>
 
 #include "egoflow/egoflow.hpp"
 #include "egoflow/ffmpeg/h264_vectors.hpp"
@@ -87,7 +88,7 @@ TEST_CASE("Translation: sign, block centres, quarter-pel accuracy, first frame",
   }
 }
 
-TEST_CASE("Containers (MKV, MP4) give their own timestamps; pipes work", "[ffmpeg]") {
+TEST_CASE("Containers (MKV, MP4) give their own timestamps, pipes work", "[ffmpeg]") {
   const auto motion = [](int k) { return Sim2d(1.0, 0.0, Eigen::Vector2d(-2.5 * k, 1.5 * k)); };
   const std::string dir = make_temp_dir("container");
   for (const char* ext : {".mkv", ".mp4"}) {
@@ -250,6 +251,19 @@ TEST_CASE("Bad input: missing, not H.264, garbage, truncated", "[ffmpeg][errors]
   CHECK_THAT(dd.warnings.front(), Catch::Contains("damaged.h264") && Catch::Contains("concealed"));
   // The concealed picture is not taken as a measurement.
   CHECK(std::count_if(dd.frames.begin(), dd.frames.end(), [](const auto& f) { return f.status == Status::bad_frame; }) >= 1);
+}
+
+TEMPLATE_TEST_CASE("The bundled sample through the h264 source equals the committed reference on every architecture",
+                   "[ffmpeg][e2e]", float, double) {
+  runtime::ReplayOptions opt;
+  opt.source = "h264";
+  opt.source_factory = ffmpeg::h264_replay_source();
+  opt.single_precision = std::is_same_v<TestType, float>;
+  const std::string data = EGOFLOW_TEST_DATA_DIR;
+  testing::check_against_reference(
+      data + "/sample", opt,
+      data + (opt.single_precision ? "/reference/sample_h264_float.csv" : "/reference/sample_h264_double.csv"),
+      testing::make_temp_dir("reference_h264") + "/est.csv");
 }
 
 TEST_CASE("The bundled sample through the h264 source meets the agile-flight targets", "[ffmpeg][e2e]") {

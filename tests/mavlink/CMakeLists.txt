@@ -9,7 +9,7 @@ if(TARGET egoflow)
   foreach(_profile all px4 ardupilot)
     add_test(NAME mavlink_node_decode_${_profile}
              COMMAND sh -c "\"$0\" replay \"$1\" -q -o \"$2/est_$4.csv\" --mavlink \"file:$2/stream_$4.mav\" --mavlink-profile $4 >/dev/null && NODE_PATH=\"$3\" \"$5\" \"$6\" \"$2/stream_$4.mav\" \"$2/est_$4.csv\" $4"
-                     $<TARGET_FILE:egoflow> ${PROJECT_SOURCE_DIR}/data/sample ${_out} ${EGOFLOW_NODE_MODULES} ${_profile}
+                     ${EGOFLOW_TEST_TOOL} ${PROJECT_SOURCE_DIR}/data/sample ${_out} ${EGOFLOW_NODE_MODULES} ${_profile}
                      ${EGOFLOW_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/check_stream.cjs)
   endforeach()
 endif()

@@ -298,7 +298,7 @@ TEST_CASE("The tabulated interval mean and curvature match the truncated-normal 
   }
 }
 
-TEST_CASE("Dropped frames are flagged and still measured; missing fields are bridged", "[pipeline]") {
+TEST_CASE("Dropped frames are flagged and still measured, missing fields are bridged", "[pipeline]") {
   const Trajectory traj = [](double t) {
     Pose p;
     p.centre_w = Eigen::Vector3d(0.5 * t, 0, -1);
@@ -346,7 +346,7 @@ TEST_CASE("Dropped frames are flagged and still measured; missing fields are bri
   CHECK(est.update_without_field(0.01).status == Status::bad_time);
 }
 
-TEST_CASE("Range: no echo and below-minimum readings are not heights; stale range is reported", "[pipeline]") {
+TEST_CASE("Range: no echo and below-minimum readings are not heights, stale range is reported", "[pipeline]") {
   HeightFilter hf(RangeOptions{});
   CHECK(hf.classify({0, 5.0, RangeStatus::good}) == RangeStatus::no_echo);
   CHECK(hf.classify({0, 0.2, RangeStatus::good}) == RangeStatus::below_minimum);

@@ -5,11 +5,13 @@
 #include <cstdio>
 #include <fstream>
 #include <string>
+#include <type_traits>
 
 #include "egoflow/runtime/estimate_csv.hpp"
 #include "egoflow/runtime/recording_sources.hpp"
 #include "scoring.hpp"
 #include "support/recording_writer.hpp"
+#include "support/replay_score.hpp"
 
 using namespace egoflow;
 using namespace egoflow::testing;
@@ -235,7 +237,7 @@ TEST_CASE("An unreadable camera.yaml", "[recording][errors]") {
   CHECK_THROWS_WITH(run(dir), Contains("camera.yaml: cannot open"));
 }
 
-TEST_CASE("A missing gyro.csv runs uncompensated with a warning; a missing range.csv needs --height", "[recording]") {
+TEST_CASE("A missing gyro.csv runs uncompensated with a warning, a missing range.csv needs --height", "[recording]") {
   const std::string dir = fresh("nogyro");
   std::remove((dir + "/gyro.csv").c_str());
   std::vector<EgoMotionEstimate> est;
@@ -252,6 +254,17 @@ TEST_CASE("A missing gyro.csv runs uncompensated with a warning; a missing range
   est.clear();
   CHECK(run(d2, opt, &est).valid == 30);
   CHECK((est[0].flags & flag_fixed_height) != 0);
+}
+
+TEMPLATE_TEST_CASE("The bundled sample's estimates equal the committed reference on every architecture", "[recording][e2e]",
+                   float, double) {
+  runtime::ReplayOptions opt;
+  opt.single_precision = std::is_same_v<TestType, float>;
+  const std::string data = EGOFLOW_TEST_DATA_DIR;
+  testing::check_against_reference(
+      data + "/sample", opt,
+      data + (opt.single_precision ? "/reference/sample_vectors_float.csv" : "/reference/sample_vectors_double.csv"),
+      testing::make_temp_dir("reference_vectors") + "/est.csv");
 }
 
 TEST_CASE("The bundled sample recording meets the accuracy targets", "[recording][e2e]") {
