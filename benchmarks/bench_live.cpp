@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <exception>
 #include <string>
 
 #include "egoflow/live/live.hpp"
@@ -61,6 +62,40 @@ BENCHMARK(BM_live_vs_replay)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond)
     ->MinTime(2.0);
+// At the camera's own pace (30 fps, the stand-ins paced to their timestamps like devices): the
+// latency from a frame's capture to its estimate out of every sink, and the CPU share of the whole
+// process (three sensor threads, the pipeline, the sinks) over the 20-s flight. Arg: as above.
+void BM_live_paced(benchmark::State& state) {
+  egoflow::live::LiveConfig c;
+  c.motion = "recording:" + kSample;
+  c.realtime = true;
+  c.gyro.source = "file:" + kSample + "/gyro.csv";
+  c.range = "file:" + kSample + "/range.csv";
+  c.attitude = "file:" + kSample + "/attitude.csv";
+  c.csv = "/dev/null";
+  c.status = "off";
+  c.pipeline.single_precision = true;
+  if (state.range(0) >= 1) c.udp = "127.0.0.1:9";
+  if (state.range(0) >= 3) c.mavlink = "udp:127.0.0.1:9";
+  std::atomic<bool> stop{false};
+  egoflow::live::LiveSummary s;
+  for (auto _ : state) {
+    try {
+      s = egoflow::live::run(c, stop);
+    } catch (const std::exception& e) {
+      state.SkipWithError(e.what());  // e.g. a build without the mavlink component
+      return;
+    }
+    state.SetIterationTime(s.wall_s);
+  }
+  state.counters["latency_median_ms"] = 1e3 * s.latency.median_s;
+  state.counters["latency_p99_ms"] = 1e3 * s.latency.p99_s;
+  state.counters["latency_max_ms"] = 1e3 * s.latency.max_s;
+  state.counters["cpu_pct_of_one_core"] = 100.0 * s.cpu_s / s.wall_s;
+  state.counters["frames"] = double(s.pipeline.frames);
+}
+// 0: CSV; 1: + UDP; 3: + UDP + MAVLink (all profile).
+BENCHMARK(BM_live_paced)->Arg(0)->Arg(3)->ArgName("outputs")->Iterations(1)->UseManualTime()->Unit(benchmark::kSecond);
 }  // namespace
 
 int main(int argc, char** argv) {

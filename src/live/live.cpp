@@ -2,6 +2,7 @@
 
 #include <pthread.h>
 #include <signal.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -9,6 +10,7 @@
 #include <mutex>
 #include <sstream>
 #include <thread>
+#include <type_traits>
 
 #ifdef EGOFLOW_LIVE_HAVE_I2C
 #include "egoflow/i2c/l3gd20h.hpp"
@@ -147,6 +149,9 @@ class LinkStream final : public runtime::SampleStream<Sample> {
     const double now = link_->now_s();
     if (lh.autopilot_sysid < 0)
       h.status = "no heartbeat";
+    else if (state_->n == 0 && std::is_same_v<Sample, RangeSample> && lh.wrong_orientation > 0)
+      h.status = "wrong orientation (" + std::to_string(lh.wrong_orientation) +
+                 " DISTANCE_SENSOR messages not facing down: the range finder's orientation must be 25, downward)";
     else if (state_->n == 0)
       h.status = "no samples from the autopilot";
     else if (now - state_->t_last > 0.5)
@@ -471,8 +476,28 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
   if (gyro) src.gyro = std::make_unique<runtime::BorrowedStream<GyroSample>>(*gyro);
   if (range) src.range = std::make_unique<runtime::BorrowedStream<RangeSample>>(*range);
   if (attitude) src.attitude = std::make_unique<runtime::BorrowedStream<AttitudeSample>>(*attitude);
+  // Latency: from the capture of the interval's later frame (its time on the run's clock) to the
+  // estimate having left every sink. An unpaced stand-in has no capture instant: not measured.
+  const bool paced = !(mscheme == "recording" && !cfg.realtime);
+  auto latency = std::make_unique<runtime::LatencyHistogram>();
+  const double camera_offset_s = popt.estimator.gyro_time_offset_s;
+  rusage ru0{}, ru1{};
+  getrusage(RUSAGE_SELF, &ru0);
+  const double wall0_s = monotonic_s();
   summary.pipeline = runtime::run_pipeline(
-      cam, std::move(src), popt, [&](const EgoMotionEstimate& e) { sinks.write(e); }, {}, &stop);
+      cam, std::move(src), popt,
+      [&](const EgoMotionEstimate& e) {
+        sinks.write(e);
+        if (paced) latency->add(monotonic_s() - ctx.wall_of(e.t_s - camera_offset_s));
+      },
+      {}, &stop);
+  summary.wall_s = monotonic_s() - wall0_s;
+  getrusage(RUSAGE_SELF, &ru1);
+  const auto secs = [](const timeval& a, const timeval& b) {
+    return double(b.tv_sec - a.tv_sec) + 1e-6 * double(b.tv_usec - a.tv_usec);
+  };
+  summary.cpu_s = secs(ru0.ru_utime, ru1.ru_utime) + secs(ru0.ru_stime, ru1.ru_stime);
+  summary.latency = latency->stats();
   summary.udp_errors = udp ? udp->errors() : 0;
   runtime::StreamHealth none;
   none.status = "none";

@@ -47,6 +47,12 @@ void report(const live::LiveSummary& s, const std::string& record_dir) {
   for (const auto& w : s.pipeline.warnings) std::fprintf(stderr, "egoflow: warning: %s\n", w.c_str());
   if (s.udp_errors) std::fprintf(stderr, "egoflow: warning: %zu UDP datagrams could not be sent\n", s.udp_errors);
   if (s.mavlink_status != "none") std::fprintf(stderr, "egoflow live: mavlink %s\n", s.mavlink_status.c_str());
+  if (s.latency.count)
+    std::fprintf(stderr, "egoflow live: latency frame to output: median %.2f ms, p99 %.2f ms, max %.2f ms (%zu frames)\n",
+                 1e3 * s.latency.median_s, 1e3 * s.latency.p99_s, 1e3 * s.latency.max_s, s.latency.count);
+  if (s.wall_s > 0)
+    std::fprintf(stderr, "egoflow live: CPU %.2f s in %.2f s (%.1f %% of one core)\n", s.cpu_s, s.wall_s,
+                 100 * s.cpu_s / s.wall_s);
   if (!record_dir.empty()) std::fprintf(stderr, "recording written to %s\n", record_dir.c_str());
 }
 

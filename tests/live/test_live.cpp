@@ -159,6 +159,49 @@ TEST_CASE("Ctrl-C during a paced run closes a complete recording", "[live]") {
   CHECK(replay_csv(out + "/rec") == live_rows);
 }
 
+TEST_CASE("Latency frame to output and CPU share of a paced run, none claimed for an unpaced one", "[live]") {
+  const std::string rec = recording("live_latency", 1.0);
+  live::LiveConfig c = stand_ins(rec, "none");
+  std::atomic<bool> stop{false};
+  SECTION("unpaced: the frames have no capture instant") {
+    const live::LiveSummary s = live::run(c, stop);
+    CHECK(s.pipeline.pairs == 30);
+    CHECK(s.latency.count == 0);
+  }
+  SECTION("paced, with a sink that takes 15 ms: every frame measured, the sink's time inside") {
+    c.realtime = true;
+    const live::LiveSummary s =
+        live::run(c, stop, [](const EgoMotionEstimate&) { std::this_thread::sleep_for(std::chrono::milliseconds(15)); });
+    CHECK(s.latency.count == s.pipeline.pairs);
+    CHECK(s.pipeline.pairs == 30);
+    // A frame waits for the gyro to pass its time + 20 ms (run_pipeline's gyro lead: the samples must
+    // cover the interval), then its estimate takes the 15-ms sink: 35 ms at least, and at most one
+    // gyro period (5 ms at 200 Hz) and the scheduler's slack more (measured 39 ms).
+    CHECK(s.latency.median_s >= 0.035);
+    CHECK(s.latency.median_s < 0.047);
+    CHECK(s.latency.p99_s >= s.latency.median_s);
+    CHECK(s.latency.max_s >= s.latency.p99_s - runtime::LatencyHistogram::kBin_s);
+    // One second of frames takes one second; the CPU is mostly asleep (the sink sleeps, too).
+    CHECK(s.wall_s == Approx(1.0).margin(0.15));
+    CHECK(s.cpu_s > 0);
+    CHECK(s.cpu_s < 0.5 * s.wall_s);
+  }
+}
+
+TEST_CASE("LatencyHistogram: quantiles to 0.1 ms in fixed memory", "[live]") {
+  runtime::LatencyHistogram h;
+  CHECK(h.stats().count == 0);
+  for (int i = 1; i <= 1000; ++i) h.add(1e-3 * i);  // 1 .. 1000 ms
+  h.add(-1.0);                                      // a clock step: counted at 0
+  h.add(5.0);                                       // beyond 2 s
+  const runtime::LatencyStats st = h.stats();
+  CHECK(st.count == 1002);
+  CHECK(st.median_s == Approx(0.500).margin(2e-4));
+  CHECK(st.p99_s == Approx(0.991).margin(2e-4));
+  CHECK(st.max_s == 5.0);
+  CHECK(st.over_range == 1);
+}
+
 TEST_CASE("UDP output: one datagram per frame pair, the CSV row", "[live]") {
   const std::string rec = recording("live_udp", 1.0);
   const testing::LoopbackSocket rx = testing::bind_loopback_udp();
@@ -376,7 +419,7 @@ TEST_CASE("egoflow sensors ends on a gyro it cannot get past, with the driver's 
 #include "egoflow/ffmpeg/replay_source.hpp"
 #include "support/render.hpp"
 
-TEST_CASE("live from camera frames through the H.264 encoder; the recording's video replays the same", "[live][camera]") {
+TEST_CASE("live from camera frames through the H.264 encoder, the recording's video replays the same", "[live][camera]") {
   const std::string dir = testing::make_temp_dir("live_camera");
   const CameraModel<double> cam = testing::test_camera();
   recorded::write_camera_yaml(dir + "/camera.yaml", cam);

@@ -12,6 +12,8 @@
 #include <fstream>
 #include <iterator>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include "egoflow/clock.hpp"
 #include "egoflow/live/live.hpp"
@@ -51,6 +53,11 @@ struct FakeAutopilot {
   int egoflow_port;
   double stop_after_s = 1e9;
   bool junk = true;
+  double clock_offset_s = 0;            // the autopilot's clock = its run time + this
+  int gyro_every = 1;                   // send every n-th gyro sample (a slow IMU stream)
+  std::uint8_t range_orientation = 25;  // MAV_SENSOR_ROTATION_PITCH_270: downward
+  // What egoflow sent back: (the autopilot's clock on arrival, OPTICAL_FLOW_RAD time_usec) in s.
+  std::vector<std::pair<double, double>> flow_stamps;
   std::atomic<bool> stop{false};
   std::size_t timesync_answers = 0;
   std::thread thread;
@@ -79,7 +86,8 @@ struct FakeAutopilot {
     Parser parser;
     bool junk_sent = !junk;
     while (!stop) {
-      const double t = monotonic_s() - origin;  // the autopilot's clock
+      const double t = monotonic_s() - origin;  // the autopilot's run time (its clock: + clock_offset_s)
+      const double t_ap = t + clock_offset_s;
       if (t > stop_after_s) break;
       if (t - last_beat >= 1.0) {
         send(msg::heartbeat, pack_heartbeat());
@@ -90,16 +98,17 @@ struct FakeAutopilot {
       if (n > 0)
         parser.feed(buf, std::size_t(n), [&](const Packet& p) {
           if (p.msgid == msg::timesync && p.payload.get<std::int64_t>(0) == 0) {
-            send(msg::timesync, pack_timesync(std::int64_t(t * 1e9), p.payload.get<std::int64_t>(8)));
+            send(msg::timesync, pack_timesync(std::int64_t(t_ap * 1e9), p.payload.get<std::int64_t>(8)));
             ++timesync_answers;
           }
+          if (p.msgid == msg::optical_flow_rad) flow_stamps.emplace_back(t_ap, 1e-6 * double(p.payload.get<std::uint64_t>(0)));
         });
       for (; g < gyro.size() && gyro[g][0] <= t; ++g) {
-        if (gyro[g][0] < 0) continue;
+        if (gyro[g][0] < 0 || g % std::size_t(gyro_every) != 0) continue;
         const Eigen::Vector3d w = C.transpose() * Eigen::Vector3d(gyro[g][1], gyro[g][2], gyro[g][3]);
         Payload p;
         p.size = payload_length(msg::highres_imu);
-        p.put<std::uint64_t>(0, std::uint64_t(std::llround(gyro[g][0] * 1e6)));
+        p.put<std::uint64_t>(0, std::uint64_t(std::llround((gyro[g][0] + clock_offset_s) * 1e6)));
         p.put<float>(20, float(w.x()));
         p.put<float>(24, float(w.y()));
         p.put<float>(28, float(w.z()));
@@ -111,15 +120,17 @@ struct FakeAutopilot {
         const Eigen::Matrix3d R = C.transpose() * rotation_from_rpy(att[a][1], att[a][2], 0.0) * C;
         Payload p;
         p.size = payload_length(msg::attitude);
-        p.put<std::uint32_t>(0, std::uint32_t(std::llround(att[a][0] * 1e3)));
+        p.put<std::uint32_t>(0, std::uint32_t(std::llround((att[a][0] + clock_offset_s) * 1e3)));
         p.put<float>(4, float(std::atan2(R(2, 1), R(2, 2))));
         p.put<float>(8, float(std::asin(-R(2, 0))));
         send(msg::attitude, p);
       }
       for (; r < range.size() && range[r][0] <= t; ++r) {
         if (range[r][0] < 0) continue;
-        send(msg::distance_sensor,
-             pack_distance_sensor(std::uint32_t(std::llround(range[r][0] * 1e3)), range[r][1], 0.3, 5.0, 100, 0));
+        Payload p = pack_distance_sensor(std::uint32_t(std::llround((range[r][0] + clock_offset_s) * 1e3)), range[r][1], 0.3, 5.0,
+                                         100, 0);
+        p.put<std::uint8_t>(12, range_orientation);
+        send(msg::distance_sensor, p);
       }
       if (!junk_sent && t > 0.5) {  // garbage, a damaged frame, MAVLink 1, an unknown message
         const std::uint8_t garbage[] = {0x55, 0xAA, 0x00, 0xFD, 0x02};
@@ -240,4 +251,70 @@ TEST_CASE("an autopilot that goes silent: the run goes on and says so", "[live][
   std::size_t late_valid = 0;
   for (const auto& e : est) late_valid += e[0] > 1.6 && e[4] != 0;
   CHECK(late_valid == 0);  // no gyro, no range: no estimate claims to be valid
+}
+
+TEST_CASE("the output's time_usec is on the autopilot's clock once TIMESYNC is answered", "[live][mavlink]") {
+  const std::string rec = testing::make_temp_dir("live_mav_clock");
+  testing::write_recording(rec, kLinkFlight, 2.0);
+  FakeAutopilot ap(rec, testing::free_udp_port());
+  ap.junk = false;
+  ap.clock_offset_s = 1000.0;  // its clock is 1000 s ahead of egoflow's: a sensor-clock stamp cannot pass
+  live::LiveConfig c;
+  c.motion = "recording:" + rec;
+  c.realtime = true;
+  c.gyro.source = c.attitude = c.range = "mavlink";
+  c.mavlink = "udpin:127.0.0.1:" + std::to_string(ap.egoflow_port);
+  c.mavlink_profile = "px4";
+  c.csv = "none";
+  c.status = "off";
+  std::atomic<bool> stop{false};
+  ap.start(monotonic_s());
+  const live::LiveSummary s = live::run(c, stop);
+  ap.stop = true;
+  ap.thread.join();
+  INFO("link " << s.mavlink_status);
+  REQUIRE(ap.flow_stamps.size() >= 50);
+  // Once synced (the first answer comes within ~0.1 s), each stamp is the frame's capture on the
+  // autopilot's clock: before the message arrived by the run's latency (measured ~20-40 ms: the gyro
+  // lead, the fit), never after it, never by more than 80 ms.
+  std::size_t checked = 0;
+  double worst = 0;
+  for (const auto& [arrived_s, stamp_s] : ap.flow_stamps) {
+    if (arrived_s < ap.clock_offset_s + 0.5) continue;
+    ++checked;
+    const double age = arrived_s - stamp_s;
+    worst = std::max(worst, std::abs(age));
+    CHECK(age > 0.0);
+    CHECK(age < 0.080);
+  }
+  INFO("worst age " << worst);
+  CHECK(checked >= 40);
+}
+
+TEST_CASE("a slow IMU stream and a range finder that does not face down are named", "[live][mavlink]") {
+  const std::string rec = testing::make_temp_dir("live_mav_slow");
+  testing::write_recording(rec, kLinkFlight, 1.5);
+  FakeAutopilot ap(rec, testing::free_udp_port());
+  ap.junk = false;
+  ap.gyro_every = 5;         // 40 Hz: under twice the 30-fps frame rate
+  ap.range_orientation = 0;  // MAV_SENSOR_ROTATION_NONE: forward
+  live::LiveConfig c;
+  c.motion = "recording:" + rec;
+  c.realtime = true;
+  c.gyro.source = c.range = "mavlink";
+  c.mavlink = "udpin:127.0.0.1:" + std::to_string(ap.egoflow_port);
+  c.csv = "none";
+  c.status = "off";
+  std::atomic<bool> stop{false};
+  ap.start(monotonic_s());
+  const live::LiveSummary s = live::run(c, stop);
+  ap.stop = true;
+  ap.thread.join();
+  INFO("gyro " << s.gyro_status << ", range " << s.range_status << ", link " << s.mavlink_status);
+  CHECK_THAT(s.gyro_status, Catch::StartsWith("rate too low ("));  // ~40 Hz
+  CHECK(s.gyro_samples > 40);
+  CHECK(s.range_readings == 0);
+  CHECK_THAT(s.range_status, Catch::StartsWith("wrong orientation"));
+  CHECK_THAT(s.mavlink_status, Catch::Contains("non-downward ranges") && !Catch::Contains(" 0 non-downward"));
+  CHECK(s.pipeline.valid == 0);  // no height: nothing claims to be valid
 }

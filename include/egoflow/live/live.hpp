@@ -25,6 +25,7 @@
 #include <memory>
 #include <string>
 
+#include "egoflow/runtime/latency.hpp"
 #include "egoflow/runtime/recording_sources.hpp"
 #include "egoflow/runtime/registry.hpp"
 
@@ -93,6 +94,11 @@ struct LiveSummary {
   std::string gyro_status = "none", range_status = "none";
   std::size_t udp_errors = 0;
   std::string mavlink_status = "none";  ///< the link: heartbeat, timesync, what the parser skipped
+  /// A frame's capture to its estimate out of every sink (devices and paced stand-ins; count 0 for an
+  /// unpaced file stand-in, whose frames have no capture instant).
+  runtime::LatencyStats latency;
+  double wall_s = 0;  ///< the run's duration
+  double cpu_s = 0;   ///< the process's CPU time (user + system, every thread) over the run
 };
 
 /// Runs until the motion source ends or *stop becomes true (Ctrl-C, SIGTERM); every file it
