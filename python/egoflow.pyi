@@ -21,3 +21,54 @@ def fit_field_sim2(cur_xy: npt.ArrayLike, prev_xy: npt.ArrayLike, weights: Optio
 def read_recording(path: str) -> Dict[str, Any]: ...
 def to_pandas(columns: Dict[str, np.ndarray]) -> Any:
     """replay()'s columns as a pandas.DataFrame (ImportError without pandas)."""
+
+raspivid_dtype: np.dtype
+"""One raspivid -x record: {x: int8, y: int8, sad: uint16}; a frame is (rows, cols + 1) of them."""
+
+class Camera:
+    width_px: int
+    height_px: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    k1: float
+    k2: float
+    p1: float
+    p2: float
+    k3: float
+    fps: float
+    def __init__(self, width_px: int, height_px: int, fx: float, fy: float, cx: float, cy: float,
+                 fps: float = 0.0) -> None: ...
+    @staticmethod
+    def from_yaml(path: str) -> "Camera":
+        """An OpenCV-style camera.yaml; FormatError names the file and line."""
+
+class EgoMotionEstimator:
+    """The estimator frame by frame (the code replay() runs): sensors in time order, update() per frame."""
+    def __init__(self, camera: Camera, model: str = "se2", single_precision: bool = False,
+                 fixed_height_m: float = 0.0, range_min_m: float = 0.3, range_max_m: float = 5.0,
+                 dequantise: bool = True, vector_sigma_px: float = 0.25, learn_vector_sigma: bool = True,
+                 ground_tilt: bool = True, stationary: bool = True,
+                 camera_R_gyro: Optional[npt.ArrayLike] = None, gyro_time_offset_s: float = 0.0) -> None: ...
+    def add_gyro(self, t_s: npt.ArrayLike, wx_rps: npt.ArrayLike, wy_rps: npt.ArrayLike,
+                 wz_rps: npt.ArrayLike) -> int: ...
+    def add_range(self, t_s: npt.ArrayLike, range_m: npt.ArrayLike) -> int: ...
+    def add_attitude(self, t_s: npt.ArrayLike, roll_rad: npt.ArrayLike, pitch_rad: npt.ArrayLike) -> int: ...
+    def update(self, t_s: float, field: Optional[np.ndarray] = None, reason: str = "no_consensus") -> Dict[str, Any]:
+        """field: (rows, cols + 1) of raspivid_dtype, or its bytes as uint8; None: a frame without vectors."""
+    def update_vectors(self, t_s: float, centre_xy: npt.ArrayLike, displacement_xy: npt.ArrayLike,
+                       weights: Optional[npt.ArrayLike] = None,
+                       size_px: Optional[npt.ArrayLike] = None) -> Dict[str, Any]: ...
+    def reset(self) -> None: ...
+    @property
+    def single_precision(self) -> bool: ...
+    @property
+    def camera(self) -> Camera: ...
+
+class BlockMatcher:
+    """SAD block matching of two 2-D uint8 images (only in builds with the opencv component)."""
+    def __init__(self, block_px: int = 16, search_range_px: int = 64, max_vector_sigma_px: float = 0.1,
+                 refine_iterations: int = 4) -> None: ...
+    def match(self, prev: np.ndarray, curr: np.ndarray) -> Dict[str, Any]: ...
+    def reset(self) -> None: ...

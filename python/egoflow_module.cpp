@@ -7,6 +7,7 @@
 
 #include <cstdlib>
 #include <cstring>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -19,6 +20,7 @@
 #include "egoflow/ffmpeg/replay_source.hpp"
 #endif
 #ifdef EGOFLOW_PY_HAVE_OPENCV
+#include "egoflow/opencv/block_matcher.hpp"
 #include "egoflow/opencv/frame_source.hpp"
 #endif
 
@@ -232,6 +234,319 @@ py::dict read_recording(const std::string& path) {
   return d;
 }
 
+// ------------------------------------------------------------------ the estimator, frame by frame
+
+// A 1-D float64 view of a scalar or an array (copied only when the dtype or layout needs it).
+py::array_t<double, py::array::c_style | py::array::forcecast> as1(const py::object& o, const char* what) {
+  auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(o);
+  if (!a) throw py::value_error(std::string(what) + ": expected a number or a 1-D array of numbers");
+  if (a.ndim() == 0) a = a.reshape({py::ssize_t(1)});
+  if (a.ndim() != 1)
+    throw py::value_error(std::string(what) + ": expected a number or a 1-D array, got " + std::to_string(a.ndim()) +
+                          " dimensions");
+  return a;
+}
+
+std::vector<py::array_t<double, py::array::c_style | py::array::forcecast>> columns_of_args(
+    std::initializer_list<std::pair<const py::object*, const char*>> args) {
+  std::vector<py::array_t<double, py::array::c_style | py::array::forcecast>> cols;
+  for (const auto& [o, name] : args) cols.push_back(as1(*o, name));
+  for (const auto& c : cols)
+    if (c.shape(0) != cols[0].shape(0))
+      throw py::value_error("samples: arrays of different lengths (" + std::to_string(cols[0].shape(0)) + " and " +
+                            std::to_string(c.shape(0)) + ")");
+  return cols;
+}
+
+py::dict estimate_dict(const EgoMotionEstimate& e) {
+  py::dict d;
+  d["t_s"] = e.t_s;
+  d["dt_s"] = e.dt_s;
+  d["status"] = to_string(e.status);
+  d["valid"] = e.valid;
+  d["flags"] = e.flags;
+  d["vx_mps"] = e.velocity_mps.x();
+  d["vy_mps"] = e.velocity_mps.y();
+  d["vz_mps"] = e.vz_mps;
+  d["yaw_rate_rps"] = e.yaw_rate_rps;
+  d["vision_yaw_rate_rps"] = e.vision_yaw_rate_rps;
+  d["gyro_yaw_rate_rps"] = e.gyro_yaw_rate_rps;
+  py::array_t<double> cov({py::ssize_t(2), py::ssize_t(2)});
+  auto c = cov.mutable_unchecked<2>();
+  for (int i = 0; i < 2; ++i)
+    for (int j = 0; j < 2; ++j) c(i, j) = e.velocity_cov(i, j);
+  d["velocity_cov"] = cov;
+  d["height_m"] = e.height_m;
+  d["quality"] = e.quality;
+  d["vectors"] = e.vectors;
+  d["inliers"] = e.inliers;
+  d["residual_rms_px"] = e.residual_rms_px;
+  d["x_m"] = e.x_m;
+  d["y_m"] = e.y_m;
+  d["yaw_rad"] = e.yaw_rad;
+  d["roll_rad"] = e.roll_rad;
+  d["pitch_rad"] = e.pitch_rad;
+  d["gyro_bias_rps"] = py::make_tuple(e.gyro_bias_rps.x(), e.gyro_bias_rps.y(), e.gyro_bias_rps.z());
+  d["gyro_delta_rad"] = py::make_tuple(e.gyro_delta_rad.x(), e.gyro_delta_rad.y(), e.gyro_delta_rad.z());
+  d["ground_tilt_rad"] = py::make_tuple(e.ground_tilt_rad.x(), e.ground_tilt_rad.y());
+  d["encoder_sigma_px"] = e.encoder_sigma_px;
+  d["outlier_share"] = e.outlier_share;
+  return d;
+}
+
+Status parse_status(const std::string& s) {
+  for (int i = 0; i <= int(Status::bad_frame); ++i)
+    if (s == to_string(Status(i))) return Status(i);
+  throw py::value_error("reason '" + s + "': not a status name (e.g. no_consensus, intra_frame, dropped_frame)");
+}
+
+// The raspivid -x layout as a NumPy dtype: {int8 x; int8 y; uint16 sad} per macroblock.
+py::dtype raspivid_dtype() {
+  py::list fields;
+  fields.append(py::make_tuple("x", "i1"));
+  fields.append(py::make_tuple("y", "i1"));
+  fields.append(py::make_tuple("sad", "<u2"));
+  return py::dtype::from_args(fields);
+}
+
+/// EgoMotionEstimator<float|double> behind one Python class; the sensors in time order, a field per frame.
+class PyEstimator {
+ public:
+  PyEstimator(const CameraModel<double>& cam, const std::string& model, bool single_precision, double fixed_height_m,
+              double range_min_m, double range_max_m, bool dequantise, double vector_sigma_px, bool learn_vector_sigma,
+              bool ground_tilt, bool stationary, const py::object& camera_R_gyro, double gyro_time_offset_s)
+      : cam_(cam), layout_{cam.width_px, cam.height_px, 16} {
+    if (!cam.valid()) throw py::value_error("camera: not a valid camera model (size and focal lengths must be positive)");
+    EgoMotionOptions o;
+    o.camera = cam;
+    if (model == "similarity")
+      o.model = MotionModel::similarity;
+    else if (model != "se2")
+      throw py::value_error("model '" + model + "': expected se2 or similarity");
+    o.fixed_height_m = fixed_height_m;
+    o.range.min_range_m = range_min_m;
+    o.range.max_range_m = range_max_m;
+    o.dequantise.enabled = dequantise;
+    o.dequantise.noise_sigma_px = vector_sigma_px;
+    o.encoder_noise.estimate = learn_vector_sigma;
+    o.ground_tilt.enabled = ground_tilt;
+    o.stationary.enabled = stationary;
+    o.gyro_time_offset_s = gyro_time_offset_s;
+    if (!camera_R_gyro.is_none()) {
+      auto R = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(camera_R_gyro);
+      if (!R || R.ndim() != 2 || R.shape(0) != 3 || R.shape(1) != 3) throw py::value_error("camera_R_gyro: expected a 3x3 array");
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) o.camera_R_gyro(i, j) = R.at(i, j);
+    }
+    o.max_vectors = std::max(o.max_vectors, 4 * layout_.blocks());  // partitions: up to four 8×8 per block
+    if (single_precision)
+      f_ = std::make_unique<EgoMotionEstimator<float>>(o);
+    else
+      d_ = std::make_unique<EgoMotionEstimator<double>>(o);
+    vectors_.resize(o.max_vectors);
+    vectors_f_.resize(o.max_vectors);
+  }
+
+  std::size_t add_gyro(const py::object& t, const py::object& wx, const py::object& wy, const py::object& wz) {
+    const auto c = columns_of_args({{&t, "t_s"}, {&wx, "wx_rps"}, {&wy, "wy_rps"}, {&wz, "wz_rps"}});
+    std::size_t taken = 0;
+    for (py::ssize_t i = 0; i < c[0].shape(0); ++i) {
+      GyroSample s;
+      s.t_s = c[0].at(i);
+      s.rate_rps = {c[1].at(i), c[2].at(i), c[3].at(i)};
+      taken += f_ ? f_->add_gyro(s) : d_->add_gyro(s);
+    }
+    return taken;
+  }
+  std::size_t add_range(const py::object& t, const py::object& r) {
+    const auto c = columns_of_args({{&t, "t_s"}, {&r, "range_m"}});
+    std::size_t taken = 0;
+    for (py::ssize_t i = 0; i < c[0].shape(0); ++i) {
+      const RangeSample s{c[0].at(i), c[1].at(i), RangeStatus::good};
+      taken += f_ ? f_->add_range(s) : d_->add_range(s);
+    }
+    return taken;
+  }
+  std::size_t add_attitude(const py::object& t, const py::object& roll, const py::object& pitch) {
+    const auto c = columns_of_args({{&t, "t_s"}, {&roll, "roll_rad"}, {&pitch, "pitch_rad"}});
+    std::size_t taken = 0;
+    for (py::ssize_t i = 0; i < c[0].shape(0); ++i) {
+      const AttitudeSample s{c[0].at(i), c[1].at(i), c[2].at(i)};
+      taken += f_ ? f_->add_attitude(s) : d_->add_attitude(s);
+    }
+    return taken;
+  }
+
+  /// field: None (no measurement: `reason`), a raspivid frame ((rows, cols+1) of raspivid_dtype, or
+  /// its bytes as uint8), nothing else; partitions go through update_vectors().
+  py::dict update(double t_s, const py::object& field, const std::string& reason) {
+    if (field.is_none())
+      return estimate_dict(f_ ? f_->update_without_field(t_s, parse_status(reason))
+                              : d_->update_without_field(t_s, parse_status(reason)));
+    const py::array a = py::array::ensure(field);
+    if (!a) throw py::value_error("field: expected a NumPy array in the raspivid layout, or None");
+    const std::size_t rows = std::size_t(layout_.mb_rows()), cols = std::size_t(layout_.mb_cols()) + 1;
+    const std::size_t need = layout_.bytes_per_frame();
+    const bool structured = a.dtype().is(raspivid_dtype()) || a.dtype().equal(raspivid_dtype());
+    if (structured) {
+      if (std::size_t(a.size()) != rows * cols ||
+          (a.ndim() == 2 && (std::size_t(a.shape(0)) != rows || std::size_t(a.shape(1)) != cols)))
+        throw py::value_error("field: expected (" + std::to_string(rows) + ", " + std::to_string(cols) +
+                              ") raspivid records for a " + std::to_string(cam_.width_px) + "x" + std::to_string(cam_.height_px) +
+                              " camera, got " + std::to_string(a.size()) + " records");
+    } else if (a.dtype().kind() == 'u' && a.itemsize() == 1) {
+      if (std::size_t(a.size()) != need)
+        throw py::value_error("field: expected " + std::to_string(need) + " bytes (a raspivid frame for a " +
+                              std::to_string(cam_.width_px) + "x" + std::to_string(cam_.height_px) + " camera), got " +
+                              std::to_string(a.size()));
+    } else {
+      throw py::value_error(
+          "field: expected dtype egoflow.raspivid_dtype ({x: int8, y: int8, sad: uint16}) or uint8 bytes, got " +
+          std::string(py::str(a.dtype())));
+    }
+    // A non-contiguous array is copied (NumPy's ascontiguousarray), a contiguous one is read in place.
+    const py::array c =
+        a.attr("flags")["C_CONTIGUOUS"].cast<bool>() ? a : py::array(py::module_::import("numpy").attr("ascontiguousarray")(a));
+    const auto* bytes = static_cast<const std::uint8_t*>(c.data());
+    return estimate_dict(f_ ? f_->update(InlineVectorFieldView<float>(bytes, layout_, t_s))
+                            : d_->update(InlineVectorFieldView<double>(bytes, layout_, t_s)));
+  }
+
+  /// Sub-pixel partitions (an H.264 decoder's, a block matcher's): centres and displacements
+  /// (current → previous) as (N, 2) arrays, optional weights and sizes.
+  py::dict update_vectors(double t_s, const py::object& centre_xy, const py::object& displacement_xy, const py::object& weights,
+                          const py::object& size_px) {
+    auto as2 = [](const py::object& o, const char* what) {
+      auto d = py::array_t<double, py::array::forcecast>::ensure(o);
+      if (!d || d.ndim() != 2 || d.shape(1) != 2)
+        throw py::value_error(std::string(what) + ": expected an (N, 2) array of numbers");
+      return d;
+    };
+    const auto c = as2(centre_xy, "centre_xy"), dsp = as2(displacement_xy, "displacement_xy");
+    const std::size_t n = std::size_t(c.shape(0));
+    if (std::size_t(dsp.shape(0)) != n) throw py::value_error("centre_xy and displacement_xy: different numbers of vectors");
+    if (n > vectors_.size())
+      throw py::value_error("field: " + std::to_string(n) + " vectors, more than the estimator's " +
+                            std::to_string(vectors_.size()));
+    py::array_t<double, py::array::forcecast> w, sz;
+    const bool have_w = !weights.is_none(), have_sz = !size_px.is_none();
+    if (have_w) {
+      w = py::array_t<double, py::array::forcecast>::ensure(weights);
+      if (!w || w.ndim() != 1 || std::size_t(w.shape(0)) != n) throw py::value_error("weights: expected N numbers");
+    }
+    if (have_sz) {
+      sz = py::array_t<double, py::array::forcecast>::ensure(size_px);
+      if (!sz || sz.ndim() != 2 || std::size_t(sz.shape(0)) != n || sz.shape(1) != 2)
+        throw py::value_error("size_px: expected an (N, 2) array of block widths and heights");
+    }
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto k = py::ssize_t(i);
+      MotionVector<double>& v = vectors_[i];
+      v = MotionVector<double>{};
+      v.centre_px = {c.at(k, 0), c.at(k, 1)};
+      v.displacement_px = {dsp.at(k, 0), dsp.at(k, 1)};
+      if (have_w) v.weight = w.at(k);
+      if (have_sz) {
+        v.width_px = std::uint16_t(sz.at(k, 0));
+        v.height_px = std::uint16_t(sz.at(k, 1));
+      }
+      vectors_f_[i] = v.cast<float>();
+    }
+    return estimate_dict(f_ ? f_->update(MotionFieldView<float>(vectors_f_.data(), n, t_s))
+                            : d_->update(MotionFieldView<double>(vectors_.data(), n, t_s)));
+  }
+
+  void reset() {
+    if (f_) f_->reset();
+    if (d_) d_->reset();
+  }
+  bool single_precision() const { return bool(f_); }
+  const CameraModel<double>& camera() const { return cam_; }
+
+ private:
+  CameraModel<double> cam_;
+  InlineVectorLayout layout_;
+  std::unique_ptr<EgoMotionEstimator<float>> f_;
+  std::unique_ptr<EgoMotionEstimator<double>> d_;
+  std::vector<MotionVector<double>> vectors_;
+  std::vector<MotionVector<float>> vectors_f_;
+};
+
+#ifdef EGOFLOW_PY_HAVE_OPENCV
+// Two grey images (2-D uint8; any layout: a strided one is read through its stride) → the field.
+struct PyMatcher {
+  opencv::BlockMatcher bm;
+  int width_px = 0, height_px = 0;  // the size it is configured for
+};
+
+py::dict match_blocks(PyMatcher& pm, const py::array& prev, const py::array& curr) {
+  opencv::BlockMatcher& bm = pm.bm;
+  auto grey = [](const py::array& a, const char* what) {
+    if (a.ndim() != 2 || a.dtype().kind() != 'u' || a.itemsize() != 1)
+      throw py::value_error(std::string(what) + ": expected a 2-D uint8 grey image, got " + std::to_string(a.ndim()) + "-D " +
+                            std::string(py::str(a.dtype())));
+    if (a.strides(1) != 1)
+      throw py::value_error(std::string(what) + ": its columns must be adjacent in memory (np.ascontiguousarray)");
+    opencv::GreyImage g;
+    g.data = static_cast<const std::uint8_t*>(a.data());
+    g.height_px = int(a.shape(0));
+    g.width_px = int(a.shape(1));
+    g.stride_bytes = a.strides(0);
+    return g;
+  };
+  const opencv::GreyImage p = grey(prev, "prev"), c = grey(curr, "curr");
+  if (p.width_px != c.width_px || p.height_px != c.height_px) throw py::value_error("prev and curr: different sizes");
+  Status st;
+  std::vector<MotionVector<float>> out;
+  std::vector<opencv::BlockStatus> bs;
+  {
+    py::gil_scoped_release nogil;
+    st = Status::ok;
+    if (pm.width_px != c.width_px || pm.height_px != c.height_px) {
+      st = bm.configure(c.width_px, c.height_px);
+      pm.width_px = st == Status::ok ? c.width_px : 0;
+      pm.height_px = st == Status::ok ? c.height_px : 0;
+    }
+    out.resize(bm.blocks());
+    bs.resize(bm.blocks());
+    if (st == Status::ok)
+      st = bm.match(p, c, Span<MotionVector<float>>(out.data(), out.size()), Span<opencv::BlockStatus>(bs.data(), bs.size()));
+  }
+  if (st != Status::ok)
+    throw py::value_error(std::string("block matcher: ") + to_string(st) + " (" + std::to_string(c.width_px) + "x" +
+                          std::to_string(c.height_px) + " frames, " + std::to_string(bm.options().block_px) + "-px blocks)");
+  const auto n = py::ssize_t(out.size());
+  py::array_t<double> centre({n, py::ssize_t(2)}), disp({n, py::ssize_t(2)});
+  py::array_t<bool> valid(n);
+  py::array_t<std::uint32_t> sad(n);
+  py::list status;
+  auto cm = centre.mutable_unchecked<2>();
+  auto dm = disp.mutable_unchecked<2>();
+  auto vm = valid.mutable_unchecked<1>();
+  auto sm = sad.mutable_unchecked<1>();
+  for (py::ssize_t i = 0; i < n; ++i) {
+    const auto& v = out[std::size_t(i)];
+    cm(i, 0) = v.centre_px.x();
+    cm(i, 1) = v.centre_px.y();
+    dm(i, 0) = v.displacement_px.x();
+    dm(i, 1) = v.displacement_px.y();
+    vm(i) = v.valid;
+    sm(i) = v.sad;
+    status.append(opencv::to_string(bs[std::size_t(i)]));
+  }
+  py::dict d;
+  d["centre_xy"] = centre;
+  d["displacement_xy"] = disp;
+  d["valid"] = valid;
+  d["sad"] = sad;
+  d["status"] = py::array(status);
+  d["rows"] = bm.rows();
+  d["cols"] = bm.cols();
+  d["noise_sigma"] = bm.stats().noise_sigma;
+  return d;
+}
+#endif
+
 }  // namespace
 
 PYBIND11_MODULE(egoflow, m) {
@@ -276,6 +591,90 @@ PYBIND11_MODULE(egoflow, m) {
         return py::module_::import("pandas").attr("DataFrame")(cols);
       },
       py::arg("columns"), "A dict of arrays (replay()'s) as a pandas DataFrame (needs pandas: python3-pandas).");
+  m.attr("raspivid_dtype") = raspivid_dtype();
+
+  py::class_<CameraModel<double>>(m, "Camera", "A pinhole camera with OpenCV's distortion model (camera.yaml).")
+      .def(py::init([](int w, int h, double fx, double fy, double cx, double cy, double fps) {
+             CameraModel<double> c;
+             c.width_px = w;
+             c.height_px = h;
+             c.fx = fx;
+             c.fy = fy;
+             c.cx = cx;
+             c.cy = cy;
+             c.fps = fps;
+             if (!c.valid()) throw py::value_error("Camera: size and focal lengths must be positive and finite");
+             return c;
+           }),
+           py::arg("width_px"), py::arg("height_px"), py::arg("fx"), py::arg("fy"), py::arg("cx"), py::arg("cy"),
+           py::arg("fps") = 0.0)
+      .def_static("from_yaml", &recorded::read_camera_yaml, py::arg("path"),
+                  "Reads an OpenCV-style camera.yaml (image_width/height, camera_matrix, distortion_coefficients, fps);\n"
+                  "raises FormatError naming the file and line.")
+      .def_readwrite("width_px", &CameraModel<double>::width_px)
+      .def_readwrite("height_px", &CameraModel<double>::height_px)
+      .def_readwrite("fx", &CameraModel<double>::fx)
+      .def_readwrite("fy", &CameraModel<double>::fy)
+      .def_readwrite("cx", &CameraModel<double>::cx)
+      .def_readwrite("cy", &CameraModel<double>::cy)
+      .def_readwrite("k1", &CameraModel<double>::k1)
+      .def_readwrite("k2", &CameraModel<double>::k2)
+      .def_readwrite("p1", &CameraModel<double>::p1)
+      .def_readwrite("p2", &CameraModel<double>::p2)
+      .def_readwrite("k3", &CameraModel<double>::k3)
+      .def_readwrite("fps", &CameraModel<double>::fps)
+      .def("__repr__", [](const CameraModel<double>& c) {
+        return "Camera(" + std::to_string(c.width_px) + "x" + std::to_string(c.height_px) + ", fx=" + std::to_string(c.fx) +
+               ", fy=" + std::to_string(c.fy) + ", cx=" + std::to_string(c.cx) + ", cy=" + std::to_string(c.cy) +
+               ", fps=" + std::to_string(c.fps) + ")";
+      });
+
+  py::class_<PyEstimator>(m, "EgoMotionEstimator",
+                          "The estimator frame by frame: sensors in time order (add_gyro, add_range, add_attitude:\n"
+                          "numbers or 1-D arrays), then update() per frame with its field. The same code as replay().")
+      .def(py::init<const CameraModel<double>&, const std::string&, bool, double, double, double, bool, double, bool, bool, bool,
+                    const py::object&, double>(),
+           py::arg("camera"), py::arg("model") = "se2", py::arg("single_precision") = false, py::arg("fixed_height_m") = 0.0,
+           py::arg("range_min_m") = RangeOptions{}.min_range_m, py::arg("range_max_m") = RangeOptions{}.max_range_m,
+           py::arg("dequantise") = true, py::arg("vector_sigma_px") = DequantiseOptions{}.noise_sigma_px,
+           py::arg("learn_vector_sigma") = true, py::arg("ground_tilt") = true, py::arg("stationary") = true,
+           py::arg("camera_R_gyro") = py::none(), py::arg("gyro_time_offset_s") = 0.0)
+      .def("add_gyro", &PyEstimator::add_gyro, py::arg("t_s"), py::arg("wx_rps"), py::arg("wy_rps"), py::arg("wz_rps"),
+           "Gyro samples (rad/s, the gyro's axes); returns how many were taken (a full buffer or a time\n"
+           "going backwards refuses one).")
+      .def("add_range", &PyEstimator::add_range, py::arg("t_s"), py::arg("range_m"), "Range readings along the optical axis (m).")
+      .def("add_attitude", &PyEstimator::add_attitude, py::arg("t_s"), py::arg("roll_rad"), py::arg("pitch_rad"),
+           "Roll and pitch of the camera (an autopilot's attitude).")
+      .def("update", &PyEstimator::update, py::arg("t_s"), py::arg("field") = py::none(), py::arg("reason") = "no_consensus",
+           "One frame: field = its raspivid records ((rows, cols+1) of egoflow.raspivid_dtype, or the frame's\n"
+           "bytes as uint8; a non-contiguous array is copied), or None for a frame without vectors (the\n"
+           "first, an intra frame: `reason` names the status). Returns the estimate as a dict.")
+      .def("update_vectors", &PyEstimator::update_vectors, py::arg("t_s"), py::arg("centre_xy"), py::arg("displacement_xy"),
+           py::arg("weights") = py::none(), py::arg("size_px") = py::none(),
+           "One frame from sub-pixel vectors: (N, 2) centres and displacements (current -> previous frame, px).")
+      .def("reset", &PyEstimator::reset, "Forgets the flight: pose, filters, learnt biases and noise.")
+      .def_property_readonly("single_precision", &PyEstimator::single_precision)
+      .def_property_readonly("camera", &PyEstimator::camera);
+
+#ifdef EGOFLOW_PY_HAVE_OPENCV
+  py::class_<PyMatcher>(m, "BlockMatcher", "SAD block matching on grey frames (the frames source's matcher, OpenCV backend).")
+      .def(py::init([](int block_px, int search_range_px, double max_vector_sigma_px, int refine_iterations) {
+             opencv::BlockMatcherOptions o;
+             o.block_px = block_px;
+             o.search_range_px = search_range_px;
+             o.max_vector_sigma_px = max_vector_sigma_px;
+             o.refine_iterations = refine_iterations;
+             return PyMatcher{opencv::BlockMatcher(o)};
+           }),
+           py::arg("block_px") = 16, py::arg("search_range_px") = 64,
+           py::arg("max_vector_sigma_px") = opencv::BlockMatcherOptions{}.max_vector_sigma_px,
+           py::arg("refine_iterations") = opencv::BlockMatcherOptions{}.refine_iterations)
+      .def("match", &match_blocks, py::arg("prev"), py::arg("curr"),
+           "Matches two 2-D uint8 images (rows may be strided); returns centre_xy, displacement_xy\n"
+           "(current -> previous, px), valid, sad, status per block, rows, cols. The GIL is released.")
+      .def("reset", [](PyMatcher& pm) { pm.bm.reset(); });
+#endif
+
   m.def("read_recording", &read_recording, py::arg("path"),
         "A recording directory as arrays: camera, frame_t_s, gyro, range, attitude, truth (None when absent).");
 }

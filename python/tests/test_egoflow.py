@@ -136,3 +136,141 @@ def test_to_pandas_or_a_clear_import_error():
         return
     df = egoflow.to_pandas(d)
     assert df.shape[0] == 599 and "vx_mps" in df.columns and "_warnings" not in df.columns
+
+
+def sample_fields():
+    """The sample's vectors.bin as raspivid records: (frames, rows, cols + 1) of raspivid_dtype."""
+    cam = egoflow.Camera.from_yaml(os.path.join(SAMPLE, "camera.yaml"))
+    rows, cols = (cam.height_px + 15) // 16, (cam.width_px + 15) // 16 + 1
+    f = np.fromfile(os.path.join(SAMPLE, "vectors.bin"), dtype=egoflow.raspivid_dtype)
+    return cam, f.reshape(-1, rows, cols)
+
+
+def run_like_replay(est, rec, fields, field_of=lambda f: f):
+    """Feeds the estimator as runtime::run_pipeline does: before frame k, the gyro up to t_k + 20 ms,
+    attitude and range up to t_k; the first frame has no field."""
+    g, a, r = rec["gyro"], rec["attitude"], rec["range"]
+    gi = ai = ri = 0
+    out = []
+    for k, t in enumerate(rec["frame_t_s"][: len(fields) + 1]):
+        gj = np.searchsorted(g["t_s"], t + 0.02, side="right")
+        est.add_gyro(g["t_s"][gi:gj], g["wx_rps"][gi:gj], g["wy_rps"][gi:gj], g["wz_rps"][gi:gj])
+        aj = np.searchsorted(a["t_s"], t, side="right")
+        est.add_attitude(a["t_s"][ai:aj], a["roll_rad"][ai:aj], a["pitch_rad"][ai:aj])
+        rj = np.searchsorted(r["t_s"], t, side="right")
+        est.add_range(r["t_s"][ri:rj], r["range_m"][ri:rj])
+        gi, ai, ri = gj, aj, rj
+        if k == 0:
+            est.update(t, None, reason="first_frame")
+        else:
+            out.append(est.update(t, field_of(fields[k - 1])))
+    return out
+
+
+@pytest.mark.parametrize("single", [False, True])
+def test_the_estimator_frame_by_frame_equals_replay(single):
+    cam, fields = sample_fields()
+    rec = egoflow.read_recording(SAMPLE)
+    est = egoflow.EgoMotionEstimator(cam, single_precision=single)
+    assert est.single_precision == single
+    got = run_like_replay(est, rec, fields)
+    want = egoflow.replay(SAMPLE, single_precision=single)
+    assert len(got) == len(want["t_s"]) == 599
+    # replay's arrays hold the CSV's printed digits: equal to half a unit of the last one.
+    for key, ulp in [("vx_mps", 1e-6), ("vy_mps", 1e-6), ("yaw_rate_rps", 1e-7), ("x_m", 1e-5), ("y_m", 1e-5)]:
+        v = np.array([e[key] for e in got])
+        assert np.max(np.abs(v - want[key])) <= 0.5 * ulp + 1e-12, key
+    assert [e["status"] for e in got] == list(want["status"])
+    assert np.array_equal(np.array([e["valid"] for e in got]), want["valid"])
+    est.reset()  # a new flight: the same again
+    again = run_like_replay(est, rec, fields)
+    assert [e["x_m"] for e in again] == [e["x_m"] for e in got]
+
+
+def test_the_estimator_takes_bytes_and_any_layout_and_refuses_the_wrong_field():
+    cam, fields = sample_fields()
+    rec = egoflow.read_recording(SAMPLE)
+    ref = run_like_replay(egoflow.EgoMotionEstimator(cam), rec, fields[:60])
+    as_bytes = run_like_replay(egoflow.EgoMotionEstimator(cam), rec, fields[:60], lambda f: f.view(np.uint8).ravel())
+    strided = np.zeros((fields.shape[0], fields.shape[1] * 2, fields.shape[2]), dtype=egoflow.raspivid_dtype)
+    strided[:, ::2] = fields
+    as_view = run_like_replay(egoflow.EgoMotionEstimator(cam), rec, strided[:60, ::2])  # copied
+    for e in (as_bytes, as_view):
+        assert [x["vx_mps"] for x in e[:59]] == [x["vx_mps"] for x in ref[:59]]
+    est = egoflow.EgoMotionEstimator(cam)
+    est.update(0.0, None, reason="first_frame")
+    with pytest.raises(ValueError, match="raspivid_dtype"):
+        est.update(0.033, np.zeros((30, 31), dtype=np.int16))
+    with pytest.raises(ValueError, match=r"expected \(30, 31\) raspivid records for a 480x480 camera"):
+        est.update(0.033, np.zeros((30, 30), dtype=egoflow.raspivid_dtype))
+    with pytest.raises(ValueError, match="expected 3720 bytes"):
+        est.update(0.033, np.zeros(100, dtype=np.uint8))
+    with pytest.raises(ValueError, match="not a status name"):
+        est.update(0.033, None, reason="sunny")
+    with pytest.raises(ValueError, match="different lengths"):
+        est.add_gyro(np.zeros(3), np.zeros(3), np.zeros(2), np.zeros(3))
+    with pytest.raises(ValueError, match="expected se2 or similarity"):
+        egoflow.EgoMotionEstimator(cam, model="affine")
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_the_estimator_on_partition_arrays_recovers_a_translation(dtype):
+    cam = egoflow.Camera(480, 480, 500.0, 500.0, 239.5, 239.5, 30.0)
+    est = egoflow.EgoMotionEstimator(cam, fixed_height_m=1.0)
+    t_g = np.arange(-0.5, 2.0, 0.005)
+    assert est.add_gyro(t_g, 0 * t_g, 0 * t_g, 0 * t_g) == len(t_g)
+    ys, xs = np.mgrid[8:480:16, 8:480:16]
+    centre = np.stack([xs.ravel(), ys.ravel()], axis=1).astype(dtype)
+    rng = np.random.default_rng(3)
+    est.update(0.0, None, reason="first_frame")
+    v = []
+    for k in range(1, 31):
+        d = np.tile(np.array([-3.0, 1.5]), (len(centre), 1)) + rng.normal(0, 0.05, centre.shape)
+        e = est.update_vectors(k / 30.0, centre, d.astype(dtype), weights=np.ones(len(centre), dtype=dtype))
+        v.append((e["vx_mps"], e["vy_mps"], e["yaw_rate_rps"], e["valid"]))
+    v = np.array(v[5:])
+    # Current -> previous (-3, 1.5) px per frame: the ground's image moves right and up, so the camera
+    # moves left and down the image: (-0.18, 0.09) m/s at f = 500 px, h = 1 m, 30 fps. 900 vectors of
+    # 0.05 px noise: σ(v) ≈ 0.05/30 px per frame → 0.0001 m/s; bounds 20x that.
+    assert v[:, 3].all()
+    assert np.all(np.abs(v[:, 0] + 0.18) < 0.002) and np.all(np.abs(v[:, 1] - 0.09) < 0.002)
+    assert np.all(np.abs(v[:, 2]) < 0.002)
+
+
+def test_camera_from_yaml_and_its_errors(tmp_path):
+    cam = egoflow.Camera.from_yaml(os.path.join(SAMPLE, "camera.yaml"))
+    assert (cam.width_px, cam.height_px, cam.fx, cam.fy, cam.cx, cam.fps) == (480, 480, 530.0, 530.0, 239.5, 30.0)
+    assert "480x480" in repr(cam)
+    bad = tmp_path / "camera.yaml"
+    bad.write_text("%YAML:1.0\n---\nimage_width: wide\n")
+    with pytest.raises(egoflow.FormatError, match="camera.yaml"):
+        egoflow.Camera.from_yaml(str(bad))
+    with pytest.raises(ValueError, match="positive"):
+        egoflow.Camera(0, 480, 500.0, 500.0, 0.0, 0.0)
+
+
+@pytest.mark.skipif(not hasattr(egoflow, "BlockMatcher"), reason="this build has no opencv component")
+def test_the_block_matcher_on_numpy_images():
+    rng = np.random.default_rng(11)
+    base = rng.integers(0, 256, (512, 512)).astype(np.float32)
+    k = np.array([1, 4, 6, 4, 1], np.float32) / 16  # a smooth texture: something to match sub-pixel
+    for axis in (0, 1):
+        base = np.apply_along_axis(lambda r: np.convolve(r, k, mode="same"), axis, base)
+    prev = np.clip(base[:480, :480], 0, 255).astype(np.uint8)
+    curr = np.clip(np.roll(base, (2, -3), axis=(0, 1))[:480, :480], 0, 255).astype(np.uint8)  # content moved (-3, +2)
+    bm = egoflow.BlockMatcher()
+    m = bm.match(prev, curr)
+    assert m["displacement_xy"].shape == (m["rows"] * m["cols"], 2) == (900, 2)
+    ok = m["valid"]
+    assert ok.sum() > 600
+    # Current -> previous: a point of curr was 3 px right and 2 px up in prev.
+    med = np.median(m["displacement_xy"][ok], axis=0)
+    assert abs(med[0] - 3.0) < 0.05 and abs(med[1] + 2.0) < 0.05
+    wide = np.zeros((480, 640), np.uint8)
+    wide[:, :480] = curr
+    m2 = bm.match(prev, wide[:, :480])  # a strided view (rows 640 bytes apart): read in place
+    assert np.array_equal(m2["displacement_xy"], m["displacement_xy"])
+    with pytest.raises(ValueError, match="2-D uint8"):
+        bm.match(prev.astype(np.float32), curr)
+    with pytest.raises(ValueError, match="different sizes"):
+        bm.match(prev, curr[:240])
