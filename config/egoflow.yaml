@@ -5,6 +5,9 @@
 
 camera:
   calibration: /etc/egoflow/camera.yaml   # from OpenCV's calibration sample at 480x480 (f ~ 530 px)
+  # vehicle body FRD -> camera axes, for MAVLink (docs/mavlink.md): looking down, the image's up
+  # towards the vehicle's front, so that the autopilot's SENS_FLOW_ROT / FLOW_ORIENT_YAW stay 0
+  camera_R_body: [0, 1, 0, -1, 0, 0, 0, 0, 1]
 
 motion:
   source: raspivid:/run/egoflow/vectors:/run/egoflow/pts

@@ -79,7 +79,7 @@ class Reader {
 
 const std::map<std::string, std::vector<std::string>>& known_keys() {
   static const std::map<std::string, std::vector<std::string>> k{
-      {"camera", {"calibration"}},
+      {"camera", {"calibration", "camera_R_body"}},
       {"motion", {"source", "realtime", "pts_clock"}},
       {"gyro", {"source", "rate_hz", "bandwidth_hz", "full_scale_dps", "calibrate_s", "camera_R_gyro", "time_offset_s"}},
       {"range", {"source", "min_m", "max_m"}},
@@ -156,14 +156,16 @@ LiveConfig read_config(const std::string& path) {
   c.gyro.bandwidth_hz = r.num("gyro.bandwidth_hz", c.gyro.bandwidth_hz);
   c.gyro.full_scale_dps = int(r.num("gyro.full_scale_dps", c.gyro.full_scale_dps));
   c.gyro.calibrate_s = r.num("gyro.calibrate_s", 0);
-  if (r.has("gyro.camera_R_gyro")) {
-    const auto m = r.numbers("gyro.camera_R_gyro", 9);
-    Eigen::Matrix3d R;
+  // A rotation given as 9 numbers, row by row.
+  auto rotation = [&](const std::string& key, Eigen::Matrix3d& R) {
+    if (!r.has(key)) return;
+    const auto m = r.numbers(key, 9);
     R << m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8];
     if ((R * R.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-6 || R.determinant() < 0)
-      throw r.error(r.at("gyro.camera_R_gyro"), "camera_R_gyro: expected a rotation matrix (orthonormal, determinant +1)");
-    c.pipeline.estimator.camera_R_gyro = R;
-  }
+      throw r.error(r.at(key), key.substr(key.find('.') + 1) + ": expected a rotation matrix (orthonormal, determinant +1)");
+  };
+  rotation("gyro.camera_R_gyro", c.pipeline.estimator.camera_R_gyro);
+  rotation("camera.camera_R_body", c.camera_R_body);
   c.pipeline.estimator.gyro_time_offset_s = r.num("gyro.time_offset_s", 0);
   c.range = r.str("range.source", c.range);
   // The range sensor's limits (defaults: the HRLV-EZ4's 0.30 m and 5.00 m = no echo).

@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <mutex>
 #include <sstream>
 #include <thread>
@@ -57,12 +58,19 @@ i2c::L3gd20hOptions gyro_options(const std::string& rest, const GyroConfig& g, d
 // The L3GD20H's FIFO drained every 10 ms. A fault is not the end in flight: poll() reopens and
 // reconfigures the part (a loose wire can come back), and the status says so.
 std::unique_ptr<runtime::GyroStream> l3gd20h_stream(std::shared_ptr<i2c::L3gd20h> dev,
-                                                    const std::function<void(const GyroSample&)>& hook) {
+                                                    const std::function<void(const GyroSample&)>& hook,
+                                                    std::shared_ptr<std::atomic<double>> temperature_c) {
   return std::make_unique<ThreadedStream<GyroSample>>(
-      true, 0.05, hook, [dev](SampleChannel<GyroSample>& ch, const std::atomic<bool>& stop) {
+      true, 0.05, hook, [dev, temperature_c](SampleChannel<GyroSample>& ch, const std::atomic<bool>& stop) {
         std::vector<i2c::GyroReading> buf;
         buf.reserve(64);
+        double temperature_read_s = -1e9;
         while (!stop) {
+          // The die temperature once a second, in this thread (the bus is its own); MAVLink reports it.
+          if (temperature_c && monotonic_s() - temperature_read_s >= 1.0) {
+            temperature_c->store(dev->temperature_c());
+            temperature_read_s = monotonic_s();
+          }
           buf.clear();
           const i2c::GyroStatus gs = dev->poll(buf);
           const bool fine = gs == i2c::GyroStatus::ok || gs == i2c::GyroStatus::no_data;
@@ -331,7 +339,7 @@ runtime::SourceRegistry device_registry(const DeviceSettings& dev) {
       std::fprintf(stderr, "L3GD20%s at 0x%02X on %s: %.0f Hz, %.1f Hz low-pass, %d dps, die %.0f C\n",
                    part->config().who_am_i == 0xD7 ? "H" : "", part->config().address, go.bus.c_str(), part->config().odr_hz,
                    part->config().bandwidth_hz, part->config().full_scale_dps, part->temperature_c());
-    return l3gd20h_stream(part, hook);
+    return l3gd20h_stream(part, hook, dev.gyro_temperature_c);
   });
 #else
   reg.gyro.add_missing("i2c", "i2c:BUS[:ADDRESS]", "this build has no i2c component");
@@ -388,6 +396,7 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
   DeviceSettings dev;
   dev.gyro = cfg.gyro;
   dev.pts_on_arrival = cfg.pts_on_arrival;
+  dev.gyro_temperature_c = std::make_shared<std::atomic<double>>(std::numeric_limits<double>::quiet_NaN());
   dev.camera_factory = cfg.camera_factory;
   dev.fps = cam.fps;
   runtime::PipelineOptions popt = cfg.pipeline;
@@ -402,6 +411,9 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
     mo.range_min_m = cfg.pipeline.estimator.range.min_range_m;
     mo.range_max_m = cfg.pipeline.estimator.range.max_range_m;
     mo.send_distance = cfg.range != "mavlink";  // never echo the autopilot's own range back to it
+    mo.camera_R_body = cfg.camera_R_body;
+    // The gyro's temperature: the L3GD20H's die (NaN for a file), or with the autopilot's gyro its IMU's.
+    if (cfg.gyro.source != "mavlink") mo.temperature_c = [t = dev.gyro_temperature_c]() { return t->load(); };
     mavlink::ConnectionOptions co;
     co.camera_R_body = mo.camera_R_body;
     co.clock_origin_s = ctx.clock_origin_s;

@@ -283,6 +283,7 @@ TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][co
   CHECK(ex.gyro.rate_hz == 200);
   CHECK(ex.pipeline.estimator.range.min_range_m == 0.30);
   CHECK(ex.pipeline.estimator.range.max_range_m == 5.00);
+  CHECK(ex.camera_R_body.isApprox((Eigen::Matrix3d() << 0, 1, 0, -1, 0, 0, 0, 0, 1).finished()));
   const std::string dir = testing::make_temp_dir("cfg");
   auto check = [&](const std::string& text, const std::string& expect) {
     const std::string path = dir + "/c.yaml";
@@ -295,6 +296,12 @@ TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][co
   check("  source: none\n", "c.yaml:1: 'source' outside a section");
   check("gyro:\n  camera_R_gyro: [1, 0, 0, 0, 1, 0, 0, 0]\n", "expected 9 numbers");
   check("gyro:\n  camera_R_gyro: [2, 0, 0, 0, 1, 0, 0, 0, 1]\n", "rotation matrix");
+  check("camera:\n  camera_R_body: [0, 1, 0, 1, 0, 0, 0, 0, 1]\n", "c.yaml:2: camera_R_body: expected a rotation matrix");
+  {
+    const std::string path = dir + "/mount.yaml";
+    std::ofstream(path) << "camera:\n  camera_R_body: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n";
+    CHECK(live::read_config(path).camera_R_body.isIdentity());  // mounted with the image's up to the right
+  }
   check("output:\n  status: maybe\n", "c.yaml:2: status: expected auto, on or off");
   check("range:\n  min_m: 0.5\n  max_m: 0.4\n", "c.yaml:3: range limits: expected 0 <= min_m < max_m");
   check("motion source\n", "c.yaml:1: expected 'key: value'");

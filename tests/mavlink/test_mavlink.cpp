@@ -6,6 +6,8 @@
 
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <fstream>
+#include <iterator>
 #include <vector>
 
 #include "egoflow/mavlink/protocol.hpp"
@@ -185,6 +187,10 @@ TEST_CASE("the sink takes the autopilot's system id and answers its TIMESYNC", "
   };
   say(msg::heartbeat, pack_heartbeat(), 1);
   say(msg::timesync, pack_timesync(0, 555000), 1);
+  Payload imu;  // the autopilot's IMU at 41.5 °C: the flow message carries its temperature
+  imu.size = payload_length(msg::highres_imu);
+  imu.put<float>(56, 41.5f);
+  say(msg::highres_imu, imu, 1);
   EgoMotionEstimate e;
   e.t_s = 0.5;
   e.dt_s = 1.0 / 30;
@@ -214,10 +220,45 @@ TEST_CASE("the sink takes the autopilot's system id and answers its TIMESYNC", "
       CHECK(p.payload.get<std::int64_t>(8) == 555000);  // the answer: ts1 echoed, tc1 our clock
     }
     if (p.msgid == msg::timesync && p.payload.get<std::int64_t>(0) == 0) asked = true;  // and our own request
-    flow = flow || p.msgid == msg::optical_flow_rad;
+    if (p.msgid == msg::optical_flow_rad) {
+      flow = true;
+      CHECK(p.payload.get<std::int16_t>(40) == 4150);  // cdegC
+    }
   }
   CHECK(timesync);
   CHECK(asked);
   CHECK(flow);
   CHECK(sink->errors() == 0);
+}
+
+TEST_CASE("OPTICAL_FLOW_RAD's temperature: the gyro's in cdegC, 0 when unknown", "[mavlink]") {
+  FlowReport r;
+  CHECK(pack_optical_flow_rad(r, 0).get<std::int16_t>(40) == 0);  // NaN: unknown
+  r.temperature_c = 36.6f;
+  CHECK(pack_optical_flow_rad(r, 0).get<std::int16_t>(40) == 3660);
+  r.temperature_c = -12.34f;
+  CHECK(pack_optical_flow_rad(r, 0).get<std::int16_t>(40) == -1234);
+  // A sink given the gyro's temperature (the L3GD20H's die) sends it.
+  const std::string path = testing::make_temp_dir("mavlink_temperature") + "/flow.mav";
+  SinkOptions o;
+  o.profile = Profile::px4;
+  o.temperature_c = [] { return 29.25; };
+  {
+    auto sink = mavlink_sink(open_link("file:" + path), o);
+    EgoMotionEstimate e;
+    e.t_s = 1.0;
+    e.dt_s = 1.0 / 30;
+    e.valid = true;
+    sink->write(e);
+  }
+  std::ifstream f(path, std::ios::binary);
+  const std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  Parser parser;
+  int flows = 0;
+  parser.feed(bytes.data(), bytes.size(), [&](const Packet& p) {
+    if (p.msgid != msg::optical_flow_rad) return;
+    ++flows;
+    CHECK(p.payload.get<std::int16_t>(40) == 2925);
+  });
+  CHECK(flows == 1);
 }

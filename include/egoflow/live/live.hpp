@@ -18,6 +18,7 @@
 // Device sensors run in their own threads; file stand-ins either deliver as fast as the pipeline
 // takes them (then a live run and the replay of its recording agree exactly) or, with
 // `realtime`, at their own timestamps like devices.
+#include <Eigen/Core>
 #include <atomic>
 #include <cstdio>
 #include <functional>
@@ -58,7 +59,10 @@ struct LiveConfig {
   std::string mavlink_profile = "all";  ///< px4, ardupilot or all
   std::string status = "auto";          ///< auto (on a terminal), on, off
   std::string record_dir;               ///< write a recording of the run here (empty: none)
-  runtime::ReplayOptions pipeline;      ///< estimator options (camera_R_gyro, time offset, model, fixed height)
+  /// Body FRD → camera axes for MAVLink (messages out, the autopilot's samples in); default: looking
+  /// down, the image's up towards the vehicle's front (egoflow.yaml camera.camera_R_body).
+  Eigen::Matrix3d camera_R_body = (Eigen::Matrix3d() << 0, 1, 0, -1, 0, 0, 0, 0, 1).finished();
+  runtime::ReplayOptions pipeline;  ///< estimator options (camera_R_gyro, time offset, model, fixed height)
   /// Opens `camera:` sources: (device, camera model, clock origin, video file to record or "").
   /// The tool fills it from its camera module (V4L2 + FFmpeg); empty: `camera:` is not available.
   std::function<std::unique_ptr<runtime::MotionSource>(const std::string&, const CameraModel<double>&, double,
@@ -80,6 +84,8 @@ struct DeviceSettings {
   bool verbose = false;                          ///< say what was found (the gyro part) on stderr
   std::shared_ptr<mavlink::Connection> mavlink;  ///< the autopilot's link: `mavlink` gyro, attitude, range
   double fps = 30;                               ///< the camera's: a link gyro must give twice this
+  /// Where an i2c: gyro leaves its die temperature (°C, read once a second); null: not read.
+  std::shared_ptr<std::atomic<double>> gyro_temperature_c;
 };
 
 /// The registry of every source this build has: raspivid:, camera: (with a camera factory),

@@ -11,6 +11,7 @@
 #include <Eigen/Core>
 #include <atomic>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -38,6 +39,7 @@ struct LinkHealth {
   double offset_s = 0;                ///< autopilot clock − sensor clock
   std::size_t offset_jumps = 0;       ///< the offset moved by more than 10 ms at once (a reboot, a reset)
   std::size_t wrong_orientation = 0;  ///< DISTANCE_SENSOR messages not facing down
+  double imu_temperature_c = std::numeric_limits<double>::quiet_NaN();  ///< the last HIGHRES_IMU / SCALED_IMU one
   std::size_t send_errors = 0;
   ParseStats parse;
 };

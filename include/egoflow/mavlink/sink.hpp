@@ -8,6 +8,8 @@
 // gives the conventions and each autopilot's parameters.
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 
@@ -31,6 +33,9 @@ struct SinkOptions {
   double range_min_m = 0.30, range_max_m = 5.00;  ///< DISTANCE_SENSOR min/max (the sonar's limits)
   bool send_distance = true;                      ///< false when the range came from the autopilot itself
   std::uint8_t sensor_id = 0;
+  /// The gyro's temperature, °C, for OPTICAL_FLOW_RAD (NaN: unknown). Empty: the link's IMU
+  /// temperature when the gyro is the autopilot's (HIGHRES_IMU, SCALED_IMU), else none (0 sent).
+  std::function<double()> temperature_c;
 };
 
 /// One interval's quantities in the autopilot's conventions (body FRD), from which every message
@@ -49,6 +54,7 @@ struct FlowReport {
   std::uint8_t quality = 0;      ///< 0–255, 0 when invalid
   std::uint8_t quality_pct = 0;  ///< 0–100
   bool valid = false;
+  float temperature_c = std::numeric_limits<float>::quiet_NaN();  ///< the gyro's, NaN: unknown (sent as 0)
 };
 FlowReport make_report(const EgoMotionEstimate& e, const Eigen::Matrix3d& camera_R_body);
 

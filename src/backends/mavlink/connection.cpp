@@ -154,6 +154,14 @@ void Connection::handle(const Packet& p, double arrival) {
     case msg::highres_imu:
     case msg::scaled_imu:
     case msg::attitude: {
+      // The IMU's temperature (OPTICAL_FLOW_RAD carries the gyro's): HIGHRES_IMU's float °C;
+      // SCALED_IMU's extension in cdegC, where 0 means "not provided".
+      if (p.msgid == msg::highres_imu) {
+        health_.imu_temperature_c = d.get<float>(56);
+      } else if (p.msgid == msg::scaled_imu) {
+        const std::int16_t cdeg = d.get<std::int16_t>(22);
+        if (cdeg != 0) health_.imu_temperature_c = 0.01 * cdeg;
+      }
       if (p.msgid == msg::attitude && attitude_) {
         const double t = local_time(d.get<std::uint32_t>(0) * 1e-3, arrival);
         attitude_(camera_attitude(t, d.get<float>(4), d.get<float>(8), C));

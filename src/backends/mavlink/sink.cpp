@@ -89,7 +89,10 @@ Payload pack_optical_flow_rad(const FlowReport& r, std::uint8_t sensor_id) {
   p.put<float>(28, r.gyro_z);
   p.put<std::uint32_t>(32, 0);  // time since the distance was sampled: not known here
   p.put<float>(36, r.distance_m > 0 ? r.distance_m : -1.0f);
-  p.put<std::int16_t>(40, 0);  // temperature (cdegC): the L3GD20H's is not carried
+  // temperature, cdegC (0 when unknown: the message has no "unknown" value)
+  p.put<std::int16_t>(40, std::isfinite(r.temperature_c)
+                              ? std::int16_t(std::clamp(std::lround(100.0 * double(r.temperature_c)), -32767L, 32767L))
+                              : std::int16_t(0));
   p.put<std::uint8_t>(42, sensor_id);
   p.put<std::uint8_t>(43, r.quality);
   return p;
@@ -360,6 +363,7 @@ class MavlinkSink final : public runtime::Sink {
     // On the autopilot's clock once a TIMESYNC exchange has given the offset (else the sensor's).
     const LinkHealth h = conn_->health();
     if (h.synced) r.time_usec = std::uint64_t(std::max<std::int64_t>(0, std::llround((e.t_s + h.offset_s) * 1e6)));
+    r.temperature_c = float(opt_.temperature_c ? opt_.temperature_c() : h.imu_temperature_c);
     const bool px4 = opt_.profile != Profile::ardupilot, ardu = opt_.profile != Profile::px4;
     if (px4) send(msg::optical_flow_rad, pack_optical_flow_rad(r, opt_.sensor_id));
     if (ardu) send(msg::optical_flow, pack_optical_flow(r, opt_.sensor_id));
