@@ -7,6 +7,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
@@ -23,8 +24,9 @@ double seconds_of(const std::function<void()>& f) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-// Arg 0: CSV only; 1: + UDP; 2: + UDP + recording.
-void BM_live_vs_replay(benchmark::State& state) {
+// The sample's files standing in for the camera and the sensors; CSV to /dev/null, single precision;
+// outputs >= 1 adds UDP to the discard port.
+egoflow::live::LiveConfig stand_ins(std::int64_t outputs) {
   egoflow::live::LiveConfig c;
   c.motion = "recording:" + kSample;
   c.gyro.source = "file:" + kSample + "/gyro.csv";
@@ -33,7 +35,13 @@ void BM_live_vs_replay(benchmark::State& state) {
   c.csv = "/dev/null";
   c.status = "off";
   c.pipeline.single_precision = true;
-  if (state.range(0) >= 1) c.udp = "127.0.0.1:9";  // discard
+  if (outputs >= 1) c.udp = "127.0.0.1:9";  // discard
+  return c;
+}
+
+// Arg 0: CSV only; 1: + UDP; 2: + UDP + recording.
+void BM_live_vs_replay(benchmark::State& state) {
+  egoflow::live::LiveConfig c = stand_ins(state.range(0));
   char tmpl[] = "/tmp/egoflow_bench_live_XXXXXX";
   if (state.range(0) >= 2) c.record_dir = std::string(mkdtemp(tmpl)) + "/rec";
   egoflow::runtime::ReplayOptions ro;
@@ -66,16 +74,8 @@ BENCHMARK(BM_live_vs_replay)
 // latency from a frame's capture to its estimate out of every sink, and the CPU share of the whole
 // process (three sensor threads, the pipeline, the sinks) over the 20-s flight. Arg: as above.
 void BM_live_paced(benchmark::State& state) {
-  egoflow::live::LiveConfig c;
-  c.motion = "recording:" + kSample;
+  egoflow::live::LiveConfig c = stand_ins(state.range(0));
   c.realtime = true;
-  c.gyro.source = "file:" + kSample + "/gyro.csv";
-  c.range = "file:" + kSample + "/range.csv";
-  c.attitude = "file:" + kSample + "/attitude.csv";
-  c.csv = "/dev/null";
-  c.status = "off";
-  c.pipeline.single_precision = true;
-  if (state.range(0) >= 1) c.udp = "127.0.0.1:9";
   if (state.range(0) >= 3) c.mavlink = "udp:127.0.0.1:9";
   std::atomic<bool> stop{false};
   egoflow::live::LiveSummary s;

@@ -15,8 +15,6 @@ import sys
 import tempfile
 import time
 
-import numpy as np
-
 import egoflow
 
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -33,29 +31,16 @@ def median_s(f, n=5):
     return statistics.median(times)
 
 
-cam = egoflow.Camera.from_yaml(os.path.join(sample, "camera.yaml"))
-rows, cols = (cam.height_px + 15) // 16, (cam.width_px + 15) // 16 + 1
-fields = np.fromfile(os.path.join(sample, "vectors.bin"), dtype=egoflow.raspivid_dtype).reshape(-1, rows, cols)
+sys.path.insert(0, os.path.join(root, "examples", "python"))
+from frame_by_frame import feed_like_replay, raspivid_fields  # noqa: E402
+
+cam, fields = raspivid_fields(sample)
 rec = egoflow.read_recording(sample)
 frames = len(rec["frame_t_s"])
 
 
 def python_loop(single):
-    est = egoflow.EgoMotionEstimator(cam, single_precision=single)
-    g, a, r = rec["gyro"], rec["attitude"], rec["range"]
-    gi = ai = ri = 0
-    for k, t in enumerate(rec["frame_t_s"]):
-        gj = np.searchsorted(g["t_s"], t + 0.02, side="right")
-        est.add_gyro(g["t_s"][gi:gj], g["wx_rps"][gi:gj], g["wy_rps"][gi:gj], g["wz_rps"][gi:gj])
-        aj = np.searchsorted(a["t_s"], t, side="right")
-        est.add_attitude(a["t_s"][ai:aj], a["roll_rad"][ai:aj], a["pitch_rad"][ai:aj])
-        rj = np.searchsorted(r["t_s"], t, side="right")
-        est.add_range(r["t_s"][ri:rj], r["range_m"][ri:rj])
-        gi, ai, ri = gj, aj, rj
-        if k == 0:
-            est.update(t, None, reason="first_frame")
-        else:
-            est.update(t, fields[k - 1])
+    feed_like_replay(egoflow.EgoMotionEstimator(cam, single_precision=single), rec, fields)
 
 
 with tempfile.TemporaryDirectory() as d:

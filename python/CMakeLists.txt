@@ -52,4 +52,8 @@ if(EGOFLOW_BUILD_TESTS)
                    ${CMAKE_CURRENT_BINARY_DIR}/example_python.png)
   set_tests_properties(example_python_replay_and_plot PROPERTIES ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python"
                        PASS_REGULAR_EXPRESSION "599/599 valid")
+  add_test(NAME example_python_frame_by_frame
+           COMMAND ${Python_EXECUTABLE} ${PROJECT_SOURCE_DIR}/examples/python/frame_by_frame.py ${PROJECT_SOURCE_DIR}/data/sample)
+  set_tests_properties(example_python_frame_by_frame PROPERTIES ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python"
+                       PASS_REGULAR_EXPRESSION "599/599 valid")
 endif()

@@ -137,6 +137,16 @@ py::dict score(const std::string& path, const py::dict& est) {
   return d;
 }
 
+// An Eigen matrix as a new (rows, cols) float64 array.
+template <class M>
+py::array_t<double> matrix_array(const M& m) {
+  py::array_t<double> a({py::ssize_t(m.rows()), py::ssize_t(m.cols())});
+  auto u = a.template mutable_unchecked<2>();
+  for (py::ssize_t i = 0; i < a.shape(0); ++i)
+    for (py::ssize_t j = 0; j < a.shape(1); ++j) u(i, j) = m(i, j);
+  return a;
+}
+
 // (N, 2) float32 or float64 arrays (any layout: copied into the field) → a fit.
 template <class Model, class Fit>
 py::dict fit(py::array cur, py::array prev, py::object weights, double max_error_px, double confidence,
@@ -188,11 +198,7 @@ py::dict fit(py::array cur, py::array prev, py::object weights, double max_error
     d["num_inliers"] = r.num_inliers;
     d["iterations"] = r.iterations;
     d["residual_rms_px"] = r.residual_rms;
-    py::array_t<double> cov({py::ssize_t(Model::dof), py::ssize_t(Model::dof)});
-    auto cm = cov.mutable_unchecked<2>();
-    for (int i = 0; i < Model::dof; ++i)
-      for (int j = 0; j < Model::dof; ++j) cm(i, j) = r.covariance(i, j);
-    d["covariance"] = cov;
+    d["covariance"] = matrix_array(r.covariance);
   }
   return d;
 }
@@ -271,11 +277,7 @@ py::dict estimate_dict(const EgoMotionEstimate& e) {
   d["yaw_rate_rps"] = e.yaw_rate_rps;
   d["vision_yaw_rate_rps"] = e.vision_yaw_rate_rps;
   d["gyro_yaw_rate_rps"] = e.gyro_yaw_rate_rps;
-  py::array_t<double> cov({py::ssize_t(2), py::ssize_t(2)});
-  auto c = cov.mutable_unchecked<2>();
-  for (int i = 0; i < 2; ++i)
-    for (int j = 0; j < 2; ++j) c(i, j) = e.velocity_cov(i, j);
-  d["velocity_cov"] = cov;
+  d["velocity_cov"] = matrix_array(e.velocity_cov);
   d["height_m"] = e.height_m;
   d["quality"] = e.quality;
   d["vectors"] = e.vectors;

@@ -3,6 +3,7 @@ EGOFLOW_SAMPLE come from CMake)."""
 import csv
 import os
 import subprocess
+import sys
 import threading
 import time
 
@@ -10,6 +11,9 @@ import numpy as np
 import pytest
 
 import egoflow
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "examples", "python"))
+from frame_by_frame import feed_like_replay, raspivid_fields  # noqa: E402  (the example is the helper)
 
 SAMPLE = os.environ["EGOFLOW_SAMPLE"]
 TOOL = os.environ["EGOFLOW_TOOL"]
@@ -139,32 +143,10 @@ def test_to_pandas_or_a_clear_import_error():
 
 
 def sample_fields():
-    """The sample's vectors.bin as raspivid records: (frames, rows, cols + 1) of raspivid_dtype."""
-    cam = egoflow.Camera.from_yaml(os.path.join(SAMPLE, "camera.yaml"))
-    rows, cols = (cam.height_px + 15) // 16, (cam.width_px + 15) // 16 + 1
-    f = np.fromfile(os.path.join(SAMPLE, "vectors.bin"), dtype=egoflow.raspivid_dtype)
-    return cam, f.reshape(-1, rows, cols)
+    return raspivid_fields(SAMPLE)
 
 
-def run_like_replay(est, rec, fields, field_of=lambda f: f):
-    """Feeds the estimator as runtime::run_pipeline does: before frame k, the gyro up to t_k + 20 ms,
-    attitude and range up to t_k; the first frame has no field."""
-    g, a, r = rec["gyro"], rec["attitude"], rec["range"]
-    gi = ai = ri = 0
-    out = []
-    for k, t in enumerate(rec["frame_t_s"][: len(fields) + 1]):
-        gj = np.searchsorted(g["t_s"], t + 0.02, side="right")
-        est.add_gyro(g["t_s"][gi:gj], g["wx_rps"][gi:gj], g["wy_rps"][gi:gj], g["wz_rps"][gi:gj])
-        aj = np.searchsorted(a["t_s"], t, side="right")
-        est.add_attitude(a["t_s"][ai:aj], a["roll_rad"][ai:aj], a["pitch_rad"][ai:aj])
-        rj = np.searchsorted(r["t_s"], t, side="right")
-        est.add_range(r["t_s"][ri:rj], r["range_m"][ri:rj])
-        gi, ai, ri = gj, aj, rj
-        if k == 0:
-            est.update(t, None, reason="first_frame")
-        else:
-            out.append(est.update(t, field_of(fields[k - 1])))
-    return out
+run_like_replay = feed_like_replay
 
 
 @pytest.mark.parametrize("single", [False, True])

@@ -258,12 +258,7 @@ TEMPLATE_TEST_CASE("The bundled sample through the h264 source equals the commit
   runtime::ReplayOptions opt;
   opt.source = "h264";
   opt.source_factory = ffmpeg::h264_replay_source();
-  opt.single_precision = std::is_same_v<TestType, float>;
-  const std::string data = EGOFLOW_TEST_DATA_DIR;
-  testing::check_against_reference(
-      data + "/sample", opt,
-      data + (opt.single_precision ? "/reference/sample_h264_float.csv" : "/reference/sample_h264_double.csv"),
-      testing::make_temp_dir("reference_h264") + "/est.csv");
+  testing::check_sample_against_reference(opt, "h264", std::is_same_v<TestType, float>);
 }
 
 TEST_CASE("The bundled sample through the h264 source meets the agile-flight targets", "[ffmpeg][e2e]") {

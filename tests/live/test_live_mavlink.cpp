@@ -159,6 +159,27 @@ std::vector<std::vector<double>> estimates(const std::string& csv) {
   return t.rows;
 }
 
+// `egoflow live` on the recording as a paced camera, the named sensors from the fake autopilot.
+live::LiveSummary run_against(FakeAutopilot& ap, const std::string& rec, const std::string& from_link,
+                              const std::string& profile = "all", const std::string& csv = "none") {
+  live::LiveConfig c;
+  c.motion = "recording:" + rec;
+  c.realtime = true;
+  if (from_link.find("gyro") != std::string::npos) c.gyro.source = "mavlink";
+  if (from_link.find("attitude") != std::string::npos) c.attitude = "mavlink";
+  if (from_link.find("range") != std::string::npos) c.range = "mavlink";
+  c.mavlink = "udpin:127.0.0.1:" + std::to_string(ap.egoflow_port);
+  c.mavlink_profile = profile;
+  c.csv = csv;
+  c.status = "off";
+  std::atomic<bool> stop{false};
+  ap.start(monotonic_s());
+  const live::LiveSummary s = live::run(c, stop);
+  ap.stop = true;
+  ap.thread.join();
+  return s;
+}
+
 }  // namespace
 
 TEST_CASE("the autopilot as gyro, attitude and range over MAVLink: the same estimates as from the files", "[live][mavlink]") {
@@ -166,18 +187,9 @@ TEST_CASE("the autopilot as gyro, attitude and range over MAVLink: the same esti
   testing::write_recording(rec, kLinkFlight, 3.0);
   const std::string out = testing::make_temp_dir("live_mav_out");
   FakeAutopilot ap(rec, testing::free_udp_port());
-  live::LiveConfig c;
-  c.motion = "recording:" + rec;
-  c.realtime = true;  // the camera plays at its own pace, as the autopilot's samples do
-  c.gyro.source = c.attitude = c.range = "mavlink";
-  c.mavlink = "udpin:127.0.0.1:" + std::to_string(ap.egoflow_port);
-  c.csv = out + "/est.csv";
-  c.status = "off";
-  std::atomic<bool> stop{false};
-  ap.start(monotonic_s());
-  const live::LiveSummary s = live::run(c, stop);
-  ap.stop = true;
-  ap.thread.join();
+  const std::string live_csv = out + "/est.csv";
+  // The camera plays at its own pace, as the autopilot's samples do.
+  const live::LiveSummary s = run_against(ap, rec, "gyro attitude range", "all", live_csv);
   INFO("gyro " << s.gyro_status << ", range " << s.range_status << ", link " << s.mavlink_status);
   CHECK(s.pipeline.frames == 91);
   CHECK(s.gyro_samples > 500);  // 200 Hz for 3 s
@@ -201,7 +213,7 @@ TEST_CASE("the autopilot as gyro, attitude and range over MAVLink: the same esti
   const runtime::ReplayOptions opt;
   runtime::replay(rec, opt, [&](const EgoMotionEstimate& e) { runtime::write_estimate_row(f, e); });
   std::fclose(f);
-  const auto a = estimates(c.csv), b = estimates(ref);
+  const auto a = estimates(live_csv), b = estimates(ref);
   REQUIRE(a.size() == b.size());
   double sum = 0, worst = 0, yaw = 0;
   std::size_t n = 0, valid_live = 0;
@@ -259,19 +271,7 @@ TEST_CASE("the output's time_usec is on the autopilot's clock once TIMESYNC is a
   FakeAutopilot ap(rec, testing::free_udp_port());
   ap.junk = false;
   ap.clock_offset_s = 1000.0;  // its clock is 1000 s ahead of egoflow's: a sensor-clock stamp cannot pass
-  live::LiveConfig c;
-  c.motion = "recording:" + rec;
-  c.realtime = true;
-  c.gyro.source = c.attitude = c.range = "mavlink";
-  c.mavlink = "udpin:127.0.0.1:" + std::to_string(ap.egoflow_port);
-  c.mavlink_profile = "px4";
-  c.csv = "none";
-  c.status = "off";
-  std::atomic<bool> stop{false};
-  ap.start(monotonic_s());
-  const live::LiveSummary s = live::run(c, stop);
-  ap.stop = true;
-  ap.thread.join();
+  const live::LiveSummary s = run_against(ap, rec, "gyro attitude range", "px4");
   INFO("link " << s.mavlink_status);
   REQUIRE(ap.flow_stamps.size() >= 50);
   // Once synced (the first answer comes within ~0.1 s), each stamp is the frame's capture on the
@@ -298,18 +298,7 @@ TEST_CASE("a slow IMU stream and a range finder that does not face down are name
   ap.junk = false;
   ap.gyro_every = 5;         // 40 Hz: under twice the 30-fps frame rate
   ap.range_orientation = 0;  // MAV_SENSOR_ROTATION_NONE: forward
-  live::LiveConfig c;
-  c.motion = "recording:" + rec;
-  c.realtime = true;
-  c.gyro.source = c.range = "mavlink";
-  c.mavlink = "udpin:127.0.0.1:" + std::to_string(ap.egoflow_port);
-  c.csv = "none";
-  c.status = "off";
-  std::atomic<bool> stop{false};
-  ap.start(monotonic_s());
-  const live::LiveSummary s = live::run(c, stop);
-  ap.stop = true;
-  ap.thread.join();
+  const live::LiveSummary s = run_against(ap, rec, "gyro range");
   INFO("gyro " << s.gyro_status << ", range " << s.range_status << ", link " << s.mavlink_status);
   CHECK_THAT(s.gyro_status, Catch::StartsWith("rate too low ("));  // ~40 Hz
   CHECK(s.gyro_samples > 40);

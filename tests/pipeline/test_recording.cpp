@@ -258,13 +258,7 @@ TEST_CASE("A missing gyro.csv runs uncompensated with a warning, a missing range
 
 TEMPLATE_TEST_CASE("The bundled sample's estimates equal the committed reference on every architecture", "[recording][e2e]",
                    float, double) {
-  runtime::ReplayOptions opt;
-  opt.single_precision = std::is_same_v<TestType, float>;
-  const std::string data = EGOFLOW_TEST_DATA_DIR;
-  testing::check_against_reference(
-      data + "/sample", opt,
-      data + (opt.single_precision ? "/reference/sample_vectors_float.csv" : "/reference/sample_vectors_double.csv"),
-      testing::make_temp_dir("reference_vectors") + "/est.csv");
+  testing::check_sample_against_reference(runtime::ReplayOptions{}, "vectors", std::is_same_v<TestType, float>);
 }
 
 TEST_CASE("The bundled sample recording meets the accuracy targets", "[recording][e2e]") {

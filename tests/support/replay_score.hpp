@@ -10,6 +10,7 @@
 #include "egoflow/runtime/estimate_csv.hpp"
 #include "egoflow/runtime/recording_sources.hpp"
 #include "scoring.hpp"
+#include "support/recording_writer.hpp"
 
 namespace egoflow::testing {
 
@@ -73,6 +74,15 @@ inline void check_against_reference(const std::string& dir, const runtime::Repla
   CHECK(dv <= 2e-5);
   CHECK(dyaw <= 1e-4);
   CHECK(dpos <= 2e-4);
+}
+
+/// The bundled sample through `opt` (source `name`: vectors or h264) against data/reference/.
+inline void check_sample_against_reference(runtime::ReplayOptions opt, const std::string& name, bool single_precision) {
+  opt.single_precision = single_precision;
+  const std::string data = EGOFLOW_TEST_DATA_DIR;
+  check_against_reference(data + "/sample", opt,
+                          data + "/reference/sample_" + name + (single_precision ? "_float.csv" : "_double.csv"),
+                          make_temp_dir("reference_" + name) + "/est.csv");
 }
 
 }  // namespace egoflow::testing
