@@ -10,6 +10,7 @@
 #include <iterator>
 #include <vector>
 
+#include "egoflow/mavlink/connection.hpp"
 #include "egoflow/mavlink/protocol.hpp"
 #include "egoflow/mavlink/sink.hpp"
 #include "egoflow/runtime/recording_sources.hpp"
@@ -261,4 +262,62 @@ TEST_CASE("OPTICAL_FLOW_RAD's temperature: the gyro's in cdegC, 0 when unknown",
     CHECK(p.payload.get<std::int16_t>(40) == 2925);
   });
   CHECK(flows == 1);
+}
+
+TEST_CASE("the autopilot's SCALED_IMU and ATTITUDE_QUATERNION in the camera's axes, other systems ignored", "[mavlink][link]") {
+  const testing::LoopbackSocket autopilot = testing::bind_loopback_udp();
+  REQUIRE(autopilot.fd >= 0);
+  const int port = testing::free_udp_port();
+  ConnectionOptions co;  // the default mounting: body FRD (x forward, y right) → camera (x right, y down the image)
+  Connection conn(open_link("udpin:127.0.0.1:" + std::to_string(port)), co);
+  std::vector<GyroSample> gyro;
+  std::vector<AttitudeSample> att;
+  conn.on_gyro([&](const GyroSample& s) { gyro.push_back(s); });
+  conn.on_attitude([&](const AttitudeSample& s) { att.push_back(s); });
+  sockaddr_in to = autopilot.addr;
+  to.sin_port = htons(std::uint16_t(port));
+  auto say = [&](std::uint32_t id, const Payload& p, std::uint8_t sysid = 1) {
+    std::vector<std::uint8_t> f(kMaxFrame);
+    f.resize(encode_v2(f.data(), 0, sysid, 1, id, p));
+    ::sendto(autopilot.fd, f.data(), f.size(), 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+  };
+  auto settle = [&] {
+    for (int i = 0; i < 20; ++i) {
+      usleep(2000);
+      conn.poll();
+    }
+  };
+  Payload imu;  // SCALED_IMU: mrad/s; roll rate 100, pitch rate −50, yaw rate 20; 25.00 °C
+  imu.size = payload_length(msg::scaled_imu);
+  imu.put<std::uint32_t>(0, 1500);
+  imu.put<std::int16_t>(10, 100);
+  imu.put<std::int16_t>(12, -50);
+  imu.put<std::int16_t>(14, 20);
+  imu.put<std::int16_t>(22, 2500);
+  say(msg::scaled_imu, imu);
+  settle();
+  CHECK(gyro.size() == 1);  // taken before any HEARTBEAT (on its arrival time), and the link says so
+  CHECK(describe(conn.health(), conn.now_s()) == "no heartbeat");
+  say(msg::heartbeat, pack_heartbeat());
+  say(msg::scaled_imu, imu, 9);  // another system on the link (a second vehicle, a ground station)
+  // ATTITUDE_QUATERNION: roll 0.1 rad about the vehicle's forward axis.
+  Payload q;
+  q.size = payload_length(msg::attitude_quaternion);
+  q.put<std::uint32_t>(0, 1500);
+  q.put<float>(4, float(std::cos(0.05)));
+  q.put<float>(8, float(std::sin(0.05)));
+  say(msg::attitude_quaternion, q);
+  settle();
+  REQUIRE(gyro.size() == 1);  // the other system's sample was not the autopilot's
+  CHECK(conn.health().autopilot_sysid == 1);
+  // Camera axes = camera_R_body · body: x_cam = y_body, y_cam = −x_body, z_cam = z_body.
+  CHECK(gyro[0].rate_rps.x() == Approx(-0.050));
+  CHECK(gyro[0].rate_rps.y() == Approx(-0.100));
+  CHECK(gyro[0].rate_rps.z() == Approx(0.020));
+  CHECK(conn.health().imu_temperature_c == Approx(25.0));
+  REQUIRE(att.size() == 1);
+  // A roll about the vehicle's forward axis is a tilt about the camera's −y: the camera's pitch.
+  CHECK(std::abs(att[0].roll_rad) < 1e-6);
+  CHECK(std::abs(att[0].pitch_rad) == Approx(0.1).margin(1e-6));
+  ::close(autopilot.fd);
 }
