@@ -23,6 +23,10 @@ set(CPACK_DEBIAN_TOOL_PACKAGE_NAME egoflow)
 set(CPACK_DEBIAN_TOOL_PACKAGE_SECTION science)
 set(CPACK_DEBIAN_TOOL_PACKAGE_SHLIBDEPS ON)
 set(CPACK_DEBIAN_TOOL_PACKAGE_RECOMMENDS "python3-matplotlib")
+if(TARGET egoflow_python)
+  # The module (lib/python3/dist-packages) is built for the interpreter it was compiled against.
+  set(CPACK_DEBIAN_TOOL_PACKAGE_RECOMMENDS "python3-matplotlib, python3-numpy")
+endif()
 set(CPACK_COMPONENT_TOOL_DESCRIPTION "Camera ego-motion sensor: replay, score, simulate, and the live sensor for PX4/ArduPilot")
 
 set(_dev_depends "libeigen3-dev (>= 3.3)")

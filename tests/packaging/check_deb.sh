@@ -28,4 +28,15 @@ dpkg-deb --fsys-tarfile "$tool_deb" | tar -xO ./usr/lib/systemd/system/egoflow.s
 dpkg-deb -x "$tool_deb" "$work/root"
 out=$("$work/root/usr/bin/egoflow" replay "$sample" --source h264 -q)
 echo "$out" | grep -q "| sample | 599 | 599 |" || { echo "packaged tool: unexpected output: $out"; exit 1; }
-echo "packages: $(basename "$tool_deb") $(basename "$dev_deb"); the packaged tool replays the sample"
+# The Python module, where the build made one: in the interpreter's dist-packages, with its stubs,
+# importable from the unpacked tree and equal to the packaged tool's replay.
+py=""
+if echo "$list" | grep -q " ./usr/lib/python3/dist-packages/egoflow\.cpython-.*\.so\$"; then
+  echo "$list" | grep -q " ./usr/lib/python3/dist-packages/egoflow.pyi\$" || { echo "egoflow.deb: the module without its stubs"; exit 1; }
+  echo "$info" | grep -q "python3-numpy" || { echo "egoflow.deb: the module without python3-numpy in Recommends"; exit 1; }
+  n=$(PYTHONPATH="$work/root/usr/lib/python3/dist-packages" /usr/bin/python3 -c \
+      "import sys, egoflow; print(int(egoflow.replay(sys.argv[1])['valid'].sum()))" "$sample")
+  [ "$n" = 599 ] || { echo "packaged Python module: replay gave '$n' valid estimates, expected 599"; exit 1; }
+  py="; its Python module imports and replays"
+fi
+echo "packages: $(basename "$tool_deb") $(basename "$dev_deb"); the packaged tool replays the sample$py"
