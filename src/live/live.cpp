@@ -491,8 +491,9 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
   // Latency: from the capture of the interval's later frame (its time on the run's clock) to the
   // estimate having left every sink. An unpaced stand-in has no capture instant: not measured.
   const bool paced = !(mscheme == "recording" && !cfg.realtime);
+  // (Estimates carry the frame's time on the camera's clock, the run's: the gyro's offset applies to
+  // gyro samples only.)
   auto latency = std::make_unique<runtime::LatencyHistogram>();
-  const double camera_offset_s = popt.estimator.gyro_time_offset_s;
   rusage ru0{}, ru1{};
   getrusage(RUSAGE_SELF, &ru0);
   const double wall0_s = monotonic_s();
@@ -500,7 +501,7 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
       cam, std::move(src), popt,
       [&](const EgoMotionEstimate& e) {
         sinks.write(e);
-        if (paced) latency->add(monotonic_s() - ctx.wall_of(e.t_s - camera_offset_s));
+        if (paced) latency->add(monotonic_s() - ctx.wall_of(e.t_s));
       },
       {}, &stop);
   summary.wall_s = monotonic_s() - wall0_s;
