@@ -87,8 +87,10 @@ cmake -S . -B "$build" -DCMAKE_TOOLCHAIN_FILE="cmake/toolchains/$toolchain.cmake
 #    (libx264's ARM code chooses other vectors): the x86 tool scores that recording exactly as the ARM
 #    one does (0.344 deg/s), outside the bound set from the x86 realization (0.191). The estimator's
 #    agreement across architectures is checked on fixed input instead: "equals the committed reference".
+#  - test_live's paced latency bound (median < 47 ms with a 15-ms sink: 39 ms measured natively): under
+#    emulation the pipeline's own time adds to it (47.4 ms measured in an all run);
 #  (cli_replay_vectors_memory runs without its memory limit: qemu's resident memory is not the tool's.)
-exclude='^(core_strict_|format_check|cli_sim_replay$|test_live_mavlink:the autopilot as gyro, attitude and range over MAVLink: the same estimates)'
+exclude='^(core_strict_|format_check|cli_sim_replay$|test_live_mavlink:the autopilot as gyro, attitude and range over MAVLink: the same estimates|test_live:Latency frame to output)'
 if [ "$mode" = subset ]; then
   tests=(test_core test_ransac_scalar test_allocation test_pipeline test_pipeline_allocation test_recording test_runtime
          test_block_matcher test_h264_vectors test_mavlink)
