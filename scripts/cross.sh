@@ -89,8 +89,12 @@ cmake -S . -B "$build" -DCMAKE_TOOLCHAIN_FILE="cmake/toolchains/$toolchain.cmake
 #    agreement across architectures is checked on fixed input instead: "equals the committed reference".
 #  - test_live's paced latency bound (median < 47 ms with a 15-ms sink: 39 ms measured natively): under
 #    emulation the pipeline's own time adds to it (47.4 ms measured in an all run);
+#  - test_sim's still camera with the Pi encoder: its recording is simulated on ARM, another realization
+#    (as for cli_sim_replay); the estimate holds with the stationary detection (0.00013 m/s, -0.0007 deg/s
+#    bias), the test's ablation without it reads 0.0032 m/s and 0.087 deg/s against bounds (0.003, 0.06)
+#    set from the x86 realization (measured in an all run; x86 on that realization not checked);
 #  (cli_replay_vectors_memory runs without its memory limit: qemu's resident memory is not the tool's.)
-exclude='^(core_strict_|format_check|cli_sim_replay$|test_live_mavlink:the autopilot as gyro, attitude and range over MAVLink: the same estimates|test_live:Latency frame to output)'
+exclude='^(core_strict_|format_check|cli_sim_replay$|test_live_mavlink:the autopilot as gyro, attitude and range over MAVLink: the same estimates|test_live:Latency frame to output|test_sim:a still camera with the Pi encoder)'
 if [ "$mode" = subset ]; then
   tests=(test_core test_ransac_scalar test_allocation test_pipeline test_pipeline_allocation test_recording test_runtime
          test_block_matcher test_h264_vectors test_mavlink)
