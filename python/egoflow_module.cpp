@@ -147,17 +147,18 @@ py::array_t<double> matrix_array(const M& m) {
   return a;
 }
 
+// An (N, 2) array of numbers as float64 (any dtype or layout: converted, copied only when needed).
+py::array_t<double, py::array::forcecast> as_n2(const py::object& o, const char* what) {
+  auto d = py::array_t<double, py::array::forcecast>::ensure(o);
+  if (!d || d.ndim() != 2 || d.shape(1) != 2) throw py::value_error(std::string(what) + ": expected an (N, 2) array of numbers");
+  return d;
+}
+
 // (N, 2) float32 or float64 arrays (any layout: copied into the field) → a fit.
 template <class Model, class Fit>
 py::dict fit(py::array cur, py::array prev, py::object weights, double max_error_px, double confidence,
              std::size_t max_iterations, std::uint64_t seed, Fit&& fit_fn) {
-  auto as2 = [](py::array a, const char* what) {
-    auto d = py::array_t<double, py::array::forcecast>::ensure(a);
-    if (!d || d.ndim() != 2 || d.shape(1) != 2)
-      throw py::value_error(std::string(what) + ": expected an (N, 2) array of numbers");
-    return d;
-  };
-  const auto c = as2(cur, "cur_xy"), p = as2(prev, "prev_xy");
+  const auto c = as_n2(cur, "cur_xy"), p = as_n2(prev, "prev_xy");
   if (c.shape(0) != p.shape(0)) throw py::value_error("cur_xy and prev_xy: different numbers of points");
   const std::size_t n = std::size_t(c.shape(0));
   std::vector<double> w(n, 1.0);
@@ -345,8 +346,11 @@ class PyEstimator {
       f_ = std::make_unique<EgoMotionEstimator<float>>(o);
     else
       d_ = std::make_unique<EgoMotionEstimator<double>>(o);
-    vectors_.resize(o.max_vectors);
-    vectors_f_.resize(o.max_vectors);
+    // Partitions go to the estimator in its own precision: one buffer, of that type.
+    if (single_precision)
+      vectors_f_.resize(o.max_vectors);
+    else
+      vectors_.resize(o.max_vectors);
   }
 
   std::size_t add_gyro(const py::object& t, const py::object& wx, const py::object& wy, const py::object& wz) {
@@ -385,11 +389,12 @@ class PyEstimator {
     if (field.is_none())
       return estimate_dict(f_ ? f_->update_without_field(t_s, parse_status(reason))
                               : d_->update_without_field(t_s, parse_status(reason)));
-    const py::array a = py::array::ensure(field);
+    // C order as it is, or a copy when the array is strided (NumPy converts only when it must).
+    const py::array a = py::array::ensure(field, py::array::c_style);
     if (!a) throw py::value_error("field: expected a NumPy array in the raspivid layout, or None");
     const std::size_t rows = std::size_t(layout_.mb_rows()), cols = std::size_t(layout_.mb_cols()) + 1;
     const std::size_t need = layout_.bytes_per_frame();
-    const bool structured = a.dtype().is(raspivid_dtype()) || a.dtype().equal(raspivid_dtype());
+    const bool structured = a.dtype().equal(record_dtype_);
     if (structured) {
       if (std::size_t(a.size()) != rows * cols ||
           (a.ndim() == 2 && (std::size_t(a.shape(0)) != rows || std::size_t(a.shape(1)) != cols)))
@@ -406,10 +411,7 @@ class PyEstimator {
           "field: expected dtype egoflow.raspivid_dtype ({x: int8, y: int8, sad: uint16}) or uint8 bytes, got " +
           std::string(py::str(a.dtype())));
     }
-    // A non-contiguous array is copied (NumPy's ascontiguousarray), a contiguous one is read in place.
-    const py::array c =
-        a.attr("flags")["C_CONTIGUOUS"].cast<bool>() ? a : py::array(py::module_::import("numpy").attr("ascontiguousarray")(a));
-    const auto* bytes = static_cast<const std::uint8_t*>(c.data());
+    const auto* bytes = static_cast<const std::uint8_t*>(a.data());
     return estimate_dict(f_ ? f_->update(InlineVectorFieldView<float>(bytes, layout_, t_s))
                             : d_->update(InlineVectorFieldView<double>(bytes, layout_, t_s)));
   }
@@ -418,18 +420,12 @@ class PyEstimator {
   /// (current → previous) as (N, 2) arrays, optional weights and sizes.
   py::dict update_vectors(double t_s, const py::object& centre_xy, const py::object& displacement_xy, const py::object& weights,
                           const py::object& size_px) {
-    auto as2 = [](const py::object& o, const char* what) {
-      auto d = py::array_t<double, py::array::forcecast>::ensure(o);
-      if (!d || d.ndim() != 2 || d.shape(1) != 2)
-        throw py::value_error(std::string(what) + ": expected an (N, 2) array of numbers");
-      return d;
-    };
-    const auto c = as2(centre_xy, "centre_xy"), dsp = as2(displacement_xy, "displacement_xy");
+    const auto c = as_n2(centre_xy, "centre_xy"), dsp = as_n2(displacement_xy, "displacement_xy");
     const std::size_t n = std::size_t(c.shape(0));
     if (std::size_t(dsp.shape(0)) != n) throw py::value_error("centre_xy and displacement_xy: different numbers of vectors");
-    if (n > vectors_.size())
-      throw py::value_error("field: " + std::to_string(n) + " vectors, more than the estimator's " +
-                            std::to_string(vectors_.size()));
+    const std::size_t capacity = f_ ? vectors_f_.size() : vectors_.size();
+    if (n > capacity)
+      throw py::value_error("field: " + std::to_string(n) + " vectors, more than the estimator's " + std::to_string(capacity));
     py::array_t<double, py::array::forcecast> w, sz;
     const bool have_w = !weights.is_none(), have_sz = !size_px.is_none();
     if (have_w) {
@@ -443,8 +439,7 @@ class PyEstimator {
     }
     for (std::size_t i = 0; i < n; ++i) {
       const auto k = py::ssize_t(i);
-      MotionVector<double>& v = vectors_[i];
-      v = MotionVector<double>{};
+      MotionVector<double> v;
       v.centre_px = {c.at(k, 0), c.at(k, 1)};
       v.displacement_px = {dsp.at(k, 0), dsp.at(k, 1)};
       if (have_w) v.weight = w.at(k);
@@ -452,7 +447,10 @@ class PyEstimator {
         v.width_px = std::uint16_t(sz.at(k, 0));
         v.height_px = std::uint16_t(sz.at(k, 1));
       }
-      vectors_f_[i] = v.cast<float>();
+      if (f_)
+        vectors_f_[i] = v.cast<float>();
+      else
+        vectors_[i] = v;
     }
     return estimate_dict(f_ ? f_->update(MotionFieldView<float>(vectors_f_.data(), n, t_s))
                             : d_->update(MotionFieldView<double>(vectors_.data(), n, t_s)));
@@ -472,13 +470,16 @@ class PyEstimator {
   std::unique_ptr<EgoMotionEstimator<double>> d_;
   std::vector<MotionVector<double>> vectors_;
   std::vector<MotionVector<float>> vectors_f_;
+  py::dtype record_dtype_ = raspivid_dtype();
 };
 
 #ifdef EGOFLOW_PY_HAVE_OPENCV
 // Two grey images (2-D uint8; any layout: a strided one is read through its stride) → the field.
 struct PyMatcher {
   opencv::BlockMatcher bm;
-  int width_px = 0, height_px = 0;  // the size it is configured for
+  int width_px = 0, height_px = 0;       // the size it is configured for
+  std::vector<MotionVector<float>> out;  // sized with the configuration, reused by every match
+  std::vector<opencv::BlockStatus> status;
 };
 
 py::dict match_blocks(PyMatcher& pm, const py::array& prev, const py::array& curr) {
@@ -499,8 +500,8 @@ py::dict match_blocks(PyMatcher& pm, const py::array& prev, const py::array& cur
   const opencv::GreyImage p = grey(prev, "prev"), c = grey(curr, "curr");
   if (p.width_px != c.width_px || p.height_px != c.height_px) throw py::value_error("prev and curr: different sizes");
   Status st;
-  std::vector<MotionVector<float>> out;
-  std::vector<opencv::BlockStatus> bs;
+  std::vector<MotionVector<float>>& out = pm.out;
+  std::vector<opencv::BlockStatus>& bs = pm.status;
   {
     py::gil_scoped_release nogil;
     st = Status::ok;
@@ -666,7 +667,8 @@ PYBIND11_MODULE(egoflow, m) {
              o.search_range_px = search_range_px;
              o.max_vector_sigma_px = max_vector_sigma_px;
              o.refine_iterations = refine_iterations;
-             return PyMatcher{opencv::BlockMatcher(o)};
+             PyMatcher pm{opencv::BlockMatcher(o), 0, 0, {}, {}};
+             return pm;
            }),
            py::arg("block_px") = 16, py::arg("search_range_px") = 64,
            py::arg("max_vector_sigma_px") = opencv::BlockMatcherOptions{}.max_vector_sigma_px,
