@@ -72,7 +72,7 @@ TEST_CASE("The tilted-ground fit recovers an exact field", "[tilted_ground]") {
   REQUIRE(held.ok);
   CHECK(held.motion.tilt.y() == Approx(level.tilt.y()).margin(1e-8));
   CHECK(held.motion.log_scale == 0.0);
-  CHECK(held.covariance(5, 5) == 0.0);  // not fitted
+  CHECK(held.covariance(3, 3) == 0.0);  // not fitted
   // Restricted to a direction: that component of g comes back, the other stays at the start's.
   TiltPrior across;
   across.sigma_rad = 0;
@@ -80,7 +80,7 @@ TEST_CASE("The tilted-ground fit recovers an exact field", "[tilted_ground]") {
   const TiltedGroundFit one = fit_ground_motion(mo, kF, start_of(truth), true, true, across, 6);
   REQUIRE(one.ok);
   CHECK(one.motion.tilt.x() == 0.0);
-  CHECK(one.covariance(4, 4) == 0.0);
+  CHECK(one.covariance(5, 5) == 0.0);
   // Without g_x (0.01) in the model its divergence goes to the scale and its trace term: the fit
   // is no longer exact, but θ and g_y stay close.
   CHECK(one.motion.tilt.y() == Approx(truth.tilt.y()).margin(2e-3));
@@ -104,7 +104,7 @@ TEST_CASE("The tilt fit removes the similarity's yaw bias, and its covariance ma
     REQUIRE(sim.ok);
     sum_tilt += fit.motion.theta;
     sum_sim += sim.motion.theta;
-    sum_z2 += std::pow(fit.motion.tilt.y() - truth.tilt.y(), 2) / fit.covariance(4, 4);
+    sum_z2 += std::pow(fit.motion.tilt.y() - truth.tilt.y(), 2) / fit.covariance(5, 5);
     CHECK(fit.theta_variance_inflation >= 1.0);
     CHECK(sim.motion.tilt.isZero());
   }
@@ -126,7 +126,7 @@ TEST_CASE("Without motion the tilt is unobservable and the prior holds it at zer
   CHECK(fit.motion.tilt.norm() < 1e-3);
   CHECK(fit.motion.theta == Approx(0.02).margin(1e-4));
   // The tilt's σ is the prior's.
-  CHECK(std::sqrt(fit.covariance(3, 3)) == Approx(TiltPrior{}.sigma_rad).epsilon(0.05));
+  CHECK(std::sqrt(fit.covariance(4, 4)) == Approx(TiltPrior{}.sigma_rad).epsilon(0.05));
   // Too few points, or none: refused, not a guess.
   AffineMoments few;
   few.add(1, 0, 0, 1, 1);

@@ -591,7 +591,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
               tx = plain.motion.tx, ty = plain.motion.ty, theta = plain.motion.theta;
               final_m = plain.motion;
               e.flags = std::uint16_t((e.flags & ~(flag_dequantised | flag_ground_tilt)) | flag_plain_fit);
-              return Refined{plain.motion.log_scale, fit_scale ? std::sqrt(std::max(0.0, plain.covariance(5, 5))) : 0.0};
+              return Refined{plain.motion.log_scale, fit_scale ? std::sqrt(std::max(0.0, plain.covariance(3, 3))) : 0.0};
             }
           }
           tx = fit.motion.tx, ty = fit.motion.ty, theta = fit.motion.theta;
@@ -603,7 +603,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
             e.ground_tilt_rad = fit.motion.tilt;
             e.flags |= flag_ground_tilt;
           }
-          return Refined{fit.motion.log_scale, fit_scale ? std::sqrt(std::max(0.0, fit.covariance(5, 5))) : 0.0};
+          return Refined{fit.motion.log_scale, fit_scale ? std::sqrt(std::max(0.0, fit.covariance(3, 3))) : 0.0};
         };
         if (opt_.model == MotionModel::se2) {
           const auto r = ransac(SE2Estimator<S>(corr), ro, ransac_ws_);

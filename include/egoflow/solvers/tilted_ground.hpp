@@ -102,7 +102,8 @@ struct GroundMotion {
 struct TiltedGroundFit {
   bool ok = false;
   GroundMotion motion;
-  /// Of (t_x, t_y, θ, g_x, g_y, ln s); rows of parameters not fitted are zero.
+  /// Of (t_x, t_y, θ, ln s, g_x, g_y) — the library's one order: SE2/Sim2's tangent and RANSAC's
+  /// covariance start (t, θ, σ) too; rows of parameters not fitted are zero.
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
   double residual_rms = 0;
   /// var(θ) with g fitted over var(θ) with g held at zero (≥ 1): what separating the tilt costs.
@@ -110,25 +111,28 @@ struct TiltedGroundFit {
 };
 
 namespace detail {
-// ∂X/∂p_k for X = [A | b] of GroundMotion, p = (t_x, t_y, θ, g_x, g_y, ln s):
+// Parameter slots, in the library's order (t, θ, σ) followed by the tilt.
+enum GroundSlot : int { k_tx = 0, k_ty = 1, k_theta = 2, k_log_scale = 3, k_gx = 4, k_gy = 5 };
+// ∂X/∂p_k for X = [A | b] of GroundMotion, p = (t_x, t_y, θ, ln s, g_x, g_y):
 // A = s·(1 + gᵀt/f)·R(θ) + t·gᵀ/f, b = t.
 inline void ground_motion_jacobians(const Eigen::Matrix<double, 6, 1>& p, double f,
                                     Eigen::Matrix<double, 2, 3> (&D)[6]) noexcept {
-  const double s0 = std::exp(p(5)), s = s0 * (1 + (p(0) * p(3) + p(1) * p(4)) / f);
+  const double gx = p(k_gx), gy = p(k_gy);
+  const double s0 = std::exp(p(k_log_scale)), s = s0 * (1 + (p(0) * gx + p(1) * gy) / f);
   const double c = std::cos(p(2)), sn = std::sin(p(2));
-  const double kx = s0 * p(3) / f, ky = s0 * p(4) / f, lx = s0 * p(0) / f, ly = s0 * p(1) / f;
-  D[0] << kx * c + p(3) / f, -kx * sn + p(4) / f, 1, kx * sn, kx * c, 0;
-  D[1] << ky * c, -ky * sn, 0, ky * sn + p(3) / f, ky * c + p(4) / f, 1;
-  D[2] << -s * sn, -s * c, 0, s * c, -s * sn, 0;
-  D[3] << lx * c + p(0) / f, -lx * sn, 0, lx * sn + p(1) / f, lx * c, 0;
-  D[4] << ly * c, -ly * sn + p(0) / f, 0, ly * sn, ly * c + p(1) / f, 0;
-  D[5] << s * c, -s * sn, 0, s * sn, s * c, 0;
+  const double kx = s0 * gx / f, ky = s0 * gy / f, lx = s0 * p(0) / f, ly = s0 * p(1) / f;
+  D[k_tx] << kx * c + gx / f, -kx * sn + gy / f, 1, kx * sn, kx * c, 0;
+  D[k_ty] << ky * c, -ky * sn, 0, ky * sn + gx / f, ky * c + gy / f, 1;
+  D[k_theta] << -s * sn, -s * c, 0, s * c, -s * sn, 0;
+  D[k_log_scale] << s * c, -s * sn, 0, s * sn, s * c, 0;
+  D[k_gx] << lx * c + p(0) / f, -lx * sn, 0, lx * sn + p(1) / f, lx * c, 0;
+  D[k_gy] << ly * c, -ly * sn + p(0) / f, 0, ly * sn, ly * c + p(1) / f, 0;
 }
 // With a tilt direction n, the parameters' g_x slot stands for γ (g = g₀ + γ·n): its Jacobian is
 // n_x·∂X/∂g_x + n_y·∂X/∂g_y and g_y is not fitted.
 inline void restrict_tilt(const Eigen::Vector2d& n, Eigen::Matrix<double, 2, 3> (&D)[6]) noexcept {
   if (n.isZero()) return;
-  D[3] = n.x() * D[3] + n.y() * D[4];
+  D[k_gx] = n.x() * D[k_gx] + n.y() * D[k_gy];
 }
 inline void apply_step(const Eigen::Vector2d& n, const Eigen::Matrix<double, 6, 1>& step,
                        Eigen::Matrix<double, 6, 1>& p) noexcept {
@@ -137,13 +141,20 @@ inline void apply_step(const Eigen::Vector2d& n, const Eigen::Matrix<double, 6, 
     return;
   }
   for (int k = 0; k < 6; ++k)
-    if (k != 3 && k != 4) p(k) += step(k);
-  p(3) += step(3) * n.x(), p(4) += step(3) * n.y();
+    if (k != k_gx && k != k_gy) p(k) += step(k);
+  p(k_gx) += step(k_gx) * n.x(), p(k_gy) += step(k_gx) * n.y();
 }
 inline Eigen::Matrix<double, 6, 1> ground_motion_vector(const GroundMotion& m, bool fit_tilt) noexcept {
   Eigen::Matrix<double, 6, 1> p;
-  p << m.tx, m.ty, m.theta, fit_tilt ? m.tilt.x() : 0.0, fit_tilt ? m.tilt.y() : 0.0, m.log_scale;
+  p << m.tx, m.ty, m.theta, m.log_scale, fit_tilt ? m.tilt.x() : 0.0, fit_tilt ? m.tilt.y() : 0.0;
   return p;
+}
+// Which slots a fit estimates (with a tilt direction, g_x's slot stands for γ and g_y is held).
+inline void fitted_slots(bool fit_scale, bool fit_tilt, const Eigen::Vector2d& direction, bool (&fitted)[6]) noexcept {
+  fitted[k_tx] = fitted[k_ty] = fitted[k_theta] = true;
+  fitted[k_log_scale] = fit_scale;
+  fitted[k_gx] = fit_tilt;
+  fitted[k_gy] = fit_tilt && direction.isZero();
 }
 }  // namespace detail
 
@@ -161,7 +172,8 @@ struct CurvatureMoments {
 inline bool ground_motion_newton_step(const CurvatureMoments& cm, double f, bool fit_scale, bool fit_tilt, double prior_weight,
                                       const TiltPrior& prior, GroundMotion& m, Eigen::Matrix<double, 6, 6>& H) noexcept {
   const Eigen::Vector2d& n = prior.direction;
-  const bool fitted[6] = {true, true, true, fit_tilt, fit_tilt && n.isZero(), fit_scale};
+  bool fitted[6];
+  detail::fitted_slots(fit_scale, fit_tilt, n, fitted);
   Eigen::Matrix<double, 6, 1> p = detail::ground_motion_vector(m, fit_tilt);
   Eigen::Matrix<double, 2, 3> D[6];
   detail::ground_motion_jacobians(p, f, D);
@@ -187,19 +199,20 @@ inline bool ground_motion_newton_step(const CurvatureMoments& cm, double f, bool
     for (int l = 0; l <= k; ++l)
       if (fitted[l]) H(k, l) = H(l, k) = E[k].cwiseProduct(D[l]).sum();
   }
-  const Eigen::Vector2d dev = p.segment<2>(3) - prior.mean;
+  using detail::k_gx;
+  const Eigen::Vector2d dev = p.segment<2>(k_gx) - prior.mean;
   if (fit_tilt && !n.isZero()) {
-    G(3) -= prior_weight * n.dot(dev), H(3, 3) += prior_weight;
+    G(k_gx) -= prior_weight * n.dot(dev), H(k_gx, k_gx) += prior_weight;
   } else if (fit_tilt) {
-    for (int k = 3; k < 5; ++k) G(k) -= prior_weight * dev(k - 3), H(k, k) += prior_weight;
+    for (int k = k_gx; k < k_gx + 2; ++k) G(k) -= prior_weight * dev(k - k_gx), H(k, k) += prior_weight;
   }
   const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
   if (!lu.isInvertible()) return false;
   const Eigen::Matrix<double, 6, 1> step = lu.solve(G);
   if (!step.allFinite()) return false;
   detail::apply_step(n, step, p);
-  m.tx = p(0), m.ty = p(1), m.theta = p(2), m.log_scale = p(5);
-  m.tilt = p.segment<2>(3);
+  m.tx = p(0), m.ty = p(1), m.theta = p(2), m.log_scale = p(detail::k_log_scale);
+  m.tilt = p.segment<2>(k_gx);
   return true;
 }
 
@@ -207,7 +220,8 @@ inline bool ground_motion_newton_step(const CurvatureMoments& cm, double f, bool
 /// identity rows for parameters not fitted).
 inline TiltedGroundFit ground_motion_result(const GroundMotion& m, const Eigen::Matrix<double, 6, 6>& H, bool fit_scale,
                                             bool fit_tilt, double sigma2, const Eigen::Vector2d& direction = {0, 0}) noexcept {
-  const bool fitted[6] = {true, true, true, fit_tilt, fit_tilt && direction.isZero(), fit_scale};
+  bool fitted[6];
+  detail::fitted_slots(fit_scale, fit_tilt, direction, fitted);
   TiltedGroundFit out;
   const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
   if (!lu.isInvertible() || !detail::ground_motion_vector(m, fit_tilt).allFinite()) return out;
@@ -219,8 +233,10 @@ inline TiltedGroundFit ground_motion_result(const GroundMotion& m, const Eigen::
   if (fit_tilt) {
     // θ's variance with g held: the same information without g's rows and columns.
     Eigen::Matrix<double, 6, 6> Hf = H;
-    Hf.row(3).setZero(), Hf.row(4).setZero(), Hf.col(3).setZero(), Hf.col(4).setZero();
-    Hf(3, 3) = Hf(4, 4) = 1;
+    using detail::k_gx;
+    using detail::k_gy;
+    Hf.row(k_gx).setZero(), Hf.row(k_gy).setZero(), Hf.col(k_gx).setZero(), Hf.col(k_gy).setZero();
+    Hf(k_gx, k_gx) = Hf(k_gy, k_gy) = 1;
     const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> luf(Hf);
     if (luf.isInvertible()) {
       const double held = luf.inverse()(2, 2) * sigma2;
