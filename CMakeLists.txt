@@ -114,7 +114,7 @@ if(EGOFLOW_INSTALL)
   file(GLOB _core_headers ${PROJECT_SOURCE_DIR}/include/egoflow/*.hpp)
   install(FILES ${_core_headers} ${PROJECT_BINARY_DIR}/include/egoflow/version.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow
           COMPONENT dev)
-  foreach(_dir detail field geometry pipeline robust solvers sonar)
+  foreach(_dir detail field filters geometry pipeline robust solvers sonar)
     install(DIRECTORY include/egoflow/${_dir} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow COMPONENT dev)
   endforeach()
   foreach(_target IN LISTS EGOFLOW_EXPORT_TARGETS)

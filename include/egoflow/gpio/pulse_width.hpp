@@ -8,7 +8,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "egoflow/pipeline/sensors.hpp"
+#include "egoflow/pipeline/samples.hpp"
 
 namespace egoflow::gpio {
 

@@ -40,11 +40,17 @@
 #include <utility>
 #include <vector>
 
-#include "egoflow/detail/scratch.hpp"
 #include "egoflow/field/motion_field.hpp"
+#include "egoflow/filters/attitude_filter.hpp"
+#include "egoflow/filters/height_filter.hpp"
+#include "egoflow/filters/stationary.hpp"
+#include "egoflow/filters/yaw_bias_filter.hpp"
+#include "egoflow/geometry/se2.hpp"
 #include "egoflow/pipeline/camera.hpp"
+#include "egoflow/pipeline/rectification.hpp"
 #include "egoflow/pipeline/rotation.hpp"
 #include "egoflow/pipeline/sensors.hpp"
+#include "egoflow/robust/clustered_covariance.hpp"
 #include "egoflow/robust/dequantise.hpp"
 #include "egoflow/robust/encoder_noise.hpp"
 #include "egoflow/robust/estimators.hpp"
@@ -72,32 +78,6 @@ enum EstimateFlags : std::uint16_t {
   flag_stationary = 1u << 9,  ///< field, gyro and range agree the vehicle is still: velocity held at 0 (StationaryOptions)
 };
 
-struct AttitudeOptions {
-  /// σ of the attitude source's roll/pitch noise (its constant offset is estimated).
-  double noise_rad = 0.002;
-  double initial_bias_sigma_rps = 0.01;    ///< typical MEMS gyro turn-on bias
-  double bias_walk_rps_per_sqrt_s = 1e-4;  ///< random walk of the x/y bias
-  double offset_sigma_rad = 0.01;          ///< prior σ of the source's constant roll/pitch offset
-  double offset_walk_rad_per_sqrt_s = 1e-4;
-  double max_gap_s = 0.1;  ///< attitude samples further from the frame time are not used
-  /// Attitude source frame: camera = body · body_R_camera (identity: the source gives the camera's).
-  Eigen::Matrix3d body_R_camera = Eigen::Matrix3d::Identity();
-};
-
-struct YawFusionOptions {
-  bool estimate_bias = true;
-  double initial_bias_sigma_rps = 0.01;
-  double bias_walk_rps_per_sqrt_s = 2e-4;  ///< random walk of the z bias
-  double min_inlier_ratio = 0.15;          ///< vision yaw used only from fits at least this good
-  /// Optional floor on the per-frame σ of the vision yaw increment (0: none). The variance comes
-  /// from the residuals themselves, clustered by image tile (encoder vectors err together), see
-  /// EgoMotionEstimator::clustered_covariance.
-  double vision_sigma_floor_rad = 0.0;
-  /// Tile of the clustered variance (8×8 macroblocks): an object moving through the view or the
-  /// encoder's search spreading from a block to its neighbours errs together over ~100 px.
-  double cluster_tile_px = 128;
-};
-
 /// The interval fit of rounded vectors (with its tilt) refines the plain least-squares fit on
 /// RANSAC's inliers. It is kept where the data support it (EgoMotionEstimator::
 /// interval_fit_supported): where the rectified field moves anywhere by a quarter step or more
@@ -122,17 +102,6 @@ struct PlainFitGuardOptions {
   bool enabled = true;
   double z_reject = 3.09;     ///< one-sided 99.9 %
   double design_effect = 16;  ///< a 4×4-block neighbourhood rounds alike
-};
-
-/// Still: the field's translation and rotation are zero within chi2 of their (clustered) covariance
-/// for min_frames frames in a row, the gyro's rates are flat and its mean is the bias within its
-/// noise, and the height does not change. Then the velocity is held at zero (with the
-/// fit's covariance), the vision yaw is not fused, and the gyro's z bias is learnt from the gyro.
-struct StationaryOptions {
-  bool enabled = true;
-  double chi2 = 16.27;  ///< on (t_x, t_y, θ): χ²(3) at 99.9 %
-  double max_vz_mps = 0.03;
-  int min_frames = 3;  ///< consecutive still frames before it counts
 };
 
 struct EgoMotionOptions {
@@ -213,23 +182,18 @@ struct EgoMotionEstimate {
 };
 
 namespace detail {
-// Everything an EgoMotionEstimator learns during a flight (no buffers): reset() assigns a fresh one.
+// Everything an EgoMotionEstimator learns during a flight outside its filters (no buffers):
+// reset() assigns a fresh one.
 struct EgoMotionState {
-  using Matrix6 = Eigen::Matrix<double, 6, 6>;
-  using Vector6 = Eigen::Matrix<double, 6, 1>;
   bool have_prev_ = false;
   double t_prev_ = 0;
   std::uint64_t frame_index_ = 0;
   Eigen::Matrix3d R_wc_ = Eigen::Matrix3d::Identity();
-  Eigen::Vector3d bias_ = Eigen::Vector3d::Zero();
-  double P_bz_ = 1e-4;
-  Matrix6 P_att_ = Matrix6::Identity();
-  Eigen::Vector2d offset_ = Eigen::Vector2d::Zero();
+  Eigen::Vector3d bias_ = Eigen::Vector3d::Zero();  // gyro bias: x/y the attitude filter's, z the yaw-bias filter's
   double gyro_var_ = 0, gyro_dt_ = 0.005;
   std::size_t noise_n_ = 0;
   Eigen::Vector2d last_velocity_ = Eigen::Vector2d::Zero();
   double x_ = 0, y_ = 0, yaw_ = 0;
-  int still_frames_ = 0;  // consecutive frames the field looked still
 };
 }  // namespace detail
 
@@ -245,11 +209,12 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         gyro_(opt.gyro_capacity),
         height_(opt.range),
         attitude_(opt.attitude_capacity),
-        src_x_(opt.max_vectors),
-        src_y_(opt.max_vectors),
-        dst_x_(opt.max_vectors),
-        dst_y_(opt.max_vectors),
-        weight_(opt.max_vectors),
+        attitude_filter_(opt.attitude),
+        yaw_bias_(opt.yaw),
+        stationary_(opt.stationary),
+        rf_(cam_, opt.max_vectors, TileGrid(opt.yaw.cluster_tile_px, opt.camera.width_px, opt.camera.height_px),
+            opt.dequantise.enabled && opt.dequantise.quantum_px > 0),
+        cluster_cov_(TileGrid(opt.yaw.cluster_tile_px, opt.camera.width_px, opt.camera.height_px)),
         ransac_ws_(opt.max_vectors) {
     if (opt.dequantise.enabled && opt.dequantise.quantum_px > 0) {
       // One interval table per σ of the noise estimator's grid: σ̂ picks one per frame, no
@@ -258,15 +223,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       const int tables = opt.encoder_noise.estimate ? EncoderNoiseEstimator::kGrid : 1;
       for (int j = 0; j < tables; ++j)
         tn_grid_.emplace_back(opt.dequantise.quantum_px, tables > 1 ? grid.grid(j) : opt.dequantise.noise_sigma_px);
-      jac_.resize(4 * opt.max_vectors);
       interval_fit_ = IntervalFit<S>(opt.max_vectors);
     }
-    tile_px_ = std::max(8.0, opt.yaw.cluster_tile_px);
-    inv_tile_px_ = 1.0 / tile_px_;
-    tiles_x_ = std::max(1, int(std::ceil(std::max(1, opt.camera.width_px) / tile_px_)));
-    tiles_y_ = std::max(1, int(std::ceil(std::max(1, opt.camera.height_px) / tile_px_)));
-    cluster_sums_.resize(4 * std::size_t(tiles_x_) * std::size_t(tiles_y_));
-    round_sums_.resize(6 * std::size_t(tiles_x_) * std::size_t(tiles_y_));
   }
 
   const EgoMotionOptions& options() const noexcept { return opt_; }
@@ -344,6 +302,9 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     gyro_.clear();
     attitude_.clear();
     height_ = HeightFilter(opt_.range);
+    attitude_filter_ = AttitudeFilter(opt_.attitude);
+    yaw_bias_ = YawBiasFilter(opt_.yaw);
+    stationary_ = StationaryDetector(opt_.stationary);
     noise_rounded_ = rounded_noise();
     noise_subpel_ = subpel_noise();
   }
@@ -361,6 +322,36 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   const std::vector<std::uint8_t>& last_inliers() const noexcept { return field_inlier_; }
 
  private:
+  // What one interval's stages hand on to the next.
+  struct Interval {
+    double t = 0, dt = 0;
+    Eigen::Quaterniond prev_q_cur = Eigen::Quaterniond::Identity();  // the gyro's rotation
+    bool gyro_ok = false;
+    Eigen::Matrix3d R_prev, R_pred, level_R_cam;  // camera→world at t₀ and (corrected) at t₁; level camera at t₁
+    double gyro_dyaw = 0;                         // the gyro's yaw increment
+    double h_cur = 0, h_prev = 0, h_sigma = 0;    // heights at t₁ and t₀ (one filter state), σ
+    Status range_status = Status::ok;
+    bool height_ok = false;
+    bool gyro_still = false, range_still = false;  // the stationary test's sensor parts
+    Eigen::Vector3d gyro_mean = Eigen::Vector3d::Zero();
+    std::size_t gyro_mean_n = 0;
+  };
+  // The fit of one field: the motion in the level frame (focal-scaled), its covariance parts.
+  struct FieldFit {
+    Status status = Status::ok;
+    bool ok = false;
+    bool quantised = false;
+    std::size_t n = 0;  // correspondences
+    double h0 = 0;      // height at t₀ the translation is scaled with
+    double tx = 0, ty = 0, theta = 0, cxx = 0, cxy = 0, cyy = 0, th_var = 0, th_inflation = 1;
+    GroundMotion final_m;                                 // the motion the estimate comes from (the variance pass uses it)
+    GroundMotion noise_m;                                 // the refined fit's, even where the guard takes the plain one: the
+                                                          // encoder's error is what the model leaves, and a plain fit's rounding
+                                                          // bias taken for error would hide the bias from the guard
+    Eigen::Matrix3d field_cov = Eigen::Matrix3d::Zero();  // (t_x, t_y, θ) from the clustered residuals
+  };
+
+  // The paper's pipeline, one interval: rotate, level, height, rectify + fit, scale, fuse, integrate.
   template <class Field>
   EgoMotionEstimate step(double t, const Field* field, Status no_field_reason) noexcept {
     EgoMotionEstimate e;
@@ -375,112 +366,127 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       fill_pose(e);
       return e;
     }
-    const double dt = t - t_prev_;
-    if (!(dt > 0)) {
+    Interval iv;
+    iv.t = t;
+    iv.dt = t - t_prev_;
+    if (!(iv.dt > 0)) {
       e.status = Status::bad_time;
       fill_pose(e);
       return e;
     }
-    e.dt_s = dt;
-    if (opt_.camera.fps > 0 && dt > 1.5 / opt_.camera.fps) e.flags |= flag_frame_gap;
+    e.dt_s = iv.dt;
+    if (opt_.camera.fps > 0 && iv.dt > 1.5 / opt_.camera.fps) e.flags |= flag_frame_gap;
 
-    // 1. rotation over the interval
-    Eigen::Quaterniond prev_q_cur = Eigen::Quaterniond::Identity();
-    const Status gs = gyro_.integrate(t_prev_, t, bias_, opt_.max_gyro_gap_s, prev_q_cur);
-    const bool gyro_ok = gs == Status::ok;
-    if (!gyro_ok) {
-      prev_q_cur.setIdentity();
+    rotate(iv, e);  // 1. the gyro's rotation over the interval
+    level(iv, e);   // 2. attitude: propagate, correct towards the source; the level camera
+    height(iv, e);  // 3. both ends' heights
+    sensors_still(iv, e);
+    Status status = field ? Status::ok : no_field_reason;
+    if (field && !iv.height_ok) status = iv.range_status == Status::ok ? Status::range_out_of_bounds : iv.range_status;
+    double eps = 0;  // the yaw the gyro missed, as fused
+    bool vision_ok = false;
+    if (field && iv.height_ok) {
+      FieldFit fit = fit_motion(*field, iv, e);  // 4. rectify, fit (RANSAC, interval/tilt, guard)
+      status = fit.status;
+      if (fit.ok) {
+        scale(iv, fit, e);           // 5. metric velocity and its covariance
+        eps = fuse_yaw(iv, fit, e);  // 6. stationary test, yaw bias, fused increment
+        vision_ok = true;
+      }
+    }
+    e.gyro_yaw_rate_rps = iv.gyro_dyaw / iv.dt;
+    integrate(iv, eps, vision_ok, e);  // 7. state update and pose
+    e.status = status;
+    e.valid = vision_ok;
+    return e;
+  }
+
+  // 1. prev_q_cur from the gyro (bias removed); without one the rotation is not removed (flagged).
+  void rotate(Interval& iv, EgoMotionEstimate& e) noexcept {
+    const Status gs = gyro_.integrate(t_prev_, iv.t, bias_, opt_.max_gyro_gap_s, iv.prev_q_cur);
+    iv.gyro_ok = gs == Status::ok;
+    if (!iv.gyro_ok) {
+      iv.prev_q_cur.setIdentity();
       e.flags |= flag_gyro_uncompensated;
     } else {
-      const Eigen::AngleAxisd aa(prev_q_cur);
+      const Eigen::AngleAxisd aa(iv.prev_q_cur);
       e.gyro_delta_rad = aa.angle() * aa.axis();
     }
-    // 2. attitude: propagate, then correct towards the source
-    const Eigen::Matrix3d R_prev = R_wc_;
-    Eigen::Matrix3d R_pred = R_wc_ * prev_q_cur.toRotationMatrix();
-    const double yaw_pred = yaw_of(R_pred);
-    // Error-state Kalman filter on x = (δθ, δb, δo), 6 states: the tilt error δθ and x/y gyro bias
-    // error δb in the camera frame (R_true = R̂·exp(δθ), b_true = b̂ + δb), and the attitude
-    // source's constant roll/pitch offset o. Over the interval δθ' = qᵀ·δθ − δb·Δt (q the gyro
-    // increment): a tilt error is fixed in the world and turns in the body frame as the vehicle
-    // yaws, while the source's roll/pitch offset is fixed in the heading frame (≈ the body's), so
-    // err = log(R̂ᵀ·R_source) ≈ δθ + o. Without the offset state a yawing vehicle would take the
-    // offset for a gyro bias of ω_z × o (0.005 rad/s for 0.5° at 0.6 rad/s).
-    const double qg = gyro_var_ * std::max(gyro_dt_, 1e-4);  // gyro noise density², rad²/s
-    const double qb = opt_.attitude.bias_walk_rps_per_sqrt_s * opt_.attitude.bias_walk_rps_per_sqrt_s;
-    const double qo = opt_.attitude.offset_walk_rad_per_sqrt_s * opt_.attitude.offset_walk_rad_per_sqrt_s;
-    {
-      Matrix6 F = Matrix6::Identity();
-      F.topLeftCorner<2, 2>() = prev_q_cur.toRotationMatrix().transpose().topLeftCorner<2, 2>();
-      F.block<2, 2>(0, 2) = -dt * Eigen::Matrix2d::Identity();
-      P_att_ = F * P_att_ * F.transpose();
-      P_att_.diagonal() += (Vector6() << qg * dt, qg * dt, qb * dt, qb * dt, qo * dt, qo * dt).finished();
-    }
+  }
+
+  // 2. The orientation propagated with the gyro and corrected towards the attitude source
+  // (filters/attitude_filter.hpp); the level virtual camera of the current frame.
+  void level(Interval& iv, EgoMotionEstimate& e) noexcept {
+    const double t = iv.t, dt = iv.dt;
+    iv.R_prev = R_wc_;
+    iv.R_pred = R_wc_ * iv.prev_q_cur.toRotationMatrix();
+    const double yaw_pred = yaw_of(iv.R_pred);
+    attitude_filter_.predict(iv.prev_q_cur.toRotationMatrix(), dt, gyro_var_ * std::max(gyro_dt_, 1e-4));
     AttitudeSample as;
     if (attitude_.for_time(t, opt_.attitude.max_gap_s, as)) {
       // Compare at the sample's own time: where the newest sample is older than the frame, the
       // estimate is moved back to it with the gyro (holding the sample would lag by up to a
       // sample period, and the filter would read the lag as a bias).
-      Eigen::Matrix3d R_at = R_pred;
-      if (as.t_s < t - 1e-6 && gyro_ok) {
+      Eigen::Matrix3d R_at = iv.R_pred;
+      if (as.t_s < t - 1e-6 && iv.gyro_ok) {
         Eigen::Quaterniond back;
         const double ta = std::max(as.t_s, t_prev_);
         if (gyro_.integrate(ta, t, bias_, opt_.max_gyro_gap_s, back) == Status::ok)
-          R_at = R_pred * back.toRotationMatrix().transpose();
+          R_at = iv.R_pred * back.toRotationMatrix().transpose();
         if (as.t_s < t_prev_ - 1e-6 && gyro_.integrate(as.t_s, t_prev_, bias_, opt_.max_gyro_gap_s, back) == Status::ok)
           R_at = R_at * back.toRotationMatrix().transpose();
       }
-      // The source's attitude with the current offset estimate removed.
-      const double yaw_at = yaw_of(R_at);
-      const Eigen::Matrix3d R_src =
-          rotation_from_rpy(as.roll_rad - offset_.x(), as.pitch_rad - offset_.y(), yaw_at) * opt_.attitude.body_R_camera;
-      const Eigen::Vector3d err = so3_log(Eigen::Quaterniond(R_at.transpose() * R_src));
-      Eigen::Matrix<double, 2, 6> H = Eigen::Matrix<double, 2, 6>::Zero();
-      H.leftCols<2>().setIdentity();
-      H.rightCols<2>().setIdentity();
-      const double r = opt_.attitude.noise_rad * opt_.attitude.noise_rad;
-      const Eigen::Matrix2d Sm = H * P_att_ * H.transpose() + r * Eigen::Matrix2d::Identity();
-      const Eigen::Matrix<double, 6, 2> K = P_att_ * H.transpose() * Sm.inverse();
-      const Vector6 dx = K * err.head<2>();
-      P_att_ -= K * H * P_att_;
-      R_pred = R_pred * so3_exp(Eigen::Vector3d(dx(0), dx(1), 0.0)).toRotationMatrix();
-      if (gyro_ok) bias_.head<2>() += dx.segment<2>(2);
-      offset_ += dx.tail<2>();
+      attitude_filter_.correct(R_at, as, iv.R_pred, bias_, iv.gyro_ok);
     } else {
       e.flags |= flag_attitude_from_gyro;
     }
     attitude_.discard_before(t - 1.0);
     gyro_.discard_before(t - 1.0);
-
     // Level virtual camera of the current frame: level_R_cam = Rz(yaw)ᵀ·R_wc.
-    const Eigen::Matrix3d level_R_cam = rot_z(-yaw_pred) * R_pred;
-    const Eigen::Vector3d rpy = rpy_from_rotation(R_pred);
+    iv.level_R_cam = rot_z(-yaw_pred) * iv.R_pred;
+    const Eigen::Vector3d rpy = rpy_from_rotation(iv.R_pred);
     e.roll_rad = rpy.x();
     e.pitch_rad = rpy.y();
+    iv.gyro_dyaw = wrap_angle(yaw_pred - yaw_of(iv.R_prev));
+  }
 
-    // 3. height
-    // Both heights come from one state of the height filter (h₀ = h₁ + v_z·Δt): the ratio h₁/h₀
-    // then changes smoothly, whereas a stored h₀ would jump by a few mm at every range update and
-    // put a spurious scale of ~0.5 % (1–2 px at the image corners) into the fit.
-    double h_cur, h_prev, h_sigma = 0;
-    Status range_status = Status::ok;
+  // 3. Both heights come from one state of the height filter (h₀ = h₁ + v_z·Δt): the ratio h₁/h₀
+  // then changes smoothly, whereas a stored h₀ would jump by a few mm at every range update and
+  // put a spurious scale of ~0.5 % (1–2 px at the image corners) into the fit.
+  void height(Interval& iv, EgoMotionEstimate& e) noexcept {
     if (opt_.fixed_height_m > 0) {
-      h_cur = h_prev = opt_.fixed_height_m;
+      iv.h_cur = iv.h_prev = opt_.fixed_height_m;
       e.flags |= flag_fixed_height;
     } else {
-      const HeightEstimate he = height_.at(t);
-      h_cur = he.height_m;
-      h_prev = he.height_m + he.vz_mps * dt;
-      h_sigma = he.sigma_m;
-      range_status = he.status;
+      const HeightEstimate he = height_.at(iv.t);
+      iv.h_cur = he.height_m;
+      iv.h_prev = he.height_m + he.vz_mps * iv.dt;
+      iv.h_sigma = he.sigma_m;
+      iv.range_status = he.status;
       e.vz_mps = he.vz_mps;
       if (he.age_s > 0.25) e.flags |= flag_range_held;
     }
-    e.height_m = h_cur;
-    const bool height_ok = range_status == Status::ok && h_cur > 0 && h_prev > 0;
+    e.height_m = iv.h_cur;
+    iv.height_ok = iv.range_status == Status::ok && iv.h_cur > 0 && iv.h_prev > 0;
+  }
 
-    // 4–5. vision
-    const double gyro_dyaw = wrap_angle(yaw_pred - yaw_of(R_prev));
+  // The stationary test's gyro and range parts (filters/stationary.hpp).
+  void sensors_still(Interval& iv, const EgoMotionEstimate& e) noexcept {
+    const Eigen::Vector3d bias_var(attitude_filter_.bias_variance(0), attitude_filter_.bias_variance(1), yaw_bias_.variance());
+    iv.gyro_still =
+        stationary_.enabled() && iv.gyro_ok &&
+        StationaryDetector::gyro_still(gyro_, t_prev_, iv.t, bias_, bias_var, gyro_var_, iv.gyro_mean, iv.gyro_mean_n);
+    iv.range_still = stationary_.height_still(e.vz_mps, opt_.fixed_height_m > 0);
+    if (!iv.gyro_still || !iv.range_still) stationary_.interrupt();
+  }
+
+  // 4. Rectify the field into the level frame (pipeline/rectification.hpp) and fit the ground's
+  // motion: robust SE(2) with the range ratio pre-scaled, or Sim(2) (the paper's Eq. 5–6, robustly),
+  // refined on the inliers (refine()); its covariance from the clustered residuals.
+  template <class Field>
+  FieldFit fit_motion(const Field& field, const Interval& iv, EgoMotionEstimate& e) noexcept {
+    FieldFit fit;
+    fit.h0 = iv.h_prev;
     // The tilt's prior for this frame's fit: what the attitude filter does not know of the tilt
     // (large until a turn has separated the source's offset from it), plus the ground's slope.
     // Only its component across the translation is fitted (the one the yaw needs; along it, the
@@ -488,260 +494,247 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     TiltPrior tilt_prior;
     {
       const double att = e.flags & flag_attitude_from_gyro ? opt_.ground_tilt.prior_sigma_rad * opt_.ground_tilt.prior_sigma_rad
-                                                           : 0.5 * (P_att_(0, 0) + P_att_(1, 1));
+                                                           : attitude_filter_.tilt_variance();
       const double slope = opt_.ground_tilt.slope_sigma_rad;
       tilt_prior.sigma_rad = std::min(opt_.ground_tilt.prior_sigma_rad, std::sqrt(att + slope * slope));
     }
-    double eps = 0;  // yaw the gyro missed
-    bool vision_ok = false, still = false;
-    // Stationary detection's gyro and range parts (StationaryOptions).
-    Eigen::Vector3d gyro_mean = Eigen::Vector3d::Zero();
-    std::size_t gyro_mean_n = 0;
-    const bool gyro_still = opt_.stationary.enabled && gyro_ok && gyro_is_still(t_prev_, t, gyro_mean, gyro_mean_n);
-    const bool range_still = opt_.fixed_height_m > 0 || std::abs(e.vz_mps) < opt_.stationary.max_vz_mps;
-    if (!gyro_still || !range_still) still_frames_ = 0;
-    Status status = field ? Status::ok : no_field_reason;
-    if (field && !height_ok) status = range_status == Status::ok ? Status::range_out_of_bounds : range_status;
-    if (field && height_ok) {
-      const double scale_pre = opt_.model == MotionModel::se2 ? h_cur / h_prev : 1.0;
-      std::size_t n = 0;
-      const bool quantised = is_rounded_field<Field>::value && !tn_grid_.empty();
-      EncoderNoiseEstimator& noise = quantised ? noise_rounded_ : noise_subpel_;
-      // The interval fit's σ: the learnt one, but not below the initial value. Below it the fit
-      // trusts single blocks near a step's edge more than the encoder's correlated errors allow:
-      // the references' learnt 0.13–0.18 px cost grass_squares 0.34 → 0.58 % of the path and a 2-s
-      // hover 0.0066 → 0.0097 m/s. An assumed σ above the true one only gives back part of the
-      // rounding's bias (robust/dequantise.hpp); the Pi's 0.4 px is above it.
-      if (quantised)
-        tn_ = &tn_grid_[tn_grid_.size() > 1
-                            ? std::size_t(noise.grid_index(std::max(noise.sigma_px(), opt_.dequantise.noise_sigma_px)))
-                            : 0];
-      status = build_correspondences(*field, level_R_cam, prev_q_cur.toRotationMatrix(), S(scale_pre), n, quantised);
-      if (status == Status::ok) {
-        const Correspondences<S> corr{src_x_.data(), src_y_.data(), dst_x_.data(), dst_y_.data(), weight_.data(), n};
-        e.vectors = n;
-        const S f = cam_.focal();
-        double h0 = h_prev, tx = 0, ty = 0, theta = 0, cxx = 0, cxy = 0, cyy = 0, th_var = 0, th_inflation = 1;
-        GroundMotion final_m;  // the motion the estimate comes from (the variance pass uses it)
-        GroundMotion noise_m;  // the refined fit's, even where the guard takes the plain one: the
-                               // encoder's error is what the model leaves, and a plain fit's rounding
-                               // bias taken for error would hide the bias from the guard
-        RansacOptions ro = opt_.ransac;
-        ro.seed = opt_.ransac.seed ^ frame_index_;  // reproducible, but not the same samples every frame
-        // What both models give: translation, rotation, their covariance, the inliers.
-        auto take = [&](const auto& r) {
-          status = r.status;
-          if (!r.ok()) return false;
-          tx = double(r.model.translation().x()), ty = double(r.model.translation().y());
-          theta = double(r.model.angle());
-          cxx = double(r.covariance(0, 0)), cxy = double(r.covariance(0, 1)), cyy = double(r.covariance(1, 1));
-          th_var = double(r.covariance(2, 2));
-          final_m.tx = tx, final_m.ty = ty, final_m.theta = theta;
-          noise_m = final_m;
-          e.inliers = r.num_inliers;
-          e.residual_rms_px = double(r.residual_rms);
-          copy_mask(r.inlier_mask);
-          return true;
-        };
-        // The final fit on RANSAC's inliers, from its model: rounded vectors as the intervals
-        // they stand for, and the ground's residual tilt in the level frame fitted with the motion
-        // (a similarity would take part of it for yaw). Gives the fitted ln s (log_s if the fit
-        // did not run) and its σ (0 then).
-        struct Refined {
-          double log_scale, sigma;
-        };
-        auto refine = [&](const auto& r, double log_s, bool fit_scale) {
-          const bool tilt = opt_.ground_tilt.enabled;
-          GroundMotion init;
-          init.tx = tx, init.ty = ty, init.theta = theta, init.log_scale = log_s;
-          final_m.log_scale = log_s;
-          TiltedGroundFit fit;
-          const double tn = std::hypot(tx, ty);
-          tilt_prior.direction = tn > 1e-9 ? Eigen::Vector2d(-ty / tn, tx / tn) : Eigen::Vector2d(1, 0);
-          // The moments of the values as they came (rounded ones rounded: the interval fit leaves
-          // dst dequantised), for the tilted fit's start and the guard's plain fit.
-          const bool guard = opt_.plain_fit_guard.enabled && quantised;
-          AffineMoments plain_moments;
-          if (tilt || guard) plain_moments = affine_moments(corr, r.inlier_mask.data());
-          if (quantised) {
-            std::copy(dst_x_.begin(), dst_x_.begin() + std::ptrdiff_t(n), rdst_x_.begin());
-            std::copy(dst_y_.begin(), dst_y_.begin() + std::ptrdiff_t(n), rdst_y_.begin());
-            IntervalFitSettings set;
-            set.table = tn_;
-            set.focal_px = double(f);
-            set.outlier_share = noise.outlier_share();
-            set.broad = noise.broad();
-            set.iterations = opt_.dequantise.iterations;
-            set.min_curvature = opt_.dequantise.min_curvature;
-            set.tilt_iterations = opt_.ground_tilt.iterations;
-            // dst becomes the interval means (the height-rate refit reads them; the rounded
-            // values stay in rdst).
-            if (interval_fit_.fit(corr, jac_.data(), r.inlier_mask, plain_moments, init, fit_scale, tilt, tilt_prior, set,
-                                  dst_x_.data(), dst_y_.data(), fit))
-              e.flags |= flag_dequantised;
-          } else if (tilt) {
-            fit = fit_ground_motion(plain_moments, double(f), init, fit_scale, true, tilt_prior, opt_.ground_tilt.iterations);
-          }
-          if (!fit.ok) return Refined{log_s, 0.0};
-          noise_m = fit.motion;
-          if (guard) {
-            const TiltedGroundFit plain =
-                fit_ground_motion(plain_moments, double(f), init, fit_scale, false, TiltPrior{}, opt_.ground_tilt.iterations);
-            if (plain.ok && !interval_fit_supported(plain.motion, noise, gather_mask(r.inlier_mask))) {
-              tx = plain.motion.tx, ty = plain.motion.ty, theta = plain.motion.theta;
-              final_m = plain.motion;
-              e.flags = std::uint16_t((e.flags & ~(flag_dequantised | flag_ground_tilt)) | flag_plain_fit);
-              return Refined{plain.motion.log_scale, fit_scale ? std::sqrt(std::max(0.0, plain.covariance(3, 3))) : 0.0};
+    const double scale_pre = opt_.model == MotionModel::se2 ? iv.h_cur / iv.h_prev : 1.0;
+    fit.quantised = is_rounded_field<Field>::value && !tn_grid_.empty();
+    EncoderNoiseEstimator& noise = fit.quantised ? noise_rounded_ : noise_subpel_;
+    // The interval fit's σ: the learnt one, but not below the initial value. Below it the fit
+    // trusts single blocks near a step's edge more than the encoder's correlated errors allow:
+    // the references' learnt 0.13–0.18 px cost grass_squares 0.34 → 0.58 % of the path and a 2-s
+    // hover 0.0066 → 0.0097 m/s. An assumed σ above the true one only gives back part of the
+    // rounding's bias (robust/dequantise.hpp); the Pi's 0.4 px is above it.
+    if (fit.quantised)
+      tn_ = &tn_grid_[tn_grid_.size() > 1
+                          ? std::size_t(noise.grid_index(std::max(noise.sigma_px(), opt_.dequantise.noise_sigma_px)))
+                          : 0];
+    if (field.size() <= field_inlier_.size())
+      std::fill(field_inlier_.begin(), field_inlier_.begin() + std::ptrdiff_t(field.size()), std::uint8_t{0});
+    fit.status = rf_.rectify(field, iv.level_R_cam, iv.prev_q_cur.toRotationMatrix(), S(scale_pre), fit.quantised);
+    if (fit.status != Status::ok) return fit;
+    fit.n = rf_.size();
+    const Correspondences<S> corr = rf_.correspondences();
+    e.vectors = fit.n;
+    const double f = double(cam_.focal());
+    RansacOptions ro = opt_.ransac;
+    ro.seed = opt_.ransac.seed ^ frame_index_;  // reproducible, but not the same samples every frame
+    if (opt_.model == MotionModel::se2) {
+      const auto r = ransac(SE2Estimator<S>(corr), ro, ransac_ws_);
+      if (take(r, fit, e)) {
+        // The scale left after the range pre-scale is the height rate the range filter
+        // missed: feed it back as ḣ. On sub-pixel fields the final fit estimates it with the
+        // tilt (keeping the tilt's own scale term gᵀτ apart). On rounded ones, where the
+        // interval likelihood is flat for most blocks, a sixth free parameter wanders (it
+        // cost 0.4–0.6° of heading over a 20-s flight): the scale stays the range ratio there
+        // and ḣ comes from a least-squares Sim(2) on the same (dequantised) inliers.
+        const bool want_rate = opt_.fixed_height_m <= 0 && opt_.vision_height_rate;
+        const Refined rf = refine(corr, r.inlier_mask, 0.0, want_rate, tilt_prior, noise, fit, e);
+        if (want_rate) {
+          double log_s = rf.log_scale, sig_s = rf.sigma;
+          if (!(sig_s > 0)) {
+            const Sim2Estimator<S> sim(corr);
+            Sim2<S> refined;
+            std::size_t cnt;
+            double cost;
+            if (sim.refit_inliers(Sim2<S>(r.model), S(ro.max_error_px * ro.max_error_px), refined, cnt, cost)) {
+              log_s = std::log(double(refined.scale()));
+              // Without the tilt's own scale term gᵀτ (a level frame off by δ sees the level
+              // displacement climb or sink by δ·d).
+              if (e.flags & flag_ground_tilt) log_s -= (e.ground_tilt_rad.x() * fit.tx + e.ground_tilt_rad.y() * fit.ty) / f;
+              // σ of ln s from the residuals (σ/√Σ|p̃|²).
+              sig_s = double(r.residual_rms) / (f * 0.35 * std::sqrt(double(cnt)));
             }
           }
-          tx = fit.motion.tx, ty = fit.motion.ty, theta = fit.motion.theta;
-          final_m = fit.motion;
-          if (tilt) {
-            // θ's variance grows by what separating the tilt costs it; otherwise the covariance
-            // stays RANSAC's (the one of the vectors as they came).
-            th_inflation = fit.theta_variance_inflation;
-            e.ground_tilt_rad = fit.motion.tilt;
-            e.flags |= flag_ground_tilt;
-          }
-          return Refined{fit.motion.log_scale, fit_scale ? std::sqrt(std::max(0.0, fit.covariance(3, 3))) : 0.0};
-        };
-        if (opt_.model == MotionModel::se2) {
-          const auto r = ransac(SE2Estimator<S>(corr), ro, ransac_ws_);
-          if (take(r)) {
-            // The scale left after the range pre-scale is the height rate the range filter
-            // missed: feed it back as ḣ. On sub-pixel fields the final fit estimates it with the
-            // tilt (keeping the tilt's own scale term gᵀτ apart). On rounded ones, where the
-            // interval likelihood is flat for most blocks, a sixth free parameter wanders (it
-            // cost 0.4–0.6° of heading over a 20-s flight): the scale stays the range ratio there
-            // and ḣ comes from a least-squares Sim(2) on the same (dequantised) inliers.
-            const bool want_rate = opt_.fixed_height_m <= 0 && opt_.vision_height_rate;
-            const Refined rf = refine(r, 0.0, want_rate);
-            if (want_rate) {
-              double log_s = rf.log_scale, sig_s = rf.sigma;
-              if (!(sig_s > 0)) {
-                const Sim2Estimator<S> sim(corr);
-                Sim2<S> refined;
-                std::size_t cnt;
-                double cost;
-                if (sim.refit_inliers(Sim2<S>(r.model), S(ro.max_error_px * ro.max_error_px), refined, cnt, cost)) {
-                  log_s = std::log(double(refined.scale()));
-                  // Without the tilt's own scale term gᵀτ (a level frame off by δ sees the level
-                  // displacement climb or sink by δ·d).
-                  if (e.flags & flag_ground_tilt) log_s -= (e.ground_tilt_rad.x() * tx + e.ground_tilt_rad.y() * ty) / double(f);
-                  // σ of ln s from the residuals (σ/√Σ|p̃|²).
-                  sig_s = double(r.residual_rms) / (double(f) * 0.35 * std::sqrt(double(cnt)));
-                }
-              }
-              if (sig_s > 0) {
-                const double h_mid = 0.5 * (h_cur + h_prev);
-                const double hdot = (std::log(scale_pre) + log_s) * h_mid / dt;    // ln(h₁/h₀)·h/Δt
-                height_.update_rate(t, hdot, std::max(1e-3, sig_s) * h_mid / dt);  // floored for the rounding
-              }
-            }
-          }
-        } else {
-          const auto r = ransac(Sim2Estimator<S>(corr), ro, ransac_ws_);
-          if (take(r)) {
-            // m_prev = (h₁/h₀)·m_cur + …: the scale gives h₀ = h₁/s and the vertical velocity.
-            const double s = std::exp(refine(r, std::log(double(r.model.scale())), true).log_scale);
-            if (s > 0.5 && s < 2.0) {
-              h0 = h_cur / s;
-              e.vz_mps = (h0 - h_cur) / dt;
-            }
+          if (sig_s > 0) {
+            const double h_mid = 0.5 * (iv.h_cur + iv.h_prev);
+            const double hdot = (std::log(scale_pre) + log_s) * h_mid / iv.dt;       // ln(h₁/h₀)·h/Δt
+            height_.update_rate(iv.t, hdot, std::max(1e-3, sig_s) * h_mid / iv.dt);  // floored for the rounding
           }
         }
-        Eigen::Matrix3d field_cov = Eigen::Matrix3d::Zero();  // (t_x, t_y, θ) from the clustered residuals
-        if (status == Status::ok) {
-          // What this frame says about the encoder's error (used from the next frame on), and the
-          // fit's variance from its residuals.
-          const std::size_t m_in = gather_inliers(n);
-          observe_noise(noise, quantised, noise_m, m_in, dt);
-          e.encoder_sigma_px = noise.sigma_px();
-          e.outlier_share = noise.outlier_share();
-          field_cov = clustered_covariance(quantised, final_m, m_in);
-          const double k = h0 / (double(f) * dt);
-          e.velocity_mps = Eigen::Vector2d(tx, ty) * k;
-          e.velocity_cov << cxx, cxy, cxy, cyy;
-          // The clustered one where it is larger (encoder errors are correlated within a tile).
-          if (field_cov.topLeftCorner<2, 2>().trace() > e.velocity_cov.trace()) e.velocity_cov = field_cov.topLeftCorner<2, 2>();
-          e.velocity_cov *= k * k;
-          const double rel_h = h_cur > 0 ? h_sigma / h_cur : 0;
-          e.velocity_cov += e.velocity_mps * e.velocity_mps.transpose() * rel_h * rel_h;
-          eps = theta;
-          vision_ok = true;
-          // Yaw bias (one-state Kalman filter): ε = (b̂ − b)·Δt + noise.
-          const double inlier_ratio = double(e.inliers) / double(std::max<std::size_t>(1, n));
-          const double g_var = gyro_increment_var(dt);
-          th_var = std::max({th_var, field_cov(2, 2), opt_.yaw.vision_sigma_floor_rad * opt_.yaw.vision_sigma_floor_rad}) *
-                   th_inflation;
-          still = gyro_still && range_still && field_still(Eigen::Vector3d(tx, ty, theta + gyro_dyaw), field_cov, g_var);
-          if (still) {
-            // The vehicle is not moving: the velocity is zero (with the fit's covariance), the yaw
-            // the gyro's, and the gyro's mean over the interval is its z bias.
-            e.velocity_mps.setZero();
-            e.flags |= flag_stationary;
-            if (gyro_ok && opt_.yaw.estimate_bias) {
-              P_bz_ += opt_.yaw.bias_walk_rps_per_sqrt_s * opt_.yaw.bias_walk_rps_per_sqrt_s * dt;
-              const double r_meas = gyro_var_ / std::max(1.0, double(gyro_mean_n));
-              const double K = P_bz_ / (P_bz_ + r_meas);
-              bias_.z() += K * (gyro_mean.z() - bias_.z());
-              P_bz_ *= (1 - K);
-            }
-          } else if (gyro_ok && opt_.yaw.estimate_bias && inlier_ratio >= opt_.yaw.min_inlier_ratio) {
-            P_bz_ += opt_.yaw.bias_walk_rps_per_sqrt_s * opt_.yaw.bias_walk_rps_per_sqrt_s * dt;
-            // A tilt error δ makes a translation at v over height h look like a rotation of about
-            // (v/h)·δ: the vision yaw says less about the bias while the tilt is uncertain (early in
-            // a flight, before the attitude filter has separated tilt from the source's offset).
-            const double sig_tilt2 = 0.5 * (P_att_(0, 0) + P_att_(1, 1));
-            const double vh = e.velocity_mps.norm() / std::max(h_cur, 0.1);
-            const double r_meas = (th_var + g_var) / (dt * dt) + vh * vh * sig_tilt2;
-            const double K = P_bz_ / (P_bz_ + r_meas);
-            bias_.z() -= K * eps / dt;
-            P_bz_ *= (1 - K);
-          }
-          // Fused increment: gyro plus the variance-weighted share of what it missed.
-          const double gvar = gyro_ok ? g_var + P_bz_ * dt * dt : 1e6;
-          const double w = gvar / (gvar + th_var);
-          e.vision_yaw_rate_rps = (gyro_dyaw + eps) / dt;
-          eps *= still ? 0.0 : w;
-          e.quality = quality(true, inlier_ratio, std::sqrt(e.velocity_cov.trace()), opt_.quality_sigma_mps);
+      }
+    } else {
+      const auto r = ransac(Sim2Estimator<S>(corr), ro, ransac_ws_);
+      if (take(r, fit, e)) {
+        // m_prev = (h₁/h₀)·m_cur + …: the scale gives h₀ = h₁/s and the vertical velocity.
+        const double s =
+            std::exp(refine(corr, r.inlier_mask, std::log(double(r.model.scale())), true, tilt_prior, noise, fit, e).log_scale);
+        if (s > 0.5 && s < 2.0) {
+          fit.h0 = iv.h_cur / s;
+          e.vz_mps = (fit.h0 - iv.h_cur) / iv.dt;
         }
       }
     }
-    e.gyro_yaw_rate_rps = gyro_dyaw / dt;
+    if (fit.status != Status::ok) return fit;
+    // What this frame says about the encoder's error (used from the next frame on), and the
+    // fit's variance from its residuals.
+    const std::size_t m_in = gather_inliers(fit.n);
+    observe_noise(noise, fit.quantised, fit.noise_m, m_in, iv.dt);
+    e.encoder_sigma_px = noise.sigma_px();
+    e.outlier_share = noise.outlier_share();
+    fit.field_cov = clustered_covariance(fit.quantised, fit.final_m, m_in);
+    fit.ok = true;
+    return fit;
+  }
 
-    // 6. state update and integration
-    R_wc_ = rot_z(eps) * R_pred;
-    const double yaw_new = yaw_of(R_wc_);
-    const double dyaw = wrap_angle(yaw_new - yaw_of(R_prev));  // fused Δψ
+  // What both models give: translation, rotation, their covariance, the inliers.
+  template <class Result>
+  bool take(const Result& r, FieldFit& fit, EgoMotionEstimate& e) noexcept {
+    fit.status = r.status;
+    if (!r.ok()) return false;
+    fit.tx = double(r.model.translation().x()), fit.ty = double(r.model.translation().y());
+    fit.theta = double(r.model.angle());
+    fit.cxx = double(r.covariance(0, 0)), fit.cxy = double(r.covariance(0, 1)), fit.cyy = double(r.covariance(1, 1));
+    fit.th_var = double(r.covariance(2, 2));
+    fit.final_m.tx = fit.tx, fit.final_m.ty = fit.ty, fit.final_m.theta = fit.theta;
+    fit.noise_m = fit.final_m;
+    e.inliers = r.num_inliers;
+    e.residual_rms_px = double(r.residual_rms);
+    copy_mask(r.inlier_mask);
+    return true;
+  }
+
+  // The final fit on RANSAC's inliers, from its model: rounded vectors as the intervals they
+  // stand for (robust/dequantise.hpp), and the ground's residual tilt in the level frame fitted
+  // with the motion (solvers/tilted_ground.hpp: a similarity would take part of it for yaw); the
+  // plain least-squares fit where the data do not support the interval model (PlainFitGuardOptions).
+  // Gives the fitted ln s (log_s if the fit did not run) and its σ (0 then).
+  struct Refined {
+    double log_scale, sigma;
+  };
+  Refined refine(const Correspondences<S>& corr, Span<const std::uint8_t> inlier_mask, double log_s, bool fit_scale,
+                 TiltPrior& tilt_prior, EncoderNoiseEstimator& noise, FieldFit& m, EgoMotionEstimate& e) noexcept {
+    const bool tilt = opt_.ground_tilt.enabled;
+    const double f = double(cam_.focal());
+    const std::size_t n = m.n;
+    GroundMotion init;
+    init.tx = m.tx, init.ty = m.ty, init.theta = m.theta, init.log_scale = log_s;
+    m.final_m.log_scale = log_s;
+    TiltedGroundFit fit;
+    const double tn = std::hypot(m.tx, m.ty);
+    tilt_prior.direction = tn > 1e-9 ? Eigen::Vector2d(-m.ty / tn, m.tx / tn) : Eigen::Vector2d(1, 0);
+    // The moments of the values as they came (rounded ones rounded: the interval fit leaves its
+    // interval means in dst), for the tilted fit's start and the guard's plain fit.
+    const bool guard = opt_.plain_fit_guard.enabled && m.quantised;
+    AffineMoments plain_moments;
+    if (tilt || guard) plain_moments = affine_moments(corr, inlier_mask.data());
+    if (m.quantised) {
+      std::copy(rf_.dst_x.begin(), rf_.dst_x.begin() + std::ptrdiff_t(n), rdst_x_.begin());
+      std::copy(rf_.dst_y.begin(), rf_.dst_y.begin() + std::ptrdiff_t(n), rdst_y_.begin());
+      IntervalFitSettings set;
+      set.table = tn_;
+      set.focal_px = f;
+      set.outlier_share = noise.outlier_share();
+      set.broad = noise.broad();
+      set.iterations = opt_.dequantise.iterations;
+      set.min_curvature = opt_.dequantise.min_curvature;
+      set.tilt_iterations = opt_.ground_tilt.iterations;
+      // dst becomes the interval means (the height-rate refit reads them; the rounded values
+      // stay in rdst).
+      if (interval_fit_.fit(corr, rf_.jacobian.data(), inlier_mask, plain_moments, init, fit_scale, tilt, tilt_prior, set,
+                            rf_.dst_x.data(), rf_.dst_y.data(), fit))
+        e.flags |= flag_dequantised;
+    } else if (tilt) {
+      fit = fit_ground_motion(plain_moments, f, init, fit_scale, true, tilt_prior, opt_.ground_tilt.iterations);
+    }
+    if (!fit.ok) return Refined{log_s, 0.0};
+    m.noise_m = fit.motion;
+    if (guard) {
+      const TiltedGroundFit plain =
+          fit_ground_motion(plain_moments, f, init, fit_scale, false, TiltPrior{}, opt_.ground_tilt.iterations);
+      if (plain.ok && !interval_fit_supported(plain.motion, noise, gather_mask(inlier_mask))) {
+        m.tx = plain.motion.tx, m.ty = plain.motion.ty, m.theta = plain.motion.theta;
+        m.final_m = plain.motion;
+        e.flags = std::uint16_t((e.flags & ~(flag_dequantised | flag_ground_tilt)) | flag_plain_fit);
+        return Refined{plain.motion.log_scale, fit_scale ? std::sqrt(std::max(0.0, plain.covariance(3, 3))) : 0.0};
+      }
+    }
+    m.tx = fit.motion.tx, m.ty = fit.motion.ty, m.theta = fit.motion.theta;
+    m.final_m = fit.motion;
+    if (tilt) {
+      // θ's variance grows by what separating the tilt costs it; otherwise the covariance
+      // stays RANSAC's (the one of the vectors as they came).
+      m.th_inflation = fit.theta_variance_inflation;
+      e.ground_tilt_rad = fit.motion.tilt;
+      e.flags |= flag_ground_tilt;
+    }
+    return Refined{fit.motion.log_scale, fit_scale ? std::sqrt(std::max(0.0, fit.covariance(3, 3))) : 0.0};
+  }
+
+  // 5. Metric: v = d_xy/Δt = t·h₀/(f·Δt), the paper's Eq. 7 with the exact height at t₀; its
+  // covariance the fit's or the clustered one where that is larger (encoder errors are correlated
+  // within a tile), plus the height's relative error.
+  void scale(const Interval& iv, const FieldFit& fit, EgoMotionEstimate& e) const noexcept {
+    const double k = fit.h0 / (double(cam_.focal()) * iv.dt);
+    e.velocity_mps = Eigen::Vector2d(fit.tx, fit.ty) * k;
+    e.velocity_cov << fit.cxx, fit.cxy, fit.cxy, fit.cyy;
+    if (fit.field_cov.template topLeftCorner<2, 2>().trace() > e.velocity_cov.trace())
+      e.velocity_cov = fit.field_cov.template topLeftCorner<2, 2>();
+    e.velocity_cov *= k * k;
+    const double rel_h = iv.h_cur > 0 ? iv.h_sigma / iv.h_cur : 0;
+    e.velocity_cov += e.velocity_mps * e.velocity_mps.transpose() * rel_h * rel_h;
+  }
+
+  // 6. The field's rotation ε is the yaw the gyro missed. Still (filters/stationary.hpp): velocity
+  // zero, the gyro's mean is its z bias, nothing fused. Otherwise ε teaches the z bias
+  // (filters/yaw_bias_filter.hpp) and the fused increment is the gyro's plus the variance-weighted
+  // share of ε. Returns that share.
+  double fuse_yaw(const Interval& iv, FieldFit& fit, EgoMotionEstimate& e) noexcept {
+    const double dt = iv.dt;
+    double eps = fit.theta;
+    const double inlier_ratio = double(e.inliers) / double(std::max<std::size_t>(1, fit.n));
+    const double g_var = gyro_increment_var(dt);
+    fit.th_var = std::max({fit.th_var, fit.field_cov(2, 2), opt_.yaw.vision_sigma_floor_rad * opt_.yaw.vision_sigma_floor_rad}) *
+                 fit.th_inflation;
+    const bool still = iv.gyro_still && iv.range_still &&
+                       stationary_.field_still(Eigen::Vector3d(fit.tx, fit.ty, fit.theta + iv.gyro_dyaw), fit.field_cov, g_var);
+    if (still) {
+      e.velocity_mps.setZero();
+      e.flags |= flag_stationary;
+      if (iv.gyro_ok && opt_.yaw.estimate_bias)
+        yaw_bias_.observe_still_rate(bias_.z(), iv.gyro_mean.z(), gyro_var_ / std::max(1.0, double(iv.gyro_mean_n)), dt);
+    } else if (iv.gyro_ok && opt_.yaw.estimate_bias && inlier_ratio >= opt_.yaw.min_inlier_ratio) {
+      const double vh = e.velocity_mps.norm() / std::max(iv.h_cur, 0.1);
+      yaw_bias_.observe_missed_yaw(bias_.z(), eps, dt, fit.th_var, g_var, vh, attitude_filter_.tilt_variance());
+    }
+    const double gvar = iv.gyro_ok ? g_var + yaw_bias_.variance() * dt * dt : 1e6;
+    const double w = gvar / (gvar + fit.th_var);
+    e.vision_yaw_rate_rps = (iv.gyro_dyaw + eps) / dt;
+    eps *= still ? 0.0 : w;
+    e.quality = quality(true, inlier_ratio, std::sqrt(e.velocity_cov.trace()), opt_.quality_sigma_mps);
+    return eps;
+  }
+
+  // 7. The state at t₁ and the planar pose. The fit's d is the chord p_k − p_{k−1} in the heading
+  // of frame k; the chord is parallel to the path's tangent at the interval's middle, so the
+  // velocity is expressed there: v_mid = R(Δψ/2)·v_k (in frame k's heading a no-slip turn would
+  // read a lateral v·sin(Δψ/2) on every frame). Without vision the last velocity is held.
+  void integrate(const Interval& iv, double eps, bool vision_ok, EgoMotionEstimate& e) noexcept {
+    const double dt = iv.dt;
+    R_wc_ = rot_z(eps) * iv.R_pred;
+    const double dyaw = wrap_angle(yaw_of(R_wc_) - yaw_of(iv.R_prev));  // fused Δψ
     e.yaw_rate_rps = dyaw / dt;
     if (!vision_ok) {
       e.vision_yaw_rate_rps = 0;
-      e.velocity_mps = last_velocity_;  // bridge: hold the last velocity
+      e.velocity_mps = last_velocity_;
       e.flags |= flag_bridged;
       e.quality = 0;
     } else {
-      // The fit's d is the chord p_k − p_{k−1} in the heading of frame k; the chord is parallel
-      // to the path's tangent at the interval's middle, so the velocity is expressed there:
-      // v_mid = R(Δψ/2)·v_k. In frame k's heading a no-slip turn would read a lateral
-      // v·sin(Δψ/2) on every frame.
-      const Eigen::Matrix2d mid_R_cur = rot2(0.5 * dyaw);
+      const Eigen::Matrix2d mid_R_cur = SE2<double>(0.5 * dyaw, Eigen::Vector2d::Zero()).rotation();
       e.velocity_mps = mid_R_cur * e.velocity_mps;
       e.velocity_cov = mid_R_cur * e.velocity_cov * mid_R_cur.transpose();
       last_velocity_ = e.velocity_mps;
     }
-    e.status = status;
-    e.valid = vision_ok;
     // The chord in the world: the velocity of the interval in its middle heading.
-    const Eigen::Vector2d dp = rot2(yaw_ + 0.5 * dyaw) * e.velocity_mps * dt;
+    const Eigen::Vector2d dp = SE2<double>(yaw_ + 0.5 * dyaw, Eigen::Vector2d::Zero()).rotation() * e.velocity_mps * dt;
     yaw_ += dyaw;
     x_ += dp.x();
     y_ += dp.y();
     fill_pose(e);
     e.gyro_bias_rps = bias_;
-    t_prev_ = t;
+    t_prev_ = iv.t;
     ++frame_index_;
-    return e;
   }
 
   // PlainFitGuardOptions: does the field span the rounding steps — at least σ̂/q of the components
@@ -763,7 +756,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     double moved2 = 0;  // the largest displacement the plain fit gives an inlier (level frame)
     for (std::size_t k = 0; k < count; ++k) {
       const std::size_t i = inlier_idx_[k];
-      const double sx = double(src_x_[i]), sy = double(src_y_[i]);
+      const double sx = double(rf_.src_x[i]), sy = double(rf_.src_y[i]);
       const double mx = A(0, 0) * sx + A(0, 1) * sy + b.x() - sx, my = A(1, 0) * sx + A(1, 1) * sy + b.y() - sy;
       moved2 = std::max(moved2, mx * mx + my * my);
     }
@@ -775,7 +768,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       const std::size_t i = inlier_idx_[k];
       double rx, ry;
       inlier_residual(true, A, b, i, rx, ry);
-      const S* j = &jac_[4 * i];
+      const S* j = rf_.jacobian_of(i);
       const double det = double(j[0] * j[3] - j[1] * j[2]);
       if (!(std::abs(det) > 1e-12)) continue;
       // The prediction's offset from the rounded value in raw pixels: −J⁻¹·r.
@@ -795,46 +788,11 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     return variance > 0 && (observed - expected) / std::sqrt(variance * deff) > opt_.plain_fit_guard.z_reject;
   }
 
-  // StationaryOptions' field part: (t_x, t_y, raw rotation) zero within its covariance for
-  // min_frames frames in a row.
-  bool field_still(const Eigen::Vector3d& x, const Eigen::Matrix3d& cov, double gyro_var) noexcept {
-    if (!opt_.stationary.enabled) return false;
-    Eigen::Matrix3d C = cov;
-    C(2, 2) += gyro_var;  // the raw rotation is the fit's plus the gyro's increment
-    still_frames_ = mahalanobis2(x, C) < opt_.stationary.chi2 ? still_frames_ + 1 : 0;
-    return still_frames_ >= std::max(1, opt_.stationary.min_frames);
-  }
-
-  static double mahalanobis2(const Eigen::Vector3d& d, const Eigen::Matrix3d& C) noexcept {
-    const Eigen::LDLT<Eigen::Matrix3d> ldlt(C);
-    if (ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0)) return HUGE_VAL;
-    return d.dot(ldlt.solve(d));
-  }
-
-  // StationaryOptions' gyro part over (t0, t1]: every axis flat (no sample further from the mean
-  // than the white noise explains) and its mean the bias within the mean's noise and the bias's σ.
-  bool gyro_is_still(double t0, double t1, Eigen::Vector3d& mean, std::size_t& n) const noexcept {
-    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    n = 0;
-    for (std::size_t i = 0; i < gyro_.size(); ++i)
-      if (gyro_[i].t_s > t0 && gyro_[i].t_s <= t1) sum += gyro_[i].rate_rps, ++n;
-    if (n < 2) return false;
-    mean = sum / double(n);
-    const double sd = std::sqrt(std::max(gyro_var_, 1e-10));
-    const double p_b[3] = {P_att_(2, 2), P_att_(3, 3), P_bz_};
-    for (int a = 0; a < 3; ++a)
-      if (std::abs(mean[a] - bias_[a]) > 3 * std::sqrt(gyro_var_ / double(n) + std::max(0.0, p_b[a])) + 0.002) return false;
-    for (std::size_t i = 0; i < gyro_.size(); ++i)
-      if (gyro_[i].t_s > t0 && gyro_[i].t_s <= t1 && ((gyro_[i].rate_rps - mean).cwiseAbs().maxCoeff() > 5 * sd + 0.002))
-        return false;
-    return true;
-  }
-
   // The correspondences in field_inlier_ (the last fit's) into inlier_idx_; returns their count.
   std::size_t gather_inliers(std::size_t n) noexcept {
     std::size_t m = 0;
     for (std::size_t i = 0; i < n; ++i)
-      if (field_inlier_[index_of_[i]]) inlier_idx_[m++] = static_cast<std::uint32_t>(i);
+      if (field_inlier_[rf_.field_index[i]]) inlier_idx_[m++] = static_cast<std::uint32_t>(i);
     return m;
   }
   // The same from a mask over the correspondences (RANSAC's).
@@ -848,8 +806,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   // The inliers' values as they came (rounded ones rounded) and the model's prediction for them.
   void inlier_residual(bool quantised, const Eigen::Matrix2d& A, const Eigen::Vector2d& b, std::size_t i, double& rx,
                        double& ry) const noexcept {
-    const double sx = double(src_x_[i]), sy = double(src_y_[i]);
-    const double qx = double(quantised ? rdst_x_[i] : dst_x_[i]), qy = double(quantised ? rdst_y_[i] : dst_y_[i]);
+    const double sx = double(rf_.src_x[i]), sy = double(rf_.src_y[i]);
+    const double qx = double(quantised ? rdst_x_[i] : rf_.dst_x[i]), qy = double(quantised ? rdst_y_[i] : rf_.dst_y[i]);
     rx = qx - (A(0, 0) * sx + A(0, 1) * sy + b.x());
     ry = qy - (A(1, 0) * sx + A(1, 1) * sy + b.y());
   }
@@ -866,7 +824,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           double rx, ry;
           inlier_residual(quantised, A, b, i, rx, ry);
           if (!quantised) return k % 2 ? ry : rx;
-          const S* j = &jac_[4 * i];
+          const S* j = rf_.jacobian_of(i);
           const double det = double(j[0] * j[3] - j[1] * j[2]);
           if (!(std::abs(det) > 1e-12)) return std::numeric_limits<double>::quiet_NaN();
           return k % 2 ? (-double(j[2]) * rx + double(j[0]) * ry) / det : (double(j[3]) * rx - double(j[1]) * ry) / det;
@@ -880,69 +838,28 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         });
   }
 
-  // Covariance of (t_x, t_y, θ) from the residuals, clustered by image tile: A⁻¹·B·A⁻¹ with
-  // A = Σ w·JᵀJ and B = Σ_tiles g·gᵀ, g = Σ_tile w·Jᵀr (the cluster-robust sandwich; Liang & Zeger
-  // 1986), times C/(C − 1) for C tiles. Encoder errors are correlated within a neighbourhood
-  // (the search of one block starts from its neighbours'), which a covariance from independent
-  // residuals does not see: on 2-px Pi vectors it said 2e-4 rad per frame where the yaw's scatter
-  // was 1e-3. Rounded values add what their residuals cannot show: a smooth field rounds alike, so
-  // all residuals can be zero while the motion is anywhere inside the step. That error, q²/12 + σ̂²
-  // per component, is counted as one shared error per tile and axis (B += v·vᵀ, v = Σ_tile J·sd).
-  Eigen::Matrix3d clustered_covariance(bool quantised, const GroundMotion& m, std::size_t count,
-                                       bool with_rounding = true) noexcept {
+  // The clustered covariance (robust/clustered_covariance.hpp) of the inliers' residuals under m;
+  // rounded values with their rounding error q²/12 + σ̂².
+  Eigen::Matrix3d clustered_covariance(bool quantised, const GroundMotion& m, std::size_t count) noexcept {
     Eigen::Matrix2d Am;
     Eigen::Vector2d bm;
     m.affine(double(cam_.focal()), Am, bm);
-    const double s = std::exp(m.log_scale), c = std::cos(m.theta), sn = std::sin(m.theta);
-    std::fill(cluster_sums_.begin(), cluster_sums_.end(), 0.0);
-    std::fill(round_sums_.begin(), round_sums_.end(), 0.0);
     const double q = opt_.dequantise.quantum_px;
-    const double round_sd =
-        quantised && with_rounding ? std::sqrt(q * q / 12 + noise_rounded_.sigma_px() * noise_rounded_.sigma_px()) : 0.0;
-    Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
-    for (std::size_t k = 0; k < count; ++k) {
+    const double round_sd = quantised ? std::sqrt(q * q / 12 + noise_rounded_.sigma_px() * noise_rounded_.sigma_px()) : 0.0;
+    return cluster_cov_(count, m.theta, m.log_scale, quantised, round_sd, [&](std::size_t k) {
+      ClusterDatum d;
       const std::size_t i = inlier_idx_[k];
-      double rx, ry;
-      inlier_residual(quantised, Am, bm, i, rx, ry);
-      const double sx = double(src_x_[i]), sy = double(src_y_[i]), w = double(weight_[i]);
-      const double jx = -s * (sn * sx + c * sy), jy = s * (c * sx - sn * sy);  // ∂(prediction)/∂θ
-      A(0, 0) += w, A(1, 1) += w, A(0, 2) += w * jx, A(1, 2) += w * jy, A(2, 2) += w * (jx * jx + jy * jy);
-      double* g = &cluster_sums_[4 * std::size_t(cluster_[i])];
-      g[0] += w * rx, g[1] += w * ry, g[2] += w * (jx * rx + jy * ry), g[3] += 1;
+      inlier_residual(quantised, Am, bm, i, d.rx, d.ry);
+      d.sx = double(rf_.src_x[i]), d.sy = double(rf_.src_y[i]), d.w = double(rf_.weight[i]);
+      d.tile = rf_.tile[i];
       if (quantised) {
-        // The rounding error in raw pixels, through the block's Jacobian into the level frame.
-        const S* j = &jac_[4 * i];
-        double* v = &round_sums_[6 * std::size_t(cluster_[i])];
-        const double ex_x = double(j[0]) * round_sd, ex_y = double(j[2]) * round_sd;  // raw x error → level (x, y)
-        const double ey_x = double(j[1]) * round_sd, ey_y = double(j[3]) * round_sd;  // raw y error
-        v[0] += w * ex_x, v[1] += w * ex_y, v[2] += w * (jx * ex_x + jy * ex_y);
-        v[3] += w * ey_x, v[4] += w * ey_y, v[5] += w * (jx * ey_x + jy * ey_y);
+        const S* j = rf_.jacobian_of(i);
+        for (int c = 0; c < 4; ++c) d.j[c] = double(j[c]);
       }
-    }
-    A(2, 0) = A(0, 2), A(2, 1) = A(1, 2);
-    Eigen::Matrix3d B = Eigen::Matrix3d::Zero();
-    std::size_t clusters = 0;
-    for (std::size_t t = 0; t + 3 < cluster_sums_.size(); t += 4) {
-      if (cluster_sums_[t + 3] == 0) continue;
-      const Eigen::Vector3d g(cluster_sums_[t], cluster_sums_[t + 1], cluster_sums_[t + 2]);
-      B += g * g.transpose();
-      if (quantised) {
-        const double* v = &round_sums_[6 * (t / 4)];
-        const Eigen::Vector3d vx(v[0], v[1], v[2]), vy(v[3], v[4], v[5]);
-        B += vx * vx.transpose() + vy * vy.transpose();
-      }
-      ++clusters;
-    }
-    const Eigen::LDLT<Eigen::Matrix3d> ldlt(A);
-    if (clusters < 4 || ldlt.info() != Eigen::Success || !(ldlt.vectorD().minCoeff() > 0)) return Eigen::Matrix3d::Zero();
-    const Eigen::Matrix3d Ai = ldlt.solve(Eigen::Matrix3d::Identity());
-    return Ai * B * Ai * (double(clusters) / double(clusters - 1));
+      return d;
+    });
   }
 
-  static Eigen::Matrix2d rot2(double a) noexcept {
-    const double c = std::cos(a), s = std::sin(a);
-    return (Eigen::Matrix2d() << c, -s, s, c).finished();
-  }
   void fill_pose(EgoMotionEstimate& e) const noexcept {
     e.x_m = x_;
     e.y_m = y_;
@@ -960,7 +877,6 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     t_prev_ = t;
     frame_index_ = 1;
     R_wc_.setIdentity();
-    P_bz_ = opt_.yaw.initial_bias_sigma_rps * opt_.yaw.initial_bias_sigma_rps;
     bool stationary_bias = false, stationary_z = false;
     // Initial bias from a stationary stretch before the first frame, axis by axis: a hovering
     // multirotor rocks about x/y (no flat rate there) but does not yaw, and its z bias — the one
@@ -996,15 +912,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         }
       }
     }
-    // A stationary start knows the bias to the noise of the mean; otherwise the turn-on bias σ.
-    const double b_sigma = stationary_bias ? 0.1 * opt_.attitude.initial_bias_sigma_rps : opt_.attitude.initial_bias_sigma_rps;
-    const double n2 = opt_.attitude.noise_rad * opt_.attitude.noise_rad, b2 = b_sigma * b_sigma;
-    const double o2 = opt_.attitude.offset_sigma_rad * opt_.attitude.offset_sigma_rad;
-    P_att_ = (Vector6() << n2 + o2, n2 + o2, b2, b2, o2, o2).finished().asDiagonal();
-    P_att_(0, 4) = P_att_(4, 0) = -o2;  // the first source tilt = truth + offset: δθ and o start anti-correlated
-    P_att_(1, 5) = P_att_(5, 1) = -o2;
-    offset_.setZero();
-    if (stationary_bias || stationary_z) P_bz_ *= 0.01;
+    attitude_filter_.start(stationary_bias);
+    yaw_bias_.start(stationary_bias || stationary_z);
     AttitudeSample as;
     if (attitude_.for_time(t, opt_.attitude.max_gap_s, as)) {
       R_wc_ = rotation_from_rpy(as.roll_rad, as.pitch_rad, 0.0) * opt_.attitude.body_R_camera;
@@ -1015,63 +924,9 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     }
   }
 
-  // Rectified correspondences in focal-scaled level coordinates: src = s·m_cur, dst = m_prev.
-  template <class Field>
-  Status build_correspondences(const Field& field, const Eigen::Matrix3d& level_R_cam, const Eigen::Matrix3d& prev_R_cur,
-                               S scale_pre, std::size_t& n, bool with_jacobian) noexcept {
-    const std::size_t total = field.size();
-    if (total > src_x_.size()) return Status::workspace_too_small;
-    const Eigen::Matrix<S, 3, 3> Lc = level_R_cam.cast<S>();
-    const Eigen::Matrix<S, 3, 3> Lp = (level_R_cam * prev_R_cur.transpose()).cast<S>();
-    const S f = cam_.focal();
-    const S inv_fx = S(1) / cam_.fx, inv_fy = S(1) / cam_.fy;
-    n = 0;
-    for (std::size_t i = 0; i < total; ++i) {
-      const auto mv = field[i];
-      field_inlier_[i] = 0;
-      if (!mv.valid) continue;
-      const Vec2 c = mv.centre_px.template cast<S>();
-      const Vec2 p = c + mv.displacement_px.template cast<S>();
-      const S w = S(mv.weight);
-      if (!c.allFinite() || !p.allFinite() || !std::isfinite(w) || w < S(0)) return Status::non_finite_input;
-      if (w == S(0)) continue;
-      const Vec2 nc = cam_.undistort(c), np = cam_.undistort(p);
-      const Vec3 lc = Lc * Vec3(nc.x(), nc.y(), S(1));
-      const Vec3 lp = Lp * Vec3(np.x(), np.y(), S(1));
-      if (!(lc.z() > S(0.05)) || !(lp.z() > S(0.05))) continue;  // ray at the horizon: not ground
-      const S kc = f * scale_pre / lc.z(), kp = f / lp.z();
-      src_x_[n] = lc.x() * kc;
-      src_y_[n] = lc.y() * kc;
-      dst_x_[n] = lp.x() * kp;
-      dst_y_[n] = lp.y() * kp;
-      if (with_jacobian) {
-        // d dst / d (raw pixel) at the rounded position: the projection of the rectifying rotation,
-        // kp·[I | −l_xy/l_z]·Lp[:, 0:2], after the undistortion (the inverse of the distortion's
-        // Jacobian, pixels → normalised). Written out: it runs for every vector.
-        const S ux = lp.x() * kp / f, uy = lp.y() * kp / f;
-        S a00 = kp * (Lp(0, 0) - ux * Lp(2, 0)), a01 = kp * (Lp(0, 1) - ux * Lp(2, 1));
-        S a10 = kp * (Lp(1, 0) - uy * Lp(2, 0)), a11 = kp * (Lp(1, 1) - uy * Lp(2, 1));
-        if (cam_.has_distortion()) {
-          const Eigen::Matrix<S, 2, 2> Jd = cam_.distort_jacobian(np).inverse();
-          const S b00 = a00 * Jd(0, 0) + a01 * Jd(1, 0), b01 = a00 * Jd(0, 1) + a01 * Jd(1, 1);
-          const S b10 = a10 * Jd(0, 0) + a11 * Jd(1, 0), b11 = a10 * Jd(0, 1) + a11 * Jd(1, 1);
-          a00 = b00, a01 = b01, a10 = b10, a11 = b11;
-        }
-        S* j = &jac_[4 * n];
-        j[0] = a00 * inv_fx, j[1] = a01 * inv_fy, j[2] = a10 * inv_fx, j[3] = a11 * inv_fy;
-      }
-      weight_[n] = w;
-      index_of_[n] = static_cast<std::uint32_t>(i);
-      cluster_[n] = static_cast<std::uint16_t>(std::clamp(int(double(c.y()) * inv_tile_px_), 0, tiles_y_ - 1) * tiles_x_ +
-                                               std::clamp(int(double(c.x()) * inv_tile_px_), 0, tiles_x_ - 1));
-      ++n;
-    }
-    return Status::ok;
-  }
-
   void copy_mask(Span<const std::uint8_t> mask) noexcept {
     for (std::size_t k = 0; k < mask.size(); ++k)
-      if (mask[k]) field_inlier_[index_of_[k]] = 1;
+      if (mask[k]) field_inlier_[rf_.field_index[k]] = 1;
   }
 
   EncoderNoiseEstimator rounded_noise() const noexcept {
@@ -1087,20 +942,17 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   GyroBuffer gyro_;
   HeightFilter height_;
   AttitudeBuffer attitude_;
-  std::vector<S> src_x_, src_y_, dst_x_, dst_y_, weight_;
-  std::vector<S> rdst_x_ = std::vector<S>(opt_.max_vectors), rdst_y_ = std::vector<S>(opt_.max_vectors);  // rounded dst, kept
-  std::vector<std::uint32_t> index_of_ = std::vector<std::uint32_t>(opt_.max_vectors);
-  std::vector<std::uint8_t> field_inlier_ = std::vector<std::uint8_t>(opt_.max_vectors, 0);
+  AttitudeFilter attitude_filter_;
+  YawBiasFilter yaw_bias_;
+  StationaryDetector stationary_;
+  RectifiedField<S> rf_;             // this frame's correspondences (pipeline/rectification.hpp)
+  ClusteredCovariance cluster_cov_;  // robust/clustered_covariance.hpp
   RansacWorkspace ransac_ws_;
+  std::vector<S> rdst_x_ = std::vector<S>(opt_.max_vectors), rdst_y_ = std::vector<S>(opt_.max_vectors);  // rounded dst, kept
+  std::vector<std::uint8_t> field_inlier_ = std::vector<std::uint8_t>(opt_.max_vectors, 0);
   std::vector<TruncatedNormalMean> tn_grid_;  // interval tables, one per σ of the noise grid
   const TruncatedNormalMean* tn_ = nullptr;   // this frame's
   EncoderNoiseEstimator noise_rounded_ = rounded_noise(), noise_subpel_ = subpel_noise();
-  std::vector<std::uint16_t> cluster_ = std::vector<std::uint16_t>(opt_.max_vectors);  // image tile per correspondence
-  std::vector<double> cluster_sums_;  // per tile: Σ w·Jᵀr (t_x, t_y, θ) and a count
-  std::vector<double> round_sums_;    // per tile: Σ w·Jᵀ·J_px·sd for a shared raw x and raw y rounding error
-  double tile_px_ = 64, inv_tile_px_ = 1.0 / 64;
-  int tiles_x_ = 1, tiles_y_ = 1;
-  std::vector<S> jac_;           // per correspondence: d dst / d raw px (row-major 2×2)
   IntervalFit<S> interval_fit_;  // the rounded vectors' fit (robust/dequantise.hpp)
   std::vector<std::uint32_t> inlier_idx_ = std::vector<std::uint32_t>(opt_.max_vectors);
 };

@@ -2,7 +2,8 @@
 // Robust fit of a whole motion-vector field in pixel coordinates: prev_T_curr maps a block centre
 // in the current frame to where its content was in the previous frame (centre + displacement).
 // This is the estimator a user calls on raw encoder or decoder output; the metric pipeline
-// (pipeline/ego_motion.hpp) builds its own rectified correspondences and calls ransac() directly.
+// (pipeline/ego_motion.hpp) rectifies the same usable vectors (field/usable_vectors.hpp) into the
+// level frame first (pipeline/rectification.hpp) and calls ransac() on them.
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
@@ -10,6 +11,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "egoflow/field/usable_vectors.hpp"
 #include "egoflow/robust/estimators.hpp"
 #include "egoflow/robust/ransac.hpp"
 
@@ -52,24 +54,17 @@ Status field_to_correspondences(const Field& field, FieldFitWorkspace<S>& ws, Co
   if (ws.capacity() < n) return Status::workspace_too_small;
   std::size_t k = 0;
   bool unit_weights = true;
-  for (std::size_t i = 0; i < n; ++i) {
-    const auto mv = field[i];
-    if (!mv.valid) continue;
-    const S cx = static_cast<S>(mv.centre_px.x()), cy = static_cast<S>(mv.centre_px.y());
-    const S dx = static_cast<S>(mv.displacement_px.x()), dy = static_cast<S>(mv.displacement_px.y());
-    const S w = static_cast<S>(mv.weight);
-    // One test for all five: a sum is finite only if every term is (and 0·NaN is NaN).
-    if (!std::isfinite(cx + cy + dx + dy + w) || w < S(0)) return Status::non_finite_input;
-    if (w == S(0)) continue;
+  const Status st = for_each_usable_vector<S>(field, [&](std::size_t i, const auto& c, const auto& p, S w) {
     unit_weights = unit_weights && w == S(1);
-    ws.src_x[k] = cx;
-    ws.src_y[k] = cy;
-    ws.dst_x[k] = cx + dx;
-    ws.dst_y[k] = cy + dy;
+    ws.src_x[k] = c.x();
+    ws.src_y[k] = c.y();
+    ws.dst_x[k] = p.x();
+    ws.dst_y[k] = p.y();
     ws.weight[k] = w;
     ws.field_index[k] = static_cast<std::uint32_t>(i);
     ++k;
-  }
+  });
+  if (st != Status::ok) return st;
   ws.all_used = k == n;
   out = Correspondences<S>{
       ws.src_x.data(), ws.src_y.data(), ws.dst_x.data(), ws.dst_y.data(), unit_weights ? nullptr : ws.weight.data(), k};
