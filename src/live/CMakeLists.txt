@@ -1,7 +1,8 @@
 # egoflow::live — the sensor on the vehicle: device (or file stand-in) sources through the same
 # pipeline as replay, CSV/UDP output, recording. Devices come from whichever backends are built.
+find_package(yaml-cpp REQUIRED)
 add_library(egoflow_live STATIC config.cpp live.cpp)
-target_link_libraries(egoflow_live PUBLIC egoflow_runtime PRIVATE egoflow_pi Threads::Threads)
+target_link_libraries(egoflow_live PUBLIC egoflow_runtime PRIVATE egoflow_pi Threads::Threads yaml-cpp)
 foreach(_c i2c serial gpio mavlink)
   if(TARGET egoflow_${_c})
     string(TOUPPER ${_c} _C)

@@ -1,11 +1,11 @@
-// egoflow.yaml: a two-level subset of YAML (sections of `key: value` scalars, `#` comments).
-// Written here rather than taken from a YAML library: none is among the project's dependencies,
-// OpenCV's FileStorage would map OpenCV into the sensor process, and the subset needs no more.
+// egoflow.yaml: sections of `key: value` settings, read with yaml-cpp; every key is checked against
+// the ones known here, and every error names the file and line.
+#include <yaml-cpp/yaml.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <map>
-#include <sstream>
 #include <vector>
 
 #include "egoflow/live/live.hpp"
@@ -16,53 +16,42 @@ namespace {
 
 using recorded::FormatError;
 
-std::string trim(const std::string& s) {
-  const auto a = s.find_first_not_of(" \t\r");
-  if (a == std::string::npos) return "";
-  const auto b = s.find_last_not_of(" \t\r");
-  return s.substr(a, b - a + 1);
-}
-
 struct Value {
-  std::string text;
+  YAML::Node node;
   std::size_t line = 0;
 };
+
+// A node's text: a scalar's as written (quotes removed by the parser), "" for a null.
+std::string text_of(const YAML::Node& n) { return n.IsScalar() ? n.Scalar() : std::string(); }
 
 class Reader {
  public:
   Reader(std::string path, std::map<std::string, Value> values) : path_(std::move(path)), v_(std::move(values)) {}
   bool has(const std::string& key) const { return v_.count(key) != 0; }
-  std::string str(const std::string& key, const std::string& def) const { return has(key) ? v_.at(key).text : def; }
+  std::string str(const std::string& key, const std::string& def) const {
+    if (!has(key)) return def;
+    const Value& v = v_.at(key);
+    if (!v.node.IsScalar() && !v.node.IsNull()) throw error(v, key + ": expected a single value");
+    return text_of(v.node);
+  }
   double num(const std::string& key, double def) const {
     if (!has(key)) return def;
     const Value& v = v_.at(key);
-    char* end = nullptr;
-    const double d = std::strtod(v.text.c_str(), &end);
-    if (v.text.empty() || *end || !std::isfinite(d)) throw error(v, key + ": expected a number, found '" + v.text + "'");
-    return d;
+    return number(v, key, text_of(v.node));
   }
   bool flag(const std::string& key, bool def) const {
     if (!has(key)) return def;
     const Value& v = v_.at(key);
-    if (v.text == "true" || v.text == "yes" || v.text == "on") return true;
-    if (v.text == "false" || v.text == "no" || v.text == "off") return false;
-    throw error(v, key + ": expected true or false, found '" + v.text + "'");
+    const std::string t = text_of(v.node);
+    if (t == "true" || t == "yes" || t == "on") return true;
+    if (t == "false" || t == "no" || t == "off") return false;
+    throw error(v, key + ": expected true or false, found '" + t + "'");
   }
   std::vector<double> numbers(const std::string& key, std::size_t n) const {
     const Value& v = v_.at(key);
-    std::string body = v.text;
-    if (body.size() < 2 || body.front() != '[' || body.back() != ']')
-      throw error(v, key + ": expected [" + std::to_string(n) + " numbers]");
-    std::stringstream ss(body.substr(1, body.size() - 2));
+    if (!v.node.IsSequence()) throw error(v, key + ": expected [" + std::to_string(n) + " numbers]");
     std::vector<double> out;
-    std::string tok;
-    while (std::getline(ss, tok, ',')) {
-      tok = trim(tok);
-      char* end = nullptr;
-      const double d = std::strtod(tok.c_str(), &end);
-      if (tok.empty() || *end || !std::isfinite(d)) throw error(v, key + ": expected a number, found '" + tok + "'");
-      out.push_back(d);
-    }
+    for (const auto& x : v.node) out.push_back(number(v, key, text_of(x)));
     if (out.size() != n)
       throw error(v, key + ": expected " + std::to_string(n) + " numbers, found " + std::to_string(out.size()));
     return out;
@@ -73,6 +62,12 @@ class Reader {
   const Value& at(const std::string& key) const { return v_.at(key); }
 
  private:
+  double number(const Value& v, const std::string& key, const std::string& t) const {
+    char* end = nullptr;
+    const double d = std::strtod(t.c_str(), &end);
+    if (t.empty() || *end || !std::isfinite(d)) throw error(v, key + ": expected a number, found '" + t + "'");
+    return d;
+  }
   std::string path_;
   std::map<std::string, Value> v_;
 };
@@ -100,48 +95,45 @@ std::string join(const std::vector<std::string>& v) {
 }  // namespace
 
 LiveConfig read_config(const std::string& path) {
-  std::FILE* f = std::fopen(path.c_str(), "rb");
-  if (!f) throw FormatError(path + ": cannot open the configuration");
-  std::map<std::string, Value> values;
-  std::string line, section;
-  std::size_t n = 0;
+  YAML::Node root;
   try {
-    while (recorded::read_line(f, line)) {
-      ++n;
-      const auto hash = line.find('#');
-      const std::string body = hash == std::string::npos ? line : line.substr(0, hash);
-      const std::string t = trim(body);
-      if (t.empty() || t == "---") continue;
-      const auto colon = t.find(':');
-      if (colon == std::string::npos)
-        throw FormatError(path + ":" + std::to_string(n) + ": expected 'key: value' or 'section:', found '" + t + "'");
-      const std::string key = trim(t.substr(0, colon)), value = trim(t.substr(colon + 1));
-      const bool indented = body[0] == ' ' || body[0] == '\t';
-      if (!indented) {
-        if (!value.empty())
-          throw FormatError(path + ":" + std::to_string(n) + ": '" + key + "' must be a section (its keys indented below it)");
-        std::vector<std::string> sections;
-        for (const auto& [s, keys] : known_keys()) sections.push_back(s);
-        if (!known_keys().count(key))
-          throw FormatError(path + ":" + std::to_string(n) + ": unknown section '" + key + "' (sections: " + join(sections) +
-                            ")");
-        section = key;
-        continue;
-      }
-      if (section.empty()) throw FormatError(path + ":" + std::to_string(n) + ": '" + key + "' outside a section");
-      const auto& keys = known_keys().at(section);
-      if (std::find(keys.begin(), keys.end(), key) == keys.end())
-        throw FormatError(path + ":" + std::to_string(n) + ": unknown key '" + key + "' in section " + section +
-                          " (keys: " + join(keys) + ")");
-      std::string v = value;
-      if (v.size() >= 2 && (v.front() == '"' || v.front() == '\'') && v.back() == v.front()) v = v.substr(1, v.size() - 2);
-      values[section + "." + key] = Value{v, n};
-    }
-  } catch (...) {
-    std::fclose(f);
-    throw;
+    root = YAML::LoadFile(path);
+  } catch (const YAML::BadFile&) {
+    throw FormatError(path + ": cannot open the configuration");
+  } catch (const YAML::Exception& e) {
+    throw FormatError(path + ":" + std::to_string(e.mark.line + 1) + ":" + std::to_string(e.mark.column + 1) +
+                      ": expected YAML: 'section:' lines with indented 'key: value' settings (yaml-cpp: " + e.msg + ")");
   }
-  std::fclose(f);
+  auto line_of = [](const YAML::Node& n) { return std::to_string(n.Mark().line + 1); };
+  if (root.IsNull()) root = YAML::Node(YAML::NodeType::Map);  // an empty file: every default
+  if (!root.IsMap())
+    throw FormatError(path + ":" + line_of(root) + ": expected 'key: value' or 'section:', found '" + text_of(root) + "'");
+  std::vector<std::string> sections;
+  for (const auto& [name, keys] : known_keys()) sections.push_back(name);
+  std::map<std::string, Value> values;
+  for (const auto& sec : root) {
+    const std::string name = sec.first.Scalar();
+    const std::string at = path + ":" + line_of(sec.first) + ": ";
+    const bool known = known_keys().count(name) != 0;
+    if (sec.second.IsScalar()) {
+      // A key at the top level: one that belongs in a section, or a section without its keys.
+      if (known) throw FormatError(at + "'" + name + "' must be a section (its keys indented below it)");
+      bool in_some = false;
+      for (const auto& [s2, keys] : known_keys()) in_some = in_some || std::find(keys.begin(), keys.end(), name) != keys.end();
+      if (in_some) throw FormatError(at + "'" + name + "' outside a section");
+    }
+    if (!known) throw FormatError(at + "unknown section '" + name + "' (sections: " + join(sections) + ")");
+    if (sec.second.IsNull()) continue;
+    if (!sec.second.IsMap()) throw FormatError(at + "'" + name + "' must be a section (its keys indented below it)");
+    const auto& keys = known_keys().at(name);
+    for (const auto& kv : sec.second) {
+      const std::string key = kv.first.Scalar();
+      if (std::find(keys.begin(), keys.end(), key) == keys.end())
+        throw FormatError(path + ":" + line_of(kv.first) + ": unknown key '" + key + "' in section " + name +
+                          " (keys: " + join(keys) + ")");
+      values[name + "." + key] = Value{kv.second, std::size_t(kv.first.Mark().line + 1)};
+    }
+  }
   const Reader r(path, values);
   LiveConfig c;
   c.camera_path = r.str("camera.calibration", "");

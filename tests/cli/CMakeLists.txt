@@ -123,7 +123,7 @@ if(TARGET egoflow_live)
   egoflow_expect_exit(cli_sensors_serial_not_a_tty EXIT 2 EXPECT "not a serial port" WITHIN_S 3
                       COMMAND ${EGOFLOW_TEST_TOOL} sensors --range serial:${CMAKE_CURRENT_SOURCE_DIR}/check_png.cmake --count 1)
   add_test(NAME cli_live_bad_config COMMAND egoflow live -c ${CMAKE_CURRENT_SOURCE_DIR}/check_png.cmake)
-  set_tests_properties(cli_live_bad_config PROPERTIES PASS_REGULAR_EXPRESSION "check_png.cmake:2: expected .key: value.")
+  set_tests_properties(cli_live_bad_config PROPERTIES PASS_REGULAR_EXPRESSION "check_png.cmake:3:[0-9]+: expected YAML: .section:. lines")
 endif()
 if(TARGET egoflow_live AND TARGET egoflow_camera_plugin)
   set(_cam_cfg ${CMAKE_CURRENT_BINARY_DIR}/camera.yaml.live)

@@ -305,6 +305,17 @@ TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][co
   check("output:\n  status: maybe\n", "c.yaml:2: status: expected auto, on or off");
   check("range:\n  min_m: 0.5\n  max_m: 0.4\n", "c.yaml:3: range limits: expected 0 <= min_m < max_m");
   check("motion source\n", "c.yaml:1: expected 'key: value'");
+  check("gyro:\n  camera_R_gyro: [1, 0, 0\n", "c.yaml:3:1: expected YAML: 'section:' lines");  // unterminated list
+  check("gyro: none\n", "c.yaml:1: 'gyro' must be a section");
+  {
+    // YAML's block lists are lists too (yaml-cpp reads the file).
+    const std::string path = dir + "/block.yaml";
+    std::ofstream(path) << "# a comment\ncamera:\n  camera_R_body:\n    - 0\n    - 1\n    - 0\n    - -1\n    - 0\n    - 0\n"
+                           "    - 0\n    - 0\n    - 1\noutput:\n  csv: \"out.csv\"  # quoted\n";
+    const live::LiveConfig b = live::read_config(path);
+    CHECK(b.camera_R_body.isApprox((Eigen::Matrix3d() << 0, 1, 0, -1, 0, 0, 0, 0, 1).finished()));
+    CHECK(b.csv == "out.csv");
+  }
   CHECK_THROWS_WITH(live::read_config(dir + "/missing.yaml"), Catch::Contains("missing.yaml"));
   // A source that cannot be opened names itself.
   live::LiveConfig c;

@@ -229,6 +229,9 @@ TEST_CASE("An unreadable camera.yaml", "[recording][errors]") {
              "%YAML:1.0\nimage_width: 480\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n"
              "   rows: 3\n   cols: 3\n   dt: d\n   data: [ 530., 0., 239.5, 0., oops, 239.5, 0., 0., 1. ]\n");
   CHECK_THROWS_WITH(run(dir), Contains("camera.yaml:8:") && Contains("'oops'"));
+  write_file(dir + "/camera.yaml",
+             "%YAML:1.0\nimage_width: 480\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   data: [ 530., 0.\n");
+  CHECK_THROWS_WITH(run(dir), Contains("camera.yaml:6:") && Contains("expected YAML"));  // the list never ends
   write_file(dir + "/camera.yaml", "this is not yaml at all\n");
   CHECK_THROWS_WITH(run(dir), Contains("camera.yaml:1:") && Contains("key: value"));
   write_file(dir + "/camera.yaml", std::string("\x00\x01\x02", 3));

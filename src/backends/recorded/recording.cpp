@@ -1,10 +1,11 @@
-// Readers and writers of the recording format. Hand-written on purpose: the recorded backend must
-// not depend on OpenCV (cv::FileStorage would read camera.yaml, but its errors name neither the
-// line nor what was expected), and the CSVs are a fixed numeric subset that std::from_chars parses
-// exactly and fast.
+// Readers and writers of the recording format. camera.yaml is read with yaml-cpp (OpenCV's
+// FileStorage would read it too, but the recorded backend must not depend on OpenCV, and its errors
+// name neither the line nor what was expected). The CSVs are hand-written readers on purpose: a
+// fixed numeric subset that std::from_chars parses exactly and fast, with file:line errors.
 #include "egoflow/recorded/recording.hpp"
 
 #include <sys/stat.h>
+#include <yaml-cpp/yaml.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -76,84 +77,71 @@ bool file_exists(const std::string& path) {
 // ------------------------------------------------------------------------------ camera.yaml
 
 CameraModel<double> read_camera_yaml(const std::string& path) {
-  std::FILE* f = open_or_throw(path, "rb");
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> guard(f, &std::fclose);
-  std::map<std::string, std::string> scalars;
+  std::string text;
+  {
+    std::FILE* f = open_or_throw(path, "rb");
+    std::unique_ptr<std::FILE, int (*)(std::FILE*)> guard(f, &std::fclose);
+    char buf[4096];
+    std::size_t got;
+    while ((got = std::fread(buf, 1, sizeof buf, f)) > 0) text.append(buf, got);
+  }
+  // yaml-cpp parses OpenCV's FileStorage output as it is: the non-standard '%YAML:1.0' line is an
+  // unknown directive to it, '!!opencv-matrix' a tag. Marks are 0-based lines.
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw FormatError(path + ":" + std::to_string(e.mark.line + 1) + ":" + std::to_string(e.mark.column + 1) +
+                      ": expected YAML 'key: value' lines as OpenCV's FileStorage writes them (yaml-cpp: " + e.msg + ")");
+  }
+  if (!root.IsMap()) {
+    const std::string t = trim(text.substr(0, text.find('\n')));
+    throw FormatError(where(path, root.IsNull() ? 1 : std::size_t(root.Mark().line + 1)) + "expected 'key: value', found " +
+                      quoted(t));
+  }
+  auto line_of = [](const YAML::Node& n) { return std::size_t(n.Mark().line + 1); };
+  std::map<std::string, std::pair<std::string, std::size_t>> scalars;  // value, line
   struct Matrix {
     int rows = -1, cols = -1;
     std::vector<double> data;
     std::size_t line = 0;
   };
   std::map<std::string, Matrix> matrices;
-  std::string line, current;  // current: matrix being read
-  std::size_t n = 0;
-  bool in_data = false;
-  std::string data_text;
-  std::size_t data_line = 0;
-  auto finish_data = [&]() {
-    Matrix& m = matrices[current];
-    std::string body = data_text;
-    const auto open = body.find('[');
-    const auto close = body.rfind(']');
-    if (open == std::string::npos || close == std::string::npos || close < open)
-      throw FormatError(where(path, data_line) + "expected 'data: [ ... ]' for " + current);
-    body = body.substr(open + 1, close - open - 1);
-    std::stringstream ss(body);
-    std::string tok;
-    while (std::getline(ss, tok, ',')) {
-      double v;
-      const std::string t = trim(tok);
-      if (t.empty()) continue;
-      if (!parse_double(t.data(), t.data() + t.size(), v))
-        throw FormatError(where(path, data_line) + "expected a number in " + current + " data, found " + quoted(t));
-      m.data.push_back(v);
-    }
-    in_data = false;
-  };
-  while (read_line(f, line)) {
-    ++n;
-    if (in_data) {
-      data_text += " " + line;
-      if (line.find(']') != std::string::npos) finish_data();
+  for (const auto& kv : root) {
+    const std::string key = kv.first.Scalar();
+    const YAML::Node& v = kv.second;
+    if (v.IsScalar()) {
+      scalars[key] = {v.Scalar(), line_of(kv.first)};
       continue;
     }
-    const std::string t = trim(line);
-    if (t.empty() || t[0] == '#') continue;
-    if (n == 1 && t.rfind("%YAML", 0) == 0) continue;
-    if (t == "---") continue;
-    const auto colon = t.find(':');
-    if (colon == std::string::npos) throw FormatError(where(path, n) + "expected 'key: value', found " + quoted(t));
-    const std::string key = trim(t.substr(0, colon));
-    const std::string value = trim(t.substr(colon + 1));
-    const bool indented = !line.empty() && (line[0] == ' ' || line[0] == '\t');
-    if (indented && !current.empty()) {
-      Matrix& m = matrices[current];
-      if (key == "rows" || key == "cols") {
-        double v;
-        if (!parse_double(value.data(), value.data() + value.size(), v) || v != std::floor(v) || v < 1)
-          throw FormatError(where(path, n) + "expected a positive whole number for " + key + ", found " + quoted(value));
-        (key == "rows" ? m.rows : m.cols) = int(v);
-      } else if (key == "dt") {
+    if (!v.IsMap()) continue;  // other structure: not ours to read
+    Matrix& m = matrices[key];
+    m.line = line_of(kv.first);
+    for (const auto& field : v) {
+      const std::string k = field.first.Scalar();
+      const std::size_t at = line_of(field.first);
+      if (k == "rows" || k == "cols") {
+        double d;
+        const std::string t = field.second.IsScalar() ? field.second.Scalar() : std::string();
+        if (!parse_double(t.data(), t.data() + t.size(), d) || d != std::floor(d) || d < 1)
+          throw FormatError(where(path, at) + "expected a positive whole number for " + k + ", found " + quoted(t));
+        (k == "rows" ? m.rows : m.cols) = int(d);
+      } else if (k == "dt") {
         // any element type is read as double
-      } else if (key == "data") {
-        data_text = value;
-        data_line = n;
-        in_data = true;
-        if (value.find(']') != std::string::npos) finish_data();
+      } else if (k == "data") {
+        if (!field.second.IsSequence()) throw FormatError(where(path, at) + "expected 'data: [ ... ]' for " + key);
+        for (const auto& x : field.second) {
+          double d;
+          const std::string t = x.IsScalar() ? x.Scalar() : std::string("(not a number)");
+          if (!parse_double(t.data(), t.data() + t.size(), d))
+            throw FormatError(where(path, line_of(x)) + "expected a number in " + key + " data, found " + quoted(t));
+          m.data.push_back(d);
+        }
       } else {
-        throw FormatError(where(path, n) + "unexpected key " + quoted(key) + " in matrix " + current);
+        throw FormatError(where(path, at) + "unexpected key " + quoted(k) + " in matrix " + key);
       }
-      continue;
-    }
-    current.clear();
-    if (value.rfind("!!opencv-matrix", 0) == 0) {
-      current = key;
-      matrices[key].line = n;
-    } else {
-      scalars[key] = value;
     }
   }
-  if (in_data) throw FormatError(where(path, data_line) + "unterminated 'data: [' list (missing ']')");
 
   CameraModel<double> cam;
   auto scalar = [&](const char* key, bool required, double fallback) {
@@ -163,8 +151,9 @@ CameraModel<double> read_camera_yaml(const std::string& path) {
       return fallback;
     }
     double v;
-    if (!parse_double(it->second.data(), it->second.data() + it->second.size(), v))
-      throw FormatError(path + ": expected a number for '" + key + "', found " + quoted(it->second));
+    const std::string& t = it->second.first;
+    if (!parse_double(t.data(), t.data() + t.size(), v))
+      throw FormatError(where(path, it->second.second) + "expected a number for '" + key + "', found " + quoted(t));
     return v;
   };
   const double w = scalar("image_width", true, 0), h = scalar("image_height", true, 0);
