@@ -46,3 +46,12 @@ record:
 estimator:
   model: se2
   float: true                             # single precision, as on the Pi
+  # The fit's options (replay's flags of the same names); the defaults shown.
+  # dequantise: true                      # rounded vectors (raspivid) fitted as their 2-px intervals
+  # ground_tilt: true                     # the ground's residual tilt fitted with the motion
+  # slope_sigma_deg: 0.29                 # prior sigma of the ground slope
+  # vector_sigma_px: 0.25                 # the encoder's vector error: initial value...
+  # learn_vector_sigma: true              # ...then learnt from the data
+  # plain_fit_guard: true                 # plain least squares where the interval model is not supported
+  # stationary: true                      # still vehicle: velocity 0, gyro bias from the gyro
+  # yaw_sigma_floor_rad: 0                # floor on the per-frame sigma of the vision yaw

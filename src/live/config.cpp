@@ -8,6 +8,7 @@
 #include <map>
 #include <vector>
 
+#include "egoflow/constants.hpp"
 #include "egoflow/live/live.hpp"
 
 namespace egoflow::live {
@@ -81,7 +82,9 @@ const std::map<std::string, std::vector<std::string>>& known_keys() {
       {"attitude", {"source"}},
       {"output", {"csv", "udp", "status", "mavlink", "mavlink_profile"}},
       {"record", {"dir"}},
-      {"estimator", {"model", "fixed_height_m", "float"}},
+      {"estimator",
+       {"model", "fixed_height_m", "float", "dequantise", "ground_tilt", "slope_sigma_deg", "vector_sigma_px",
+        "learn_vector_sigma", "plain_fit_guard", "stationary", "yaw_sigma_floor_rad"}},
   };
   return k;
 }
@@ -187,6 +190,25 @@ LiveConfig read_config(const std::string& path) {
   c.pipeline.estimator.model = model == "similarity" ? MotionModel::similarity : MotionModel::se2;
   c.pipeline.fixed_height_m = r.num("estimator.fixed_height_m", 0);
   c.pipeline.single_precision = r.flag("estimator.float", false);
+  // The fit's options, as replay's flags name them (--no-dequantise, --vector-sigma, ...).
+  EgoMotionOptions& eo = c.pipeline.estimator;
+  // Each only where the file sets it (a default converted back and forth could move a last bit).
+  auto number = [&](const std::string& key, bool zero_ok, double scale, double& out) {
+    if (!r.has(key)) return;
+    const double v = r.num(key, 0);
+    if (!(v > 0 || (zero_ok && v == 0)))
+      throw r.error(r.at(key), key.substr(key.find('.') + 1) + ": expected a " + (zero_ok ? "non-negative" : "positive") +
+                                   " number, found '" + r.str(key, "") + "'");
+    out = v * scale;
+  };
+  eo.dequantise.enabled = r.flag("estimator.dequantise", eo.dequantise.enabled);
+  eo.ground_tilt.enabled = r.flag("estimator.ground_tilt", eo.ground_tilt.enabled);
+  number("estimator.slope_sigma_deg", true, kPi / 180, eo.ground_tilt.slope_sigma_rad);
+  number("estimator.vector_sigma_px", false, 1.0, eo.dequantise.noise_sigma_px);
+  eo.encoder_noise.estimate = r.flag("estimator.learn_vector_sigma", eo.encoder_noise.estimate);
+  eo.plain_fit_guard.enabled = r.flag("estimator.plain_fit_guard", eo.plain_fit_guard.enabled);
+  eo.stationary.enabled = r.flag("estimator.stationary", eo.stationary.enabled);
+  number("estimator.yaw_sigma_floor_rad", true, 1.0, eo.yaw.vision_sigma_floor_rad);
   return c;
 }
 

@@ -307,6 +307,30 @@ TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][co
   check("motion source\n", "c.yaml:1: expected 'key: value'");
   check("gyro:\n  camera_R_gyro: [1, 0, 0\n", "c.yaml:3:1: expected YAML: 'section:' lines");  // unterminated list
   check("gyro: none\n", "c.yaml:1: 'gyro' must be a section");
+  check("estimator:\n  vector_sigma_px: 0\n", "c.yaml:2: vector_sigma_px: expected a positive number, found '0'");
+  check("estimator:\n  stationary: maybe\n", "c.yaml:2: estimator.stationary: expected true or false");
+  {
+    // The fit's options, as replay's flags set them; absent keys leave the defaults untouched.
+    const std::string path = dir + "/fit.yaml";
+    std::ofstream(path)
+        << "estimator:\n  dequantise: false\n  ground_tilt: off\n  slope_sigma_deg: 0.5\n  vector_sigma_px: 0.4\n"
+           "  learn_vector_sigma: no\n  plain_fit_guard: false\n  stationary: false\n  yaw_sigma_floor_rad: 0.001\n";
+    const EgoMotionOptions o = live::read_config(path).pipeline.estimator;
+    CHECK_FALSE(o.dequantise.enabled);
+    CHECK_FALSE(o.ground_tilt.enabled);
+    CHECK(o.ground_tilt.slope_sigma_rad == Approx(0.5 * kPi / 180));
+    CHECK(o.dequantise.noise_sigma_px == 0.4);
+    CHECK_FALSE(o.encoder_noise.estimate);
+    CHECK_FALSE(o.plain_fit_guard.enabled);
+    CHECK_FALSE(o.stationary.enabled);
+    CHECK(o.yaw.vision_sigma_floor_rad == 0.001);
+    const std::string bare = dir + "/bare.yaml";
+    std::ofstream(bare) << "estimator:\n  model: se2\n";
+    const EgoMotionOptions d = live::read_config(bare).pipeline.estimator, def{};
+    CHECK(d.ground_tilt.slope_sigma_rad == def.ground_tilt.slope_sigma_rad);
+    CHECK(d.dequantise.noise_sigma_px == def.dequantise.noise_sigma_px);
+    CHECK(d.stationary.enabled);
+  }
   {
     // YAML's block lists are lists too (yaml-cpp reads the file).
     const std::string path = dir + "/block.yaml";

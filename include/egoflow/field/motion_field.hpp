@@ -101,21 +101,19 @@ class InlineVectorFieldView {
 
   MotionVector<S> operator[](std::size_t i) const noexcept {
     const int cols = layout_.mb_cols();
-    const int row = static_cast<int>(i / static_cast<std::size_t>(cols));
-    const int col = static_cast<int>(i % static_cast<std::size_t>(cols));
-    const std::uint8_t* rec = bytes_ + (static_cast<std::size_t>(row) * static_cast<std::size_t>(layout_.stride_records()) +
-                                        static_cast<std::size_t>(col)) *
-                                           InlineVectorLayout::record_bytes;
-    MotionVector<S> mv;
-    const S half = S(layout_.block_px) / S(2) - S(0.5);  // centre of a block, pixel-centre coordinates
-    mv.centre_px = {S(col * layout_.block_px) + half, S(row * layout_.block_px) + half};
-    mv.displacement_px = {S(static_cast<std::int8_t>(rec[0])), S(static_cast<std::int8_t>(rec[1]))};
-    mv.sad = static_cast<std::uint32_t>(rec[2]) | (static_cast<std::uint32_t>(rec[3]) << 8);
-    mv.width_px = mv.height_px = static_cast<std::uint16_t>(layout_.block_px);
-    mv.weight = S(1);
-    // Blocks that hang over the image edge (height not a multiple of 16) are still measurements.
-    mv.valid = true;
-    return mv;
+    return at(static_cast<int>(i / static_cast<std::size_t>(cols)), static_cast<int>(i % static_cast<std::size_t>(cols)));
+  }
+
+  /// fn(i, vector) for every block in index order, without operator[]'s division per block; stops
+  /// where fn returns false.
+  template <class Fn>
+  void for_each(Fn&& fn) const noexcept {
+    if (!bytes_) return;
+    const int rows = layout_.mb_rows(), cols = layout_.mb_cols();
+    std::size_t i = 0;
+    for (int r = 0; r < rows; ++r)
+      for (int c = 0; c < cols; ++c, ++i)
+        if (!fn(i, at(r, c))) return;
   }
 
   /// The Pi encoder's I-frame signature: every block's vector *and SAD* zero (its intra frames,
@@ -135,6 +133,22 @@ class InlineVectorFieldView {
   }
 
  private:
+  MotionVector<S> at(int row, int col) const noexcept {
+    const std::uint8_t* rec = bytes_ + (static_cast<std::size_t>(row) * static_cast<std::size_t>(layout_.stride_records()) +
+                                        static_cast<std::size_t>(col)) *
+                                           InlineVectorLayout::record_bytes;
+    MotionVector<S> mv;
+    const S half = S(layout_.block_px) / S(2) - S(0.5);  // centre of a block, pixel-centre coordinates
+    mv.centre_px = {S(col * layout_.block_px) + half, S(row * layout_.block_px) + half};
+    mv.displacement_px = {S(static_cast<std::int8_t>(rec[0])), S(static_cast<std::int8_t>(rec[1]))};
+    mv.sad = static_cast<std::uint32_t>(rec[2]) | (static_cast<std::uint32_t>(rec[3]) << 8);
+    mv.width_px = mv.height_px = static_cast<std::uint16_t>(layout_.block_px);
+    mv.weight = S(1);
+    // Blocks that hang over the image edge (height not a multiple of 16) are still measurements.
+    mv.valid = true;
+    return mv;
+  }
+
   const std::uint8_t* bytes_ = nullptr;
   InlineVectorLayout layout_{};
   double t_s_ = 0.0;

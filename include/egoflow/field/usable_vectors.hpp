@@ -5,30 +5,51 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <cstddef>
+#include <type_traits>
+#include <utility>
 
 #include "egoflow/status.hpp"
 
 namespace egoflow {
 
+namespace detail {
+template <class Field, class = void>
+struct has_for_each : std::false_type {};
+template <class Field>
+struct has_for_each<Field, std::void_t<decltype(std::declval<const Field&>().for_each(
+                               std::declval<bool (*)(std::size_t, const decltype(std::declval<const Field&>()[0])&)>()))>>
+    : std::true_type {};
+}  // namespace detail
+
 /// Calls use(i, centre_px, previous_px, weight) for every usable entry i of field, in order,
 /// with the values in the scalar S. Returns non_finite_input at the first bad entry (entries
-/// before it have been used).
+/// before it have been used). A field with for_each(fn) (InlineVectorFieldView: no division per
+/// block) is walked with it.
 template <class S, class Field, class Use>
 Status for_each_usable_vector(const Field& field, Use&& use) noexcept {
   using Vec2 = Eigen::Matrix<S, 2, 1>;
-  const std::size_t n = field.size();
-  for (std::size_t i = 0; i < n; ++i) {
-    const auto mv = field[i];
-    if (!mv.valid) continue;
+  Status status = Status::ok;
+  auto one = [&](std::size_t i, const auto& mv) {
+    if (!mv.valid) return true;
     const S cx = static_cast<S>(mv.centre_px.x()), cy = static_cast<S>(mv.centre_px.y());
     const S dx = static_cast<S>(mv.displacement_px.x()), dy = static_cast<S>(mv.displacement_px.y());
     const S w = static_cast<S>(mv.weight);
     // One test for all five: a sum is finite only if every term is (and 0·NaN is NaN).
-    if (!std::isfinite(cx + cy + dx + dy + w) || w < S(0)) return Status::non_finite_input;
-    if (w == S(0)) continue;
-    use(i, Vec2(cx, cy), Vec2(cx + dx, cy + dy), w);
+    if (!std::isfinite(cx + cy + dx + dy + w) || w < S(0)) {
+      status = Status::non_finite_input;
+      return false;
+    }
+    if (w != S(0)) use(i, Vec2(cx, cy), Vec2(cx + dx, cy + dy), w);
+    return true;
+  };
+  if constexpr (detail::has_for_each<Field>::value) {
+    field.for_each(one);
+  } else {
+    const std::size_t n = field.size();
+    for (std::size_t i = 0; i < n; ++i)
+      if (!one(i, field[i])) break;
   }
-  return Status::ok;
+  return status;
 }
 
 }  // namespace egoflow

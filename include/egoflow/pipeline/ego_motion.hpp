@@ -341,8 +341,9 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     Status status = Status::ok;
     bool ok = false;
     bool quantised = false;
-    std::size_t n = 0;  // correspondences
-    double h0 = 0;      // height at t₀ the translation is scaled with
+    std::size_t n = 0;        // correspondences
+    std::size_t inliers = 0;  // RANSAC's, gathered once into inlier_idx_
+    double h0 = 0;            // height at t₀ the translation is scaled with
     double tx = 0, ty = 0, theta = 0, cxx = 0, cxy = 0, cyy = 0, th_var = 0, th_inflation = 1;
     GroundMotion final_m;                                 // the motion the estimate comes from (the variance pass uses it)
     GroundMotion noise_m;                                 // the refined fit's, even where the guard takes the plain one: the
@@ -569,7 +570,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     if (fit.status != Status::ok) return fit;
     // What this frame says about the encoder's error (used from the next frame on), and the
     // fit's variance from its residuals.
-    const std::size_t m_in = gather_inliers(fit.n);
+    const std::size_t m_in = fit.inliers;
     observe_noise(noise, fit.quantised, fit.noise_m, m_in, iv.dt);
     e.encoder_sigma_px = noise.sigma_px();
     e.outlier_share = noise.outlier_share();
@@ -592,6 +593,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     e.inliers = r.num_inliers;
     e.residual_rms_px = double(r.residual_rms);
     copy_mask(r.inlier_mask);
+    fit.inliers = gather_mask(r.inlier_mask);
     return true;
   }
 
@@ -643,7 +645,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     if (guard) {
       const TiltedGroundFit plain =
           fit_ground_motion(plain_moments, f, init, fit_scale, false, TiltPrior{}, opt_.ground_tilt.iterations);
-      if (plain.ok && !interval_fit_supported(plain.motion, noise, gather_mask(inlier_mask))) {
+      if (plain.ok && !interval_fit_supported(plain.motion, noise, m.inliers)) {
         m.tx = plain.motion.tx, m.ty = plain.motion.ty, m.theta = plain.motion.theta;
         m.final_m = plain.motion;
         e.flags = std::uint16_t((e.flags & ~(flag_dequantised | flag_ground_tilt)) | flag_plain_fit);
@@ -766,13 +768,11 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     const double near = 2 * tn_->sigma();
     for (std::size_t k = 0; k < count; ++k) {
       const std::size_t i = inlier_idx_[k];
-      double rx, ry;
+      double rx, ry, raw[2];
       inlier_residual(true, A, b, i, rx, ry);
-      const S* j = rf_.jacobian_of(i);
-      const double det = double(j[0] * j[3] - j[1] * j[2]);
-      if (!(std::abs(det) > 1e-12)) continue;
+      if (!raw_residual(i, rx, ry, raw)) continue;
       // The prediction's offset from the rounded value in raw pixels: −J⁻¹·r.
-      const double d[2] = {-(double(j[3]) * rx - double(j[1]) * ry) / det, -(-double(j[2]) * rx + double(j[0]) * ry) / det};
+      const double d[2] = {-raw[0], -raw[1]};
       for (const double delta : d) {
         const double u = delta - q * std::round(delta / q);
         const double p = (1 - eps) * (1 - double(tn_->mass(float(u)))) + eps * (2.0 / 3.0);
@@ -788,14 +788,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     return variance > 0 && (observed - expected) / std::sqrt(variance * deff) > opt_.plain_fit_guard.z_reject;
   }
 
-  // The correspondences in field_inlier_ (the last fit's) into inlier_idx_; returns their count.
-  std::size_t gather_inliers(std::size_t n) noexcept {
-    std::size_t m = 0;
-    for (std::size_t i = 0; i < n; ++i)
-      if (field_inlier_[rf_.field_index[i]]) inlier_idx_[m++] = static_cast<std::uint32_t>(i);
-    return m;
-  }
-  // The same from a mask over the correspondences (RANSAC's).
+  // The inliers of a mask over the correspondences (RANSAC's) into inlier_idx_; returns their count.
   std::size_t gather_mask(Span<const std::uint8_t> mask) noexcept {
     std::size_t m = 0;
     for (std::size_t i = 0; i < mask.size(); ++i)
@@ -812,6 +805,17 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     ry = qy - (A(1, 0) * sx + A(1, 1) * sy + b.y());
   }
 
+  // A level-frame residual r of correspondence i back in raw pixels, where the rounding happened:
+  // J⁻¹·r with J the block's raw-pixel → level Jacobian. False where J is singular.
+  bool raw_residual(std::size_t i, double rx, double ry, double (&raw)[2]) const noexcept {
+    const S* j = rf_.jacobian_of(i);
+    const double det = double(j[0] * j[3] - j[1] * j[2]);
+    if (!(std::abs(det) > 1e-12)) return false;
+    raw[0] = (double(j[3]) * rx - double(j[1]) * ry) / det;
+    raw[1] = (-double(j[2]) * rx + double(j[0]) * ry) / det;
+    return true;
+  }
+
   // One frame's components for the encoder's error model: rounded ones in raw pixels, where the
   // rounding happened (through the inverse of each block's Jacobian), sub-pixel ones as fitted.
   void observe_noise(EncoderNoiseEstimator& noise, bool quantised, const GroundMotion& m, std::size_t count, double dt) noexcept {
@@ -821,13 +825,11 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     noise.observe(
         [&](std::size_t k) {
           const std::size_t i = inlier_idx_[k / 2];
-          double rx, ry;
+          double rx, ry, raw[2];
           inlier_residual(quantised, A, b, i, rx, ry);
           if (!quantised) return k % 2 ? ry : rx;
-          const S* j = rf_.jacobian_of(i);
-          const double det = double(j[0] * j[3] - j[1] * j[2]);
-          if (!(std::abs(det) > 1e-12)) return std::numeric_limits<double>::quiet_NaN();
-          return k % 2 ? (-double(j[2]) * rx + double(j[0]) * ry) / det : (double(j[3]) * rx - double(j[1]) * ry) / det;
+          if (!raw_residual(i, rx, ry, raw)) return std::numeric_limits<double>::quiet_NaN();
+          return raw[k % 2];
         },
         2 * count, dt,
         [&](int g, double d) {
