@@ -72,6 +72,14 @@ fi
 
 build="build-$arch"
 export EGOFLOW_SYSROOT="$sysroot"
+# A build tree configured against another sysroot (the package list changed) caches that sysroot's
+# paths (found packages, implicit include directories): configure it afresh.
+if [ -f "$build/CMakeCache.txt" ] && [ "$(cat "$build/.egoflow-sysroot" 2>/dev/null)" != "$sysroot" ]; then
+  echo "cross.sh: $build was configured against another sysroot: reconfiguring"
+  rm -rf "$build/CMakeCache.txt" "$build/CMakeFiles"
+fi
+mkdir -p "$build"
+echo "$sysroot" > "$build/.egoflow-sysroot"
 cmake -S . -B "$build" -DCMAKE_TOOLCHAIN_FILE="cmake/toolchains/$toolchain.cmake" -DCMAKE_BUILD_TYPE=Release \
       -DEGOFLOW_WITH_PYTHON=OFF -DEGOFLOW_BUILD_BENCHMARKS=OFF -DEGOFLOW_BUILD_EXAMPLES=OFF -DEGOFLOW_INSTALL=OFF \
       -DEGOFLOW_TEST_TIMEOUT_S=3600

@@ -3,29 +3,31 @@
 // camera over the ground, yaw rate, and an integrated planar pose (Écorchard et al. 2017, done
 // without its small-angle shortcuts).
 //
-// Per frame pair (previous frame at t₀, current at t₁):
-//  1. Rotation: the gyro is integrated over [t₀, t₁] (bias removed) into prev_R_cur. This replaces
-//     the paper's Eq. 3–4 (flow of a small rotation subtracted per vector) by the exact 3-D
-//     rotation applied to each ray.
-//  2. Attitude: the orientation camera→world is propagated with that rotation and corrected towards
-//     the attitude source (an autopilot's roll/pitch) by an error-state Kalman filter per tilt axis
-//     on (tilt error, gyro bias): the gyro's x/y bias is estimated from how the gyro's tilt drifts
-//     from the source's. Without a source the gyro-only attitude from a level start is used and
-//     the estimate says so (flag).
-//  3. Rectification: both ends of every vector are undistorted to normalised rays, the previous
-//     ray rotated into the current camera (prev_R_curᵀ), and both rotated into a level virtual
-//     camera (the heading frame). Over flat ground the field is then exactly
+// Per frame pair (previous frame at t₀, current at t₁), one private step each (step()):
+//  1. rotate: the gyro is integrated over [t₀, t₁] (bias removed) into prev_R_cur (GyroBuffer).
+//     This replaces the paper's Eq. 3–4 (flow of a small rotation subtracted per vector) by the
+//     exact 3-D rotation applied to each ray.
+//  2. level: the orientation camera→world is propagated with that rotation and corrected towards
+//     the attitude source (an autopilot's roll/pitch) by filters/attitude_filter.hpp, which also
+//     learns the gyro's x/y bias and the source's offset. Without a source the gyro-only attitude
+//     from a level start is used and the estimate says so (flag).
+//  3. height: both ends' heights from one state of filters/height_filter.hpp.
+//  4. fit_motion: the field rectified into a level virtual camera (pipeline/rectification.hpp),
 //         m_prev = (h₁/h₀)·R(ε)·m_cur + d_xy/h₀                       (m: normalised level coords)
-//     with d the camera displacement in the current heading frame and ε the yaw the gyro missed.
-//  4. Fit: robust SE(2) (m_cur pre-scaled by the range ratio h₁/h₀) or Sim(2) (the scale is
+//     with d the camera displacement in the current heading frame and ε the yaw the gyro missed;
+//     then robust SE(2) (m_cur pre-scaled by the range ratio h₁/h₀) or Sim(2) (the scale is
 //     estimated, giving the vertical velocity) — the paper's Eq. 5–6 fit, robustly. The final fit
 //     on the inliers adds the ground's tilt in the level frame across the translation
 //     (solvers/tilted_ground.hpp: an attitude offset or a slope would otherwise read as yaw), and
-//     fits rounded encoder vectors as their intervals (robust/dequantise.hpp).
-//  5. Metric: v = d_xy/Δt = t·h₀/(f·Δt) (the paper's Eq. 7 with the exact height at t₀), turned
-//     from frame k's heading into the heading at the interval's middle, where the chord lies.
-//  6. Yaw: ε measures the gyro's z bias (a one-state Kalman filter), and the fused yaw increment is
-//     the gyro's plus the variance-weighted share of ε.
+//     fits rounded encoder vectors as their intervals (robust/dequantise.hpp) where the data
+//     support it (PlainFitGuardOptions); the encoder's error is learnt (robust/encoder_noise.hpp)
+//     and the fit's covariance taken from its residuals (robust/clustered_covariance.hpp).
+//  5. scale: v = d_xy/Δt = t·h₀/(f·Δt) (the paper's Eq. 7 with the exact height at t₀).
+//  6. fuse_yaw: a still vehicle (filters/stationary.hpp) holds v = 0 and teaches the gyro's z bias
+//     from the gyro; otherwise ε teaches it (filters/yaw_bias_filter.hpp), and the fused yaw
+//     increment is the gyro's plus the variance-weighted share of ε.
+//  7. integrate: the velocity turned from frame k's heading into the heading at the interval's
+//     middle, where the chord lies; the planar pose.
 // Frames without a usable field are bridged: yaw from the gyro, velocity held, flagged invalid.
 //
 // No allocation after construction; noexcept throughout.

@@ -23,8 +23,8 @@ namespace egoflow {
 /// partial, points outside are clamped to the border tiles.
 struct TileGrid {
   TileGrid() = default;
-  TileGrid(double tile_px, int width_px, int height_px) noexcept
-      : tile_px(std::max(8.0, tile_px)),
+  TileGrid(double size_px, int width_px, int height_px) noexcept
+      : tile_px(std::max(8.0, size_px)),
         inv_tile_px(1.0 / this->tile_px),
         tiles_x(std::max(1, int(std::ceil(std::max(1, width_px) / this->tile_px)))),
         tiles_y(std::max(1, int(std::ceil(std::max(1, height_px) / this->tile_px)))) {}
