@@ -18,6 +18,10 @@ if [ "${EGOFLOW_SANITIZE_TESTS:-1}" != 0 ]; then
   cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEGOFLOW_SANITIZE=ON \
         -DEGOFLOW_BUILD_BENCHMARKS=OFF -DEGOFLOW_INSTALL=OFF -DEGOFLOW_WITH_PYTHON=OFF
   cmake --build build-asan -j"$jobs"
+  # Left out here, run by the optimised build above: tests that compile or check the sources with
+  # their own flags (a nested add_subdirectory build, the strict-C++17 compiles, clang-format); the
+  # sanitizers see nothing of them and they took ~7 of this phase's minutes.
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-    ctest --test-dir build-asan --output-on-failure --no-tests=error -j"$jobs"
+    ctest --test-dir build-asan --output-on-failure --no-tests=error -j"$jobs" \
+          -E '^(packaging_add_subdirectory|core_strict_.*|format_check)$'
 fi

@@ -167,8 +167,12 @@ if(EGOFLOW_INSTALL)
     set_tests_properties(${_example_tests} PROPERTIES FIXTURES_REQUIRED egoflow_examples)
   endif()
 endif()
+# The consumer needs the core, recorded and opencv: the other components are left out of the nested
+# build (built one file at a time by --build-and-test, they made this the suite's slowest test: 4 min).
 add_test(NAME packaging_add_subdirectory
          COMMAND ${CMAKE_CTEST_COMMAND} --build-and-test ${CMAKE_CURRENT_SOURCE_DIR}/cmake_add_subdirectory
                  ${CMAKE_CURRENT_BINARY_DIR}/cmake_add_subdirectory --build-generator ${CMAKE_GENERATOR}
                  --build-options -DEGOFLOW_SOURCE_DIR=${PROJECT_SOURCE_DIR} -DCMAKE_BUILD_TYPE=Release
+                 -DEGOFLOW_WITH_SIM=OFF -DEGOFLOW_WITH_FFMPEG=OFF -DEGOFLOW_WITH_MAVLINK=OFF -DEGOFLOW_WITH_GPIO=OFF
+                 -DEGOFLOW_WITH_V4L2=OFF -DEGOFLOW_WITH_I2C=OFF -DEGOFLOW_WITH_SERIAL=OFF
                  --test-command ${CMAKE_CTEST_COMMAND} --output-on-failure --no-tests=error)

@@ -1,5 +1,6 @@
 #pragma once
 // Umbrella header: the whole egoflow core (Eigen only, no I/O).
+#include "egoflow/clock.hpp"
 #include "egoflow/constants.hpp"
 #include "egoflow/detail/scratch.hpp"
 #include "egoflow/field/motion_field.hpp"
@@ -25,6 +26,7 @@
 #include "egoflow/robust/ransac.hpp"
 #include "egoflow/solvers/procrustes.hpp"
 #include "egoflow/solvers/tilted_ground.hpp"
+#include "egoflow/sonar/hrlv.hpp"
 #include "egoflow/span.hpp"
 #include "egoflow/status.hpp"
 #include "egoflow/version.hpp"
