@@ -104,18 +104,6 @@ class InlineVectorFieldView {
     return at(static_cast<int>(i / static_cast<std::size_t>(cols)), static_cast<int>(i % static_cast<std::size_t>(cols)));
   }
 
-  /// fn(i, vector) for every block in index order, without operator[]'s division per block; stops
-  /// where fn returns false.
-  template <class Fn>
-  void for_each(Fn&& fn) const noexcept {
-    if (!bytes_) return;
-    const int rows = layout_.mb_rows(), cols = layout_.mb_cols();
-    std::size_t i = 0;
-    for (int r = 0; r < rows; ++r)
-      for (int c = 0; c < cols; ++c, ++i)
-        if (!fn(i, at(r, c))) return;
-  }
-
   /// The Pi encoder's I-frame signature: every block's vector *and SAD* zero (its intra frames,
   /// every 60th by picamera's default, still emit a vector buffer). An inter frame over a real
   /// scene never matches exactly everywhere, so this is no measurement of a standstill: there is

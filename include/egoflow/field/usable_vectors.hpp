@@ -5,26 +5,14 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <cstddef>
-#include <type_traits>
-#include <utility>
 
 #include "egoflow/status.hpp"
 
 namespace egoflow {
 
-namespace detail {
-template <class Field, class = void>
-struct has_for_each : std::false_type {};
-template <class Field>
-struct has_for_each<Field, std::void_t<decltype(std::declval<const Field&>().for_each(
-                               std::declval<bool (*)(std::size_t, const decltype(std::declval<const Field&>()[0])&)>()))>>
-    : std::true_type {};
-}  // namespace detail
-
 /// Calls use(i, centre_px, previous_px, weight) for every usable entry i of field, in order,
 /// with the values in the scalar S. Returns non_finite_input at the first bad entry (entries
-/// before it have been used). A field with for_each(fn) (InlineVectorFieldView: no division per
-/// block) is walked with it.
+/// before it have been used).
 template <class S, class Field, class Use>
 Status for_each_usable_vector(const Field& field, Use&& use) noexcept {
   using Vec2 = Eigen::Matrix<S, 2, 1>;
@@ -42,13 +30,9 @@ Status for_each_usable_vector(const Field& field, Use&& use) noexcept {
     if (w != S(0)) use(i, Vec2(cx, cy), Vec2(cx + dx, cy + dy), w);
     return true;
   };
-  if constexpr (detail::has_for_each<Field>::value) {
-    field.for_each(one);
-  } else {
-    const std::size_t n = field.size();
-    for (std::size_t i = 0; i < n; ++i)
-      if (!one(i, field[i])) break;
-  }
+  const std::size_t n = field.size();
+  for (std::size_t i = 0; i < n; ++i)
+    if (!one(i, field[i])) break;
   return status;
 }
 

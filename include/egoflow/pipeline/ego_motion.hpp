@@ -214,9 +214,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         attitude_filter_(opt.attitude),
         yaw_bias_(opt.yaw),
         stationary_(opt.stationary),
-        rf_(cam_, opt.max_vectors, TileGrid(opt.yaw.cluster_tile_px, opt.camera.width_px, opt.camera.height_px),
-            opt.dequantise.enabled && opt.dequantise.quantum_px > 0),
-        cluster_cov_(TileGrid(opt.yaw.cluster_tile_px, opt.camera.width_px, opt.camera.height_px)),
+        rf_(cam_, opt.max_vectors, tile_grid(opt), opt.dequantise.enabled && opt.dequantise.quantum_px > 0),
+        cluster_cov_(tile_grid(opt)),
         ransac_ws_(opt.max_vectors) {
     if (opt.dequantise.enabled && opt.dequantise.quantum_px > 0) {
       // One interval table per σ of the noise estimator's grid: σ̂ picks one per frame, no
@@ -933,6 +932,10 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       if (mask[k]) field_inlier_[rf_.field_index[k]] = 1;
   }
 
+  // The clustered covariance's tiles; the rectification labels each vector with its tile.
+  static TileGrid tile_grid(const EgoMotionOptions& o) noexcept {
+    return TileGrid(o.yaw.cluster_tile_px, o.camera.width_px, o.camera.height_px);
+  }
   EncoderNoiseEstimator rounded_noise() const noexcept {
     return EncoderNoiseEstimator(opt_.encoder_noise, opt_.dequantise.quantum_px, opt_.ransac.max_error_px,
                                  opt_.dequantise.noise_sigma_px);
