@@ -15,7 +15,10 @@ cmake -S . -B build-fuzz -DCMAKE_CXX_COMPILER=clang++ -DEGOFLOW_BUILD_FUZZERS=ON
 cmake --build build-fuzz -j"$jobs"
 ctest --test-dir build-fuzz --output-on-failure --no-tests=error
 if [ "${EGOFLOW_SANITIZE_TESTS:-1}" != 0 ]; then
-  cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DEGOFLOW_SANITIZE=ON \
+  # -O1 -g1 (line tables for the sanitizers' stack traces): half the compile time of -O2 -g
+  # (test_pipeline.cpp: 73 s against 162 s), the sanitizers see the same code paths.
+  cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
+        -DEGOFLOW_SANITIZE=ON \
         -DEGOFLOW_BUILD_BENCHMARKS=OFF -DEGOFLOW_INSTALL=OFF -DEGOFLOW_WITH_PYTHON=OFF
   cmake --build build-asan -j"$jobs"
   # Left out here, run by the optimised build above: tests that compile or check the sources with

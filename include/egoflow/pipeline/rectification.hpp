@@ -54,13 +54,18 @@ class RectifiedField {
     const Eigen::Matrix<S, 3, 3> Lp = (level_R_cam * prev_R_cur.transpose()).cast<S>();
     const S f = cam_.focal();
     const S inv_fx = S(1) / cam_.fx, inv_fy = S(1) / cam_.fy;
+    const bool distorted = cam_.has_distortion();
+    // Reciprocals instead of divisions: without distortion a vector costs one division (this walk
+    // was a sixth of the replay's time with six).
     return for_each_usable_vector<S>(field, [&](std::size_t i, const Vec2& c, const Vec2& p, S w) {
-      const Vec2 nc = cam_.undistort(c), np = cam_.undistort(p);
+      const Vec2 nc = distorted ? cam_.undistort(c) : Vec2((c.x() - cam_.cx) * inv_fx, (c.y() - cam_.cy) * inv_fy);
+      const Vec2 np = distorted ? cam_.undistort(p) : Vec2((p.x() - cam_.cx) * inv_fx, (p.y() - cam_.cy) * inv_fy);
       const Vec3 lc = Lc * Vec3(nc.x(), nc.y(), S(1));
       const Vec3 lp = Lp * Vec3(np.x(), np.y(), S(1));
       if (!(lc.z() > S(0.05)) || !(lp.z() > S(0.05))) return;  // ray at the horizon: not ground
       const std::size_t k = n_;
-      const S kc = f * scale_pre / lc.z(), kp = f / lp.z();
+      const S inv_zz = S(1) / (lc.z() * lp.z());
+      const S kc = f * scale_pre * lp.z() * inv_zz, kp = f * lc.z() * inv_zz;  // f·s/l_c,z and f/l_p,z
       src_x[k] = lc.x() * kc;
       src_y[k] = lc.y() * kc;
       dst_x[k] = lp.x() * kp;
@@ -69,10 +74,10 @@ class RectifiedField {
         // d dst / d (raw pixel) at the rounded position: the projection of the rectifying rotation,
         // kp·[I | −l_xy/l_z]·Lp[:, 0:2], after the undistortion (the inverse of the distortion's
         // Jacobian, pixels → normalised). Written out: it runs for every vector.
-        const S ux = lp.x() * kp / f, uy = lp.y() * kp / f;
+        const S ux = lp.x() * lc.z() * inv_zz, uy = lp.y() * lc.z() * inv_zz;  // l_xy/l_z
         S a00 = kp * (Lp(0, 0) - ux * Lp(2, 0)), a01 = kp * (Lp(0, 1) - ux * Lp(2, 1));
         S a10 = kp * (Lp(1, 0) - uy * Lp(2, 0)), a11 = kp * (Lp(1, 1) - uy * Lp(2, 1));
-        if (cam_.has_distortion()) {
+        if (distorted) {
           const Eigen::Matrix<S, 2, 2> Jd = cam_.distort_jacobian(np).inverse();
           const S b00 = a00 * Jd(0, 0) + a01 * Jd(1, 0), b01 = a00 * Jd(0, 1) + a01 * Jd(1, 1);
           const S b10 = a10 * Jd(0, 0) + a11 * Jd(1, 0), b11 = a10 * Jd(0, 1) + a11 * Jd(1, 1);

@@ -182,7 +182,8 @@ class IntervalFit {
       index_[k] = static_cast<std::uint32_t>(i);
       float* q = &pack_[kPack * k];
       const float w = float(corr.w(i));
-      const float i00 = float(j[3] / det), i01 = float(-j[1] / det), i10 = float(-j[2] / det), i11 = float(j[0] / det);
+      const S inv_det = S(1) / det;
+      const float i00 = float(j[3] * inv_det), i01 = float(-j[1] * inv_det), i10 = float(-j[2] * inv_det), i11 = float(j[0] * inv_det);
       q[0] = float(corr.src_x[i]), q[1] = float(corr.src_y[i]), q[2] = float(corr.dst_x[i]), q[3] = float(corr.dst_y[i]);
       q[4] = float(j[0]), q[5] = float(j[1]), q[6] = float(j[2]), q[7] = float(j[3]);
       q[8] = i00, q[9] = i01, q[10] = i10, q[11] = i11;
@@ -240,7 +241,9 @@ class IntervalFit {
         kx = std::max(kx, kmin), ky = std::max(ky, kmin);
         // The mixture's M-step: each component weighted by its posterior of being the encoder's
         // error rather than the broad component (robust/encoder_noise.hpp).
-        const float wx = keep * mx / (keep * mx + broad), wy = keep * my / (keep * my + broad);
+        // (a/(a+u), c/(c+u) through one division: it was a sixth of this loop's time with two.)
+        const float ax = keep * mx, ay = keep * my, sx = ax + broad, sy = ay + broad, inv = 1.0f / (sx * sy);
+        const float wx = ax * sy * inv, wy = ay * sx * inv;
         cx *= wx, kx *= wx, cy *= wy, ky *= wy;
         if (last) {
           const float zx = dx + cx, zy = dy + cy;

@@ -23,7 +23,7 @@
 // direction), the only one that touches the yaw: along it g makes a divergence ∝ |t|, which a
 // range-ratio error makes too, and for a small translation that would read as a large tilt.
 #include <Eigen/Core>
-#include <Eigen/LU>  // FullPivLU on fixed 6×6: no allocation
+#include <Eigen/Cholesky>  // LDLT on fixed 6×6: no allocation
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -156,6 +156,22 @@ inline void fitted_slots(bool fit_scale, bool fit_tilt, const Eigen::Vector2d& d
   fitted[k_gx] = fit_tilt;
   fitted[k_gy] = fit_tilt && direction.isZero();
 }
+// A symmetric positive definite H (a normal matrix; unfitted parameters carry identity rows)
+// factored by LDLT, a third of a full-pivot LU's cost; false where H is not positive definite to
+// working precision (a pivot below 1e-13 of the largest).
+using Ldlt6 = Eigen::LDLT<Eigen::Matrix<double, 6, 6>>;
+inline bool spd_factor(const Eigen::Matrix<double, 6, 6>& H, Ldlt6& ldlt) noexcept {
+  ldlt.compute(H);
+  if (ldlt.info() != Eigen::Success) return false;
+  const auto d = ldlt.vectorD();
+  return d.maxCoeff() > 0 && d.minCoeff() > 1e-13 * d.maxCoeff();
+}
+inline bool spd_inverse(const Eigen::Matrix<double, 6, 6>& H, Eigen::Matrix<double, 6, 6>& H_inv) noexcept {
+  Ldlt6 ldlt;
+  if (!spd_factor(H, ldlt)) return false;
+  H_inv = ldlt.solve(Eigen::Matrix<double, 6, 6>::Identity());
+  return H_inv.allFinite();
+}
 }  // namespace detail
 
 /// The sufficient statistics of one Newton step of a likelihood whose per-point curvature is a
@@ -206,9 +222,9 @@ inline bool ground_motion_newton_step(const CurvatureMoments& cm, double f, bool
   } else if (fit_tilt) {
     for (int k = k_gx; k < k_gx + 2; ++k) G(k) -= prior_weight * dev(k - k_gx), H(k, k) += prior_weight;
   }
-  const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
-  if (!lu.isInvertible()) return false;
-  const Eigen::Matrix<double, 6, 1> step = lu.solve(G);
+  detail::Ldlt6 ldlt;
+  if (!detail::spd_factor(H, ldlt)) return false;
+  const Eigen::Matrix<double, 6, 1> step = ldlt.solve(G);
   if (!step.allFinite()) return false;
   detail::apply_step(n, step, p);
   m.tx = p(0), m.ty = p(1), m.theta = p(2), m.log_scale = p(detail::k_log_scale);
@@ -223,9 +239,9 @@ inline TiltedGroundFit ground_motion_result(const GroundMotion& m, const Eigen::
   bool fitted[6];
   detail::fitted_slots(fit_scale, fit_tilt, direction, fitted);
   TiltedGroundFit out;
-  const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> lu(H);
-  if (!lu.isInvertible() || !detail::ground_motion_vector(m, fit_tilt).allFinite()) return out;
-  out.covariance = sigma2 * lu.inverse();
+  Eigen::Matrix<double, 6, 6> H_inv;
+  if (!detail::spd_inverse(H, H_inv) || !detail::ground_motion_vector(m, fit_tilt).allFinite()) return out;
+  out.covariance = sigma2 * H_inv;
   for (int k = 0; k < 6; ++k)
     if (!fitted[k]) out.covariance.row(k).setZero(), out.covariance.col(k).setZero();
   out.motion = m;
@@ -237,9 +253,9 @@ inline TiltedGroundFit ground_motion_result(const GroundMotion& m, const Eigen::
     using detail::k_gy;
     Hf.row(k_gx).setZero(), Hf.row(k_gy).setZero(), Hf.col(k_gx).setZero(), Hf.col(k_gy).setZero();
     Hf(k_gx, k_gx) = Hf(k_gy, k_gy) = 1;
-    const Eigen::FullPivLU<Eigen::Matrix<double, 6, 6>> luf(Hf);
-    if (luf.isInvertible()) {
-      const double held = luf.inverse()(2, 2) * sigma2;
+    Eigen::Matrix<double, 6, 6> Hf_inv;
+    if (detail::spd_inverse(Hf, Hf_inv)) {
+      const double held = Hf_inv(2, 2) * sigma2;
       if (held > 0) out.theta_variance_inflation = std::max(1.0, out.covariance(2, 2) / held);
     }
   }
