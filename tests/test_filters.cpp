@@ -1,6 +1,7 @@
 // The estimator's filters on their own (filters/): the attitude filter learns the gyro's x/y bias
 // and keeps a source's roll/pitch offset apart from it, the yaw-bias filter converges within its
-// own σ from missed-yaw and still-rate measurements, and the stationary detector's three parts.
+// own σ from missed-yaw and still-rate measurements, the stationary detector's three parts, and
+// the sub-pixel tilt guard's evidence (robust/tilt_evidence.hpp).
 // Truth is simulated here; tolerances are the filters' own σ or the noise put in.
 #include <catch2/catch.hpp>
 #include <cmath>
@@ -9,6 +10,7 @@
 #include "egoflow/filters/attitude_filter.hpp"
 #include "egoflow/filters/stationary.hpp"
 #include "egoflow/filters/yaw_bias_filter.hpp"
+#include "egoflow/robust/tilt_evidence.hpp"
 
 using namespace egoflow;
 
@@ -171,4 +173,58 @@ TEST_CASE("The stationary detector: a flat gyro at its bias, a still height, a f
   off.enabled = false;
   StationaryDetector disabled(off);
   for (int k = 0; k < 5; ++k) CHECK_FALSE(disabled.field_still(small, cov, 0.0));
+}
+
+namespace {
+// A turning flight's per-frame tilt estimates: each frame fits g's component across its heading
+// (turning once per 10 s), with σ_frame = 2 mrad. Returns the share of frames after the first
+// second that keep the tilt, and the evidence at the end.
+struct EvidenceRun {
+  double kept_share = 0;
+  TiltEvidence evidence;
+};
+EvidenceRun run_evidence(const Eigen::Vector2d& true_tilt, std::size_t frames, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> noise(0.0, 2e-3);
+  EvidenceRun r;
+  std::size_t kept = 0, counted = 0;
+  for (std::size_t k = 0; k < frames; ++k) {
+    const double heading = 2 * M_PI * double(k) * kDt / 10.0;
+    const Eigen::Vector2d n(-std::sin(heading), std::cos(heading));
+    const double gamma = n.dot(true_tilt) + noise(rng);
+    Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+    cov(0, 0) = 4e-6;
+    const bool keep = r.evidence.observe(gamma * n, n, cov, kDt);
+    if (k >= 30) kept += keep, ++counted;
+  }
+  r.kept_share = double(kept) / double(counted);
+  return r;
+}
+}  // namespace
+
+TEST_CASE("The tilt evidence keeps a persistent tilt and rejects none at its test size", "[filters][tilt]") {
+  // A 3.6-mrad tilt, 1.8 σ of one frame at best: its evidence over a 3-s window (90 frames) is
+  // ~100 against the keep threshold 5.99.
+  const Eigen::Vector2d g(3e-3, -2e-3);
+  const EvidenceRun with = run_evidence(g, 900, 1);
+  CHECK(with.kept_share > 0.99);
+  // ĝ's σ per component with the heading turning: √(2·v·(1 + λ)/(1 − λ)·(1 − λ)²…) ≈ 3e-4; 4σ.
+  CHECK((with.evidence.tilt_rad() - g).cwiseAbs().maxCoeff() < 1.2e-3);
+  // No tilt: χ² is χ²(2), kept on 5 % of the frames (the window makes neighbouring frames
+  // agree: the share over 30,000 frames, ~330 windows, is within 2–9 %).
+  const EvidenceRun without = run_evidence(Eigen::Vector2d::Zero(), 30000, 2);
+  INFO("kept without a tilt: " << without.kept_share);
+  CHECK(without.kept_share > 0.02);
+  CHECK(without.kept_share < 0.09);
+  // A flight in one direction informs only g's component across it.
+  TiltEvidence one;
+  for (int k = 0; k < 90; ++k)
+    one.observe(Eigen::Vector2d(0, 3e-3), Eigen::Vector2d(0, 1), Eigen::Matrix2d::Identity() * 4e-6, kDt);
+  CHECK(one.chi2() > 5.99);
+  CHECK(std::isfinite(one.chi2()));
+  // Disabled: always kept.
+  TiltEvidenceOptions off;
+  off.enabled = false;
+  TiltEvidence disabled(off);
+  CHECK(disabled.observe(Eigen::Vector2d::Zero(), Eigen::Vector2d(1, 0), Eigen::Matrix2d::Identity(), kDt));
 }

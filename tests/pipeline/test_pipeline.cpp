@@ -192,12 +192,48 @@ TEMPLATE_TEST_CASE("An attitude source's offset does not turn into yaw: the grou
     // degree. g_x, along τ, would only show in the divergence, which the scale makes too: it is
     // not fitted.
     const Eigen::Vector2d g = with.est.back().ground_tilt_rad;
-    if (rounded)
+    if (rounded) {
       CHECK(g.y() < 0);
-    else
+    } else {
       CHECK(g.y() == Approx(-delta).margin(3e-4));
+      // The sub-pixel tilt guard (robust/tilt_evidence.hpp) keeps a tilt the flight shows.
+      CHECK(with.est.back().flags & flag_ground_tilt);
+      CHECK(!(with.est.back().flags & flag_plain_fit));
+    }
     CHECK(std::abs(g.x()) < 1e-6);
   }
+}
+
+TEMPLATE_TEST_CASE("A sub-pixel field that shows no tilt is fitted plain", "[pipeline]", float, double) {
+  // Level ground, a true attitude, 0.3-px noise: the tilt's evidence is χ²(2), above its 95 %
+  // point on ~5 % of the frames; elsewhere the tilt model is not supported and the plain fit is
+  // taken (flag_plain_fit, no flag_ground_tilt). At 0.2 m/s the velocity stays within the noise
+  // (σ of one frame's velocity ≈ 0.3 px/√n·h·fps/f ≈ 6e-4 m/s: worst of 150 frames measured
+  // 1.7e-3, bound ~7σ).
+  using S = TestType;
+  const Trajectory traj = [](double t) {
+    Pose p;
+    p.centre_w = Eigen::Vector3d(0.2 * t, 0, -1.0);
+    return p;
+  };
+  FlightOptions fl;
+  fl.seconds = 6.0;
+  fl.attitude = true;
+  fl.field.noise_px = 0.3;
+  const Flight f = fly<S>(traj, EgoMotionOptions{}, fl);
+  REQUIRE(valid_count(f) == f.est.size());
+  std::size_t plain = 0, tilted = 0, counted = 0;
+  double worst = 0;
+  for (std::size_t i = 30; i < f.est.size(); ++i) {
+    plain += (f.est[i].flags & flag_plain_fit) != 0;
+    tilted += (f.est[i].flags & flag_ground_tilt) != 0;
+    ++counted;
+    worst = std::max(worst, (f.est[i].velocity_mps - f.v_true[i]).norm());
+  }
+  INFO("plain " << plain << ", tilted " << tilted << " of " << counted << ", worst velocity error " << worst);
+  CHECK(double(plain) > 0.8 * double(counted));
+  CHECK(plain + tilted == counted);
+  CHECK(worst < 0.004);
 }
 
 TEMPLATE_TEST_CASE("Encoder-like vectors: 2-px rounding, outliers, gyro bias and noise", "[pipeline]", float, double) {

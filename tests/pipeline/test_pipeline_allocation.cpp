@@ -42,10 +42,16 @@ TEMPLATE_TEST_CASE("EgoMotionEstimator::update allocates nothing per frame", "[a
   const InlineVectorLayout layout{480, 480, 16};
   std::vector<std::vector<std::uint8_t>> records;
   for (const auto& f : fields) records.push_back(inline_records(f, layout));
-  for (const bool inline_records : {false, true}) {
-    INFO((inline_records ? "InlineVectorFieldView (Pi vectors)" : "MotionFieldView"));
+  // Three paths: the sub-pixel one with the tilt fit on every frame (its evidence test off), the
+  // same with the test on (this field has no tilt: the plain fit is taken), the Pi-vector one.
+  for (const int path : {0, 1, 2}) {
+    const bool inline_records = path == 2;
+    INFO((inline_records ? "InlineVectorFieldView (Pi vectors)"
+          : path == 0    ? "MotionFieldView, tilt fit"
+                         : "MotionFieldView, tilt evidence test"));
     EgoMotionOptions opt;
     opt.camera = test_camera();
+    opt.plain_fit_guard.tilt_evidence.enabled = path != 0;
     EgoMotionEstimator<S> est(opt);
     double tg = -0.5, tr = -0.5, ta = -0.5;
     auto feed = [&](double t) {
@@ -56,7 +62,7 @@ TEMPLATE_TEST_CASE("EgoMotionEstimator::update allocates nothing per frame", "[a
     feed(0);
     est.update_without_field(0.0, Status::first_frame);
     int valid = 0;
-    std::uint16_t flags = 0xFFFF;
+    std::uint16_t flags = 0xFFFF, any_flags = 0;
     long counted = -1;
     for (int k = 1; k <= frames; ++k) {
       const double t = k / 30.0;
@@ -67,12 +73,18 @@ TEMPLATE_TEST_CASE("EgoMotionEstimator::update allocates nothing per frame", "[a
                                                  : est.update(MotionFieldView<S>(fields[i].data(), fields[i].size(), t));
       valid += e.valid;
       flags &= e.flags;
+      any_flags |= e.flags;
     }
     const long during = g_allocations.load() - counted;
     CHECK(valid == frames);
     CHECK(during == 0);
-    // Every frame went through the final fit with the tilt, and the rounded ones through the interval fit.
-    CHECK((flags & flag_ground_tilt) != 0);
+    // Every frame went through the final fit with the tilt (path 1: some through the plain
+    // fit instead), and the rounded ones through the interval fit.
+    if (path == 1) {
+      CHECK((any_flags & flag_plain_fit) != 0);
+    } else {
+      CHECK((flags & flag_ground_tilt) != 0);
+    }
     CHECK(((flags & flag_dequantised) != 0) == inline_records);
   }
 }

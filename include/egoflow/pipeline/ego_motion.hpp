@@ -57,6 +57,7 @@
 #include "egoflow/robust/encoder_noise.hpp"
 #include "egoflow/robust/estimators.hpp"
 #include "egoflow/robust/ransac.hpp"
+#include "egoflow/robust/tilt_evidence.hpp"
 #include "egoflow/solvers/tilted_ground.hpp"
 
 namespace egoflow {
@@ -98,12 +99,15 @@ enum EstimateFlags : std::uint16_t {
 /// cost the reference flights (the edge share misses uniform fields: grass_squares 0.22 → 1.20 %;
 /// the count test misses spread ones: brick_hover 0.0057 → 0.0123 m/s), and both together still
 /// missed grass_squares' decelerations (0.80 %), hence the quarter-step motion.
-/// Sub-pixel fields keep their tilt fit: its gain there is a yaw bias removed on every frame alike,
-/// and a guard cost aero_flight's h264 replay 0.14 → 0.39 %.
+/// Sub-pixel fields (no intervals) keep their tilt fit while the flight's evidence for a tilt
+/// holds (robust/tilt_evidence.hpp: a tilt's gain there is a yaw bias removed on every frame
+/// alike, which one frame's test cannot see: a per-frame guard cost aero_flight's h264 replay
+/// 0.14 → 0.39 %); otherwise the plain fit, flagged alike.
 struct PlainFitGuardOptions {
   bool enabled = true;
   double z_reject = 3.09;     ///< one-sided 99.9 %
   double design_effect = 16;  ///< a 4×4-block neighbourhood rounds alike
+  TiltEvidenceOptions tilt_evidence;
 };
 
 struct EgoMotionOptions {
@@ -308,6 +312,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     stationary_ = StationaryDetector(opt_.stationary);
     noise_rounded_ = rounded_noise();
     noise_subpel_ = subpel_noise();
+    tilt_evidence_ = TiltEvidence(opt_.plain_fit_guard.tilt_evidence);
   }
 
   /// Quality 0–255: 255 · min(1, 2·inlier ratio) · exp(−σ_v / quality_sigma_mps), with σ_v the
@@ -532,7 +537,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         // cost 0.4–0.6° of heading over a 20-s flight): the scale stays the range ratio there
         // and ḣ comes from a least-squares Sim(2) on the same (dequantised) inliers.
         const bool want_rate = opt_.fixed_height_m <= 0 && opt_.vision_height_rate;
-        const Refined rf = refine(corr, r.inlier_mask, 0.0, want_rate, tilt_prior, noise, fit, e);
+        const Refined rf = refine(corr, r.inlier_mask, 0.0, want_rate, tilt_prior, noise, iv.dt, fit, e);
         if (want_rate) {
           double log_s = rf.log_scale, sig_s = rf.sigma;
           if (!(sig_s > 0)) {
@@ -560,8 +565,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       const auto r = ransac(Sim2Estimator<S>(corr), ro, ransac_ws_);
       if (take(r, fit, e)) {
         // m_prev = (h₁/h₀)·m_cur + …: the scale gives h₀ = h₁/s and the vertical velocity.
-        const double s =
-            std::exp(refine(corr, r.inlier_mask, std::log(double(r.model.scale())), true, tilt_prior, noise, fit, e).log_scale);
+        const double s = std::exp(
+            refine(corr, r.inlier_mask, std::log(double(r.model.scale())), true, tilt_prior, noise, iv.dt, fit, e).log_scale);
         if (s > 0.5 && s < 2.0) {
           fit.h0 = iv.h_cur / s;
           e.vz_mps = (fit.h0 - iv.h_cur) / iv.dt;
@@ -607,7 +612,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     double log_scale, sigma;
   };
   Refined refine(const Correspondences<S>& corr, Span<const std::uint8_t> inlier_mask, double log_s, bool fit_scale,
-                 TiltPrior& tilt_prior, EncoderNoiseEstimator& noise, FieldFit& m, EgoMotionEstimate& e) noexcept {
+                 TiltPrior& tilt_prior, EncoderNoiseEstimator& noise, double dt, FieldFit& m, EgoMotionEstimate& e) noexcept {
     const bool tilt = opt_.ground_tilt.enabled;
     const double f = double(cam_.focal());
     const std::size_t n = m.n;
@@ -643,10 +648,15 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     }
     if (!fit.ok) return Refined{log_s, 0.0};
     m.noise_m = fit.motion;
-    if (guard) {
+    // Sub-pixel fields: is the tilt supported by the flight so far (robust/tilt_evidence.hpp)?
+    const bool tilt_guard = opt_.plain_fit_guard.enabled && !m.quantised && tilt;
+    const bool tilt_kept =
+        !tilt_guard || tilt_evidence_.observe(fit.motion.tilt, tilt_prior.direction,
+                                              fit.covariance.template block<2, 2>(detail::k_gx, detail::k_gx), dt);
+    if (guard || !tilt_kept) {
       const TiltedGroundFit plain =
           fit_ground_motion(plain_moments, f, init, fit_scale, false, TiltPrior{}, opt_.ground_tilt.iterations);
-      if (plain.ok && !interval_fit_supported(plain.motion, noise, m.inliers)) {
+      if (plain.ok && (!tilt_kept || !interval_fit_supported(plain.motion, noise, m.inliers))) {
         m.tx = plain.motion.tx, m.ty = plain.motion.ty, m.theta = plain.motion.theta;
         m.final_m = plain.motion;
         e.flags = std::uint16_t((e.flags & ~(flag_dequantised | flag_ground_tilt)) | flag_plain_fit);
@@ -960,7 +970,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
   std::vector<TruncatedNormalMean> tn_grid_;  // interval tables, one per σ of the noise grid
   const TruncatedNormalMean* tn_ = nullptr;   // this frame's
   EncoderNoiseEstimator noise_rounded_ = rounded_noise(), noise_subpel_ = subpel_noise();
-  IntervalFit<S> interval_fit_;  // the rounded vectors' fit (robust/dequantise.hpp)
+  TiltEvidence tilt_evidence_{opt_.plain_fit_guard.tilt_evidence};  // sub-pixel fields' tilt guard
+  IntervalFit<S> interval_fit_;                                     // the rounded vectors' fit (robust/dequantise.hpp)
   std::vector<std::uint32_t> inlier_idx_ = std::vector<std::uint32_t>(opt_.max_vectors);
 };
 

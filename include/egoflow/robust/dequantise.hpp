@@ -183,7 +183,8 @@ class IntervalFit {
       float* q = &pack_[kPack * k];
       const float w = float(corr.w(i));
       const S inv_det = S(1) / det;
-      const float i00 = float(j[3] * inv_det), i01 = float(-j[1] * inv_det), i10 = float(-j[2] * inv_det), i11 = float(j[0] * inv_det);
+      const float i00 = float(j[3] * inv_det), i01 = float(-j[1] * inv_det), i10 = float(-j[2] * inv_det),
+                  i11 = float(j[0] * inv_det);
       q[0] = float(corr.src_x[i]), q[1] = float(corr.src_y[i]), q[2] = float(corr.dst_x[i]), q[3] = float(corr.dst_y[i]);
       q[4] = float(j[0]), q[5] = float(j[1]), q[6] = float(j[2]), q[7] = float(j[3]);
       q[8] = i00, q[9] = i01, q[10] = i10, q[11] = i11;

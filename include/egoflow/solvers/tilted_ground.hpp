@@ -22,8 +22,8 @@
 // vectors). The fit can be restricted to g's component across the translation (TiltPrior::
 // direction), the only one that touches the yaw: along it g makes a divergence ∝ |t|, which a
 // range-ratio error makes too, and for a small translation that would read as a large tilt.
-#include <Eigen/Core>
 #include <Eigen/Cholesky>  // LDLT on fixed 6×6: no allocation
+#include <Eigen/Core>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
