@@ -408,8 +408,9 @@ TEST_CASE("a still camera with the Pi encoder, a person walking through: no moti
 
 TEST_CASE("a bias-free gyro stays bias-free: heading within 1.5 deg over 30 s of agile flight", "[sim][e2e][pi]") {
   // On a real flight a gyro without bias drifted −3.8 … −6.2° in 31 s: the yaw-bias filter learnt a
-  // bias from a vision yaw whose variance was under-stated. Measured here (Pi encoder model): max
-  // heading error 0.51 deg (vectors) / 0.88 (h264) at 480×480; bound 1.5 (the issue's).
+  // bias from a vision yaw whose variance was under-stated. Measured here (Pi encoder model, this
+  // file's 320×240 camera): max heading error 0.85 deg (vectors) / 1.35 (h264; its z bias wanders
+  // within ±0.17 deg/s); 0.50 / 0.97 at 480×480 (README); bound 1.5 (the issue's).
   sim::SimOptions o = flight_options("sim_agile_nobias", 30);
   o.preset = "agile";
   o.seed = 3;
