@@ -49,7 +49,7 @@ class EgoMotionEstimator:
     def __init__(self, camera: Camera, model: str = "se2", single_precision: bool = False,
                  fixed_height_m: float = 0.0, range_min_m: float = 0.3, range_max_m: float = 5.0,
                  dequantise: bool = True, vector_sigma_px: float = 0.25, learn_vector_sigma: bool = True,
-                 ground_tilt: bool = True, stationary: bool = True,
+                 ground_tilt: bool = True, stationary: bool = True, plain_fit_guard: bool = True,
                  camera_R_gyro: Optional[npt.ArrayLike] = None, gyro_time_offset_s: float = 0.0) -> None: ...
     def add_gyro(self, t_s: npt.ArrayLike, wx_rps: npt.ArrayLike, wy_rps: npt.ArrayLike,
                  wz_rps: npt.ArrayLike) -> int: ...

@@ -317,7 +317,8 @@ class PyEstimator {
  public:
   PyEstimator(const CameraModel<double>& cam, const std::string& model, bool single_precision, double fixed_height_m,
               double range_min_m, double range_max_m, bool dequantise, double vector_sigma_px, bool learn_vector_sigma,
-              bool ground_tilt, bool stationary, const py::object& camera_R_gyro, double gyro_time_offset_s)
+              bool ground_tilt, bool stationary, bool plain_fit_guard, const py::object& camera_R_gyro,
+              double gyro_time_offset_s)
       : cam_(cam), layout_{cam.width_px, cam.height_px, 16} {
     if (!cam.valid()) throw py::value_error("camera: not a valid camera model (size and focal lengths must be positive)");
     EgoMotionOptions o;
@@ -334,6 +335,7 @@ class PyEstimator {
     o.encoder_noise.estimate = learn_vector_sigma;
     o.ground_tilt.enabled = ground_tilt;
     o.stationary.enabled = stationary;
+    o.plain_fit_guard.enabled = plain_fit_guard;
     o.gyro_time_offset_s = gyro_time_offset_s;
     if (!camera_R_gyro.is_none()) {
       auto R = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(camera_R_gyro);
@@ -636,12 +638,12 @@ PYBIND11_MODULE(egoflow, m) {
                           "The estimator frame by frame: sensors in time order (add_gyro, add_range, add_attitude:\n"
                           "numbers or 1-D arrays), then update() per frame with its field. The same code as replay().")
       .def(py::init<const CameraModel<double>&, const std::string&, bool, double, double, double, bool, double, bool, bool, bool,
-                    const py::object&, double>(),
+                    bool, const py::object&, double>(),
            py::arg("camera"), py::arg("model") = "se2", py::arg("single_precision") = false, py::arg("fixed_height_m") = 0.0,
            py::arg("range_min_m") = RangeOptions{}.min_range_m, py::arg("range_max_m") = RangeOptions{}.max_range_m,
            py::arg("dequantise") = true, py::arg("vector_sigma_px") = DequantiseOptions{}.noise_sigma_px,
            py::arg("learn_vector_sigma") = true, py::arg("ground_tilt") = true, py::arg("stationary") = true,
-           py::arg("camera_R_gyro") = py::none(), py::arg("gyro_time_offset_s") = 0.0)
+           py::arg("plain_fit_guard") = true, py::arg("camera_R_gyro") = py::none(), py::arg("gyro_time_offset_s") = 0.0)
       .def("add_gyro", &PyEstimator::add_gyro, py::arg("t_s"), py::arg("wx_rps"), py::arg("wy_rps"), py::arg("wz_rps"),
            "Gyro samples (rad/s, the gyro's axes); returns how many were taken (a full buffer or a time\n"
            "going backwards refuses one).")

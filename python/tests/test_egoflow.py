@@ -199,17 +199,22 @@ def test_the_estimator_takes_bytes_and_any_layout_and_refuses_the_wrong_field():
 def test_the_estimator_on_partition_arrays_recovers_a_translation(dtype):
     cam = egoflow.Camera(480, 480, 500.0, 500.0, 239.5, 239.5, 30.0)
     est = egoflow.EgoMotionEstimator(cam, fixed_height_m=1.0)
+    unguarded_est = egoflow.EgoMotionEstimator(cam, fixed_height_m=1.0, plain_fit_guard=False)
     t_g = np.arange(-0.5, 2.0, 0.005)
-    assert est.add_gyro(t_g, 0 * t_g, 0 * t_g, 0 * t_g) == len(t_g)
+    for x in (est, unguarded_est):
+        assert x.add_gyro(t_g, 0 * t_g, 0 * t_g, 0 * t_g) == len(t_g)
+        x.update(0.0, None, reason="first_frame")
     ys, xs = np.mgrid[8:480:16, 8:480:16]
     centre = np.stack([xs.ravel(), ys.ravel()], axis=1).astype(dtype)
     rng = np.random.default_rng(3)
-    est.update(0.0, None, reason="first_frame")
-    v = []
+    v, flags, unguarded = [], [], []
     for k in range(1, 31):
         d = np.tile(np.array([-3.0, 1.5]), (len(centre), 1)) + rng.normal(0, 0.05, centre.shape)
         e = est.update_vectors(k / 30.0, centre, d.astype(dtype), weights=np.ones(len(centre), dtype=dtype))
         v.append((e["vx_mps"], e["vy_mps"], e["yaw_rate_rps"], e["valid"]))
+        flags.append(e["flags"])
+        u = unguarded_est.update_vectors(k / 30.0, centre, d.astype(dtype), weights=np.ones(len(centre), dtype=dtype))
+        unguarded.append(u["flags"])
     v = np.array(v[5:])
     # Current -> previous (-3, 1.5) px per frame: the ground's image moves right and up, so the camera
     # moves left and down the image: (-0.18, 0.09) m/s at f = 500 px, h = 1 m, 30 fps. 900 vectors of
@@ -217,6 +222,12 @@ def test_the_estimator_on_partition_arrays_recovers_a_translation(dtype):
     assert v[:, 3].all()
     assert np.all(np.abs(v[:, 0] + 0.18) < 0.002) and np.all(np.abs(v[:, 1] - 0.09) < 0.002)
     assert np.all(np.abs(v[:, 2]) < 0.002)
+    # Level ground: no evidence for a tilt, so the plain fit (flag 256 plain_fit, not 128 ground_tilt;
+    # docs/recording-format.md) on all but the few frames whose pooled chi2 passes its 95 % point by
+    # chance; without the guard the tilt fit on every frame.
+    flags, unguarded = np.array(flags[5:]), np.array(unguarded[5:])
+    assert np.mean(flags & 256 != 0) > 0.8 and not np.any((flags & 256 != 0) & (flags & 128 != 0))
+    assert np.all(unguarded & 128 != 0) and not np.any(unguarded & 256 != 0)
 
 
 def test_camera_from_yaml_and_its_errors(tmp_path):
