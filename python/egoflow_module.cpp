@@ -317,8 +317,7 @@ class PyEstimator {
  public:
   PyEstimator(const CameraModel<double>& cam, const std::string& model, bool single_precision, double fixed_height_m,
               double range_min_m, double range_max_m, bool dequantise, double vector_sigma_px, bool learn_vector_sigma,
-              bool ground_tilt, bool stationary, bool plain_fit_guard, const py::object& camera_R_gyro,
-              double gyro_time_offset_s)
+              bool ground_tilt, bool stationary, bool plain_fit_guard, const py::object& camera_R_gyro, double gyro_time_offset_s)
       : cam_(cam), layout_{cam.width_px, cam.height_px, 16} {
     if (!cam.valid()) throw py::value_error("camera: not a valid camera model (size and focal lengths must be positive)");
     EgoMotionOptions o;
