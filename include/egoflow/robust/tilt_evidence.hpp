@@ -11,9 +11,9 @@
 // and λ = exp(−Δt/forget_s) per frame. ĝ's covariance is I⁻¹JI⁻¹ with J = Σ λ²ᵗ·nₜnₜᵀ/vₜ (the
 // weights enter squared), so its Wald statistic χ² = ĝᵀIJ⁻¹Iĝ = bᵀJ⁻¹b is χ²(2) without a tilt,
 // whatever the window (bᵀI⁻¹b would be about half of it). The tilt model is kept while χ²
-// exceeds its 95 % point. Where it is not (a hover, a still or featureless field), the plain least-squares fit
-// is used (PlainFitGuardOptions). A test per frame instead dropped the tilt on most frames of a
-// flight that needs it (aero_flight's h264 final position 0.14 → 0.39 % of the path).
+// exceeds its 95 % point; where it does not (a hover, a still or featureless field), the plain
+// least-squares fit is used (PlainFitGuardOptions). A test per frame instead dropped the tilt on
+// most frames of a flight that needs it (aero_flight's h264 final position 0.14 → 0.39 %).
 #include <Eigen/Core>
 #include <Eigen/LU>
 #include <algorithm>
