@@ -107,6 +107,35 @@ TEST_CASE("The yaw-bias filter converges within its own sigma from missed-yaw me
   CHECK(std::abs(b2) < 0.5 * std::abs(b1));
 }
 
+// Issue 27: the field reads the yaw (1 + s) times its size. Where the yaw rate varies, the
+// scale error s and the bias are told apart; without the scale state the bias takes s·ω̄.
+TEST_CASE("The yaw-bias filter tells the vision's scale error from the gyro's bias where the rate varies", "[filters][yaw]") {
+  const double theta_sd = 1e-4, true_bias = 0.004, s = -0.012;
+  auto run = [&](double scale_sigma, double& bias, double& scale) {
+    YawFusionOptions opt;
+    opt.vision_scale_sigma = scale_sigma;
+    YawBiasFilter f(opt);
+    f.start(false);
+    std::mt19937_64 rng(5);
+    std::normal_distribution<double> n(0, theta_sd);
+    bias = 0;
+    for (int k = 0; k < 600; ++k) {  // 20 s at 30 fps, turning at 0.5 ± 0.4 rad/s
+      const double w = 0.5 + 0.4 * std::sin(0.6 * k * kDt);
+      const double dpsi_gyro = (w + true_bias - bias) * kDt;
+      const double eps = (1 + s) * w * kDt - dpsi_gyro + n(rng);
+      f.observe_missed_yaw(bias, eps, kDt, theta_sd * theta_sd, 0.0, 0.0, 0.0, dpsi_gyro);
+    }
+    scale = f.scale();
+  };
+  double bias = 0, scale = 0;
+  run(0.02, bias, scale);
+  INFO("bias " << bias << " rad/s (true " << true_bias << "), scale " << scale << " (true " << s << ")");
+  CHECK(std::abs(bias - true_bias) < 0.05 * M_PI / 180);  // the issue's 0.05 °/s
+  CHECK(scale == Approx(s).margin(0.002));
+  run(0.0, bias, scale);  // the scale not modelled: the bias takes s·ω̄ = −0.34 °/s
+  CHECK(std::abs(bias - true_bias) > 0.2 * M_PI / 180);
+}
+
 TEST_CASE("The yaw-bias filter takes a still gyro's mean as the bias", "[filters][yaw]") {
   YawBiasFilter f;
   f.start(false);

@@ -160,6 +160,45 @@ TEST_CASE("Rotation and scale change are measured at every block centre", "[open
   }
 }
 
+// The rotation a spin's field reads: a least-squares rotation about the image centre through
+// every valid vector. A per-vector error that depends on the vector's sub-pixel fraction or on
+// where the border moved the refinement window does not average out here: a spin's
+// displacements grow from the centre out, so such errors read as a rotation scale (issue 27:
+// with the border blocks' vectors reported at their block centre, not at the centre of the
+// window that measured them, this read 0.8–1.4 % slow at every rate).
+TEST_CASE("A spin's field reads the spin's rotation at every rate", "[opencv]") {
+  const Sim2d world_T_prev = Sim2d::from_complex(std::polar(1.0, 0.3), Eigen::Vector2d(40, -25));
+  const cv::Mat prev = render(world_T_prev);
+  BlockMatcher m;
+  std::vector<MotionVector<float>> out(4096);
+  std::vector<BlockStatus> status(4096);
+  const Eigen::Vector2d c(0.5 * (kW - 1), 0.5 * (kH - 1));
+  for (double angle_deg : {0.25, 0.4, 0.5, 0.75, 1.0, 1.5}) {
+    const double angle = angle_deg * M_PI / 180;
+    const Sim2d prev_T_curr = about_centre(angle, 1.0, Eigen::Vector2d::Zero());
+    const cv::Mat curr = render(world_T_prev * prev_T_curr);
+    m.reset();
+    REQUIRE(m.match(opencv::view(prev), opencv::view(curr), Span<MotionVector<float>>(out), Span<BlockStatus>(status)) ==
+            Status::ok);
+    double cross = 0, dot = 0;
+    std::size_t n = 0;
+    for (std::size_t i = 0; i < m.blocks(); ++i) {
+      if (!out[i].valid) continue;
+      const Eigen::Vector2d p = out[i].centre_px.cast<double>() - c, q = p + out[i].displacement_px.cast<double>();
+      cross += p.x() * q.y() - p.y() * q.x();
+      dot += p.dot(q);
+      ++n;
+    }
+    const double read = std::atan2(cross, dot);
+    INFO("spin " << angle_deg << " deg per frame: read " << read * 180 / M_PI << " deg from " << n << " blocks");
+    REQUIRE(n > m.blocks() * 8 / 10);
+    // Noise-free frames. What is left (measured: ≤ 0.32 % at 0.25–0.4°, ≤ 0.09 % above) is the
+    // bilinear refinement's error periodic in the sub-pixel fraction, which small spins do not
+    // sweep through evenly. 0.5 % of a 30 °/s spin is 0.15 °/s.
+    CHECK(std::abs(read / angle - 1) < 0.005);
+  }
+}
+
 TEST_CASE("Large motions near the ±64 px search range, and beyond it with a prediction", "[opencv]") {
   const int w = 480, h = 480;
   const Sim2d world_T_prev = Sim2d::from_complex(std::polar(1.0, 1.0), Eigen::Vector2d(7, 300));

@@ -19,6 +19,10 @@ struct FlightOptions {
   std::vector<int> drop_frames;   ///< frame indices that never arrive
   bool inline_records = false;    ///< deliver the field in the raspivid layout (whole-pixel records)
   std::vector<int> intra_frames;  ///< with inline_records: these frames come as the Pi's I-frames (all zero)
+  /// The field reads the yaw increment (1 + this) times its size: each vector's previous-frame
+  /// end turned about the image centre by this share of the true increment (issue 27's spins
+  /// read 0.1–1.4 % slow: −0.001 … −0.014).
+  double vision_yaw_scale_error = 0;
 };
 
 struct Flight {
@@ -59,7 +63,13 @@ Flight fly(const Trajectory& traj, EgoMotionOptions opt, const FlightOptions& fl
     }
     FieldOptions fo = fl.field;
     fo.seed = fl.field.seed + std::uint64_t(k);
-    const auto f = render_field(traj, test_camera(), t_prev, t, fo);
+    auto f = render_field(traj, test_camera(), t_prev, t, fo);
+    if (fl.vision_yaw_scale_error != 0) {
+      const double a = fl.vision_yaw_scale_error * wrap_angle(traj(t).yaw - traj(t_prev).yaw);
+      const Eigen::Vector2d c(test_camera().cx, test_camera().cy);
+      const Eigen::Matrix2d R = Eigen::Rotation2Dd(a).toRotationMatrix();
+      for (auto& v : f) v.displacement_px = c + R * (v.previous_px() - c) - v.centre_px;
+    }
     std::vector<MotionVector<S>> fs(f.size());
     for (std::size_t i = 0; i < f.size(); ++i) {
       fs[i].centre_px = f[i].centre_px.cast<S>();

@@ -580,3 +580,37 @@ TEMPLATE_TEST_CASE("The Pi's I-frames (all vectors and SADs zero) are bridged, n
   rec[30 * 4 + 2] = 7;
   CHECK(InlineVectorFieldView<S>(rec.data(), layout, 0).intra_signature());
 }
+
+// Issue 27: a field that reads a spin 1.2 % slow (the size measured on simulated spins) with a
+// known gyro calibration. Without one, the yaw-bias filter takes the vision's −0.36 °/s for gyro
+// bias and the heading follows the field (measured: 5.6° off after 30 s here); with the bias
+// given to σ = 0.02 °/s the heading stays with the gyro.
+TEMPLATE_TEST_CASE("A gyro calibration holds against a vision yaw that reads a spin slow", "[pipeline]", float, double) {
+  using S = TestType;
+  const double rate = 30 * M_PI / 180;
+  const Trajectory traj = [rate](double t) {
+    Pose p;
+    p.yaw = rate * t;
+    return p;
+  };
+  FlightOptions fl;
+  fl.seconds = 30;
+  fl.gyro_bias = Eigen::Vector3d(0.004, -0.003, 0.005);  // 0.23, −0.17, 0.29 °/s
+  fl.gyro_noise_rps = 0.002;
+  fl.vision_yaw_scale_error = -0.012;
+  EgoMotionOptions opt;
+  opt.gyro_calibration.bias_rps = fl.gyro_bias;
+  opt.gyro_calibration.bias_sigma_rps = 0.02 * M_PI / 180;
+  const Flight f = fly<S>(traj, opt, fl);
+  REQUIRE(valid_count(f) == f.est.size());
+  double vision = 0;
+  for (const auto& e : f.est) vision += e.vision_yaw_rate_rps;
+  vision /= double(f.est.size());
+  const double heading_err_deg = (f.est.back().yaw_rad - traj(fl.seconds).yaw) * 180 / M_PI;
+  const double bias_err_dps = (f.est.back().gyro_bias_rps.z() - fl.gyro_bias.z()) * 180 / M_PI;
+  INFO("vision yaw " << (vision - rate) * 180 / M_PI << " deg/s off; heading " << heading_err_deg << " deg, z bias "
+                     << bias_err_dps << " deg/s off after 30 s");
+  CHECK((vision - rate) * 180 / M_PI == Approx(-0.36).margin(0.05));  // the field does read slow
+  CHECK(std::abs(heading_err_deg) < 1.5);
+  CHECK(std::abs(bias_err_dps) < 0.1);
+}

@@ -42,7 +42,10 @@ class AttitudeFilter {
   /// At the first frame. A stationary start knows the x/y bias to the noise of the mean (a tenth
   /// of the turn-on σ); the first source tilt is truth + offset, so δθ and o start anti-correlated.
   void start(bool bias_known) noexcept {
-    const double b_sigma = bias_known ? 0.1 * opt_.initial_bias_sigma_rps : opt_.initial_bias_sigma_rps;
+    start_with_bias_sigma(bias_known ? 0.1 * opt_.initial_bias_sigma_rps : opt_.initial_bias_sigma_rps);
+  }
+  /// At the first frame, the x/y bias known to b_sigma (a gyro calibration, GyroCalibration).
+  void start_with_bias_sigma(double b_sigma) noexcept {
     const double n2 = opt_.noise_rad * opt_.noise_rad, b2 = b_sigma * b_sigma;
     const double o2 = opt_.offset_sigma_rad * opt_.offset_sigma_rad;
     P_ = (Vector6() << n2 + o2, n2 + o2, b2, b2, o2, o2).finished().asDiagonal();

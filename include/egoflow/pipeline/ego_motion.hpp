@@ -110,6 +110,17 @@ struct PlainFitGuardOptions {
   TiltEvidenceOptions tilt_evidence;
 };
 
+/// A gyro calibration made before the flight (a stationary start of the live program, a bench
+/// measurement): the bias is what the gyro reads at rest, in the gyro's own axes. With σ > 0 it
+/// is the bias filters' prior at the first frame, in place of the turn-on σ and of the samples
+/// before the first frame; the vision's yaw, whose own errors (issue 27: a spin read 0.1–1.4 %
+/// slow) would otherwise be learnt as bias, then moves it only as the bias's random walk allows.
+struct GyroCalibration {
+  Eigen::Vector3d bias_rps = Eigen::Vector3d::Zero();
+  double bias_sigma_rps = 0;  ///< ≤ 0: no calibration
+  bool known() const noexcept { return bias_sigma_rps > 0; }
+};
+
 struct EgoMotionOptions {
   CameraModel<double> camera;
   MotionModel model = MotionModel::se2;
@@ -118,6 +129,7 @@ struct EgoMotionOptions {
   AttitudeOptions attitude;
   YawFusionOptions yaw;
   Eigen::Matrix3d camera_R_gyro = Eigen::Matrix3d::Identity();  ///< gyro axes → camera axes
+  GyroCalibration gyro_calibration;                             ///< a known bias, the filters' prior
   double gyro_time_offset_s = 0.0;                              ///< camera clock = gyro clock + offset
   double max_gyro_gap_s = 0.05;                                 ///< larger holes in the gyro stream make it stale
   double fixed_height_m = 0.0;                                  ///< > 0: use this height instead of the range sensor
@@ -709,12 +721,12 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         yaw_bias_.observe_still_rate(bias_.z(), iv.gyro_mean.z(), gyro_var_ / std::max(1.0, double(iv.gyro_mean_n)), dt);
     } else if (iv.gyro_ok && opt_.yaw.estimate_bias && inlier_ratio >= opt_.yaw.min_inlier_ratio) {
       const double vh = e.velocity_mps.norm() / std::max(iv.h_cur, 0.1);
-      yaw_bias_.observe_missed_yaw(bias_.z(), eps, dt, fit.th_var, g_var, vh, attitude_filter_.tilt_variance());
+      yaw_bias_.observe_missed_yaw(bias_.z(), eps, dt, fit.th_var, g_var, vh, attitude_filter_.tilt_variance(), iv.gyro_dyaw);
     }
     const double gvar = iv.gyro_ok ? g_var + yaw_bias_.variance() * dt * dt : 1e6;
     const double w = gvar / (gvar + fit.th_var);
     e.vision_yaw_rate_rps = (iv.gyro_dyaw + eps) / dt;
-    eps *= still ? 0.0 : w;
+    eps = still ? 0.0 : w * (eps - yaw_bias_.expected_missed_yaw(iv.gyro_dyaw));  // the vision's scale error removed
     e.quality = quality(true, inlier_ratio, std::sqrt(e.velocity_cov.trace()), opt_.quality_sigma_mps);
     return eps;
   }
@@ -894,7 +906,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     // Initial bias from a stationary stretch before the first frame, axis by axis: a hovering
     // multirotor rocks about x/y (no flat rate there) but does not yaw, and its z bias — the one
     // only the vision yaw could teach later, slowly, while the heading drifts — is known at once.
-    if (opt_.initial_bias_from_stationary && gyro_.size() > 0) {
+    if (opt_.initial_bias_from_stationary && !opt_.gyro_calibration.known() && gyro_.size() > 0) {
       Eigen::Vector3d sum = Eigen::Vector3d::Zero();
       std::size_t n = 0;
       for (std::size_t i = 0; i < gyro_.size(); ++i) {
@@ -925,8 +937,14 @@ class EgoMotionEstimator : private detail::EgoMotionState {
         }
       }
     }
-    attitude_filter_.start(stationary_bias);
-    yaw_bias_.start(stationary_bias || stationary_z);
+    if (opt_.gyro_calibration.known()) {
+      bias_ = opt_.camera_R_gyro * opt_.gyro_calibration.bias_rps;
+      attitude_filter_.start_with_bias_sigma(opt_.gyro_calibration.bias_sigma_rps);
+      yaw_bias_.start_with_sigma(opt_.gyro_calibration.bias_sigma_rps);
+    } else {
+      attitude_filter_.start(stationary_bias);
+      yaw_bias_.start(stationary_bias || stationary_z);
+    }
     AttitudeSample as;
     if (attitude_.for_time(t, opt_.attitude.max_gap_s, as)) {
       R_wc_ = rotation_from_rpy(as.roll_rad, as.pitch_rad, 0.0) * opt_.attitude.body_R_camera;

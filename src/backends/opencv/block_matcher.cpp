@@ -456,9 +456,12 @@ struct BlockMatcher::Impl {
   // Sub-pixel refinement and texture test of a full-resolution block; returns its status.
   // (Texture first: noise in a flat block also looks "ambiguous", but flat is the reason.)
   // `texture` gets λ_min per pixel, `residual` the final residual variance (−1 if not refined);
-  // the flat test needs the whole field's noise level and is made by the caller.
-  BlockStatus refine(const Node& n, const SearchResult& s, bool ambiguous, double& dx, double& dy, float& texture,
-                     float& residual) const {
+  // the flat test needs the whole field's noise level and is made by the caller. A refined
+  // vector is its refinement window's, so (cx, cy) become that window's centre: at the image
+  // border the window is moved inwards, and border vectors reported at their block centre read a
+  // spin 0.4–1.2 % slow (480×480 / 320×240; issue 27).
+  BlockStatus refine(const Node& n, const SearchResult& s, bool ambiguous, double& dx, double& dy, double& cx, double& cy,
+                     float& texture, float& residual) const {
     using cv::v_float32x4;
     // The refinement window: the block, or a larger one centred on it (less noise, same grid).
     const int b = refine_px;  // a multiple of 4
@@ -492,6 +495,8 @@ struct BlockMatcher::Impl {
     if (lmin / N < opt.min_texture) return BlockStatus::flat;
     if (ambiguous) return BlockStatus::ambiguous;
     if (opt.refine_iterations == 0) return BlockStatus::ok;
+    cx = tx + 0.5 * (b - 1);
+    cy = ty + 0.5 * (b - 1);
     // Inverse-compositional Lucas-Kanade for translation + offset: the Jacobian J = [gx gy 1] is
     // the template's, so the 3×3 normal matrix is built once (Baker & Matthews 2004).
     Eigen::Matrix3d G;
@@ -653,7 +658,7 @@ struct BlockMatcher::Impl {
           mv.width_px = mv.height_px = static_cast<std::uint16_t>(opt.block_px);
           mv.weight = 1.f;
           mv.sad = s.best;
-          double dx = s.dx, dy = s.dy;
+          double dx = s.dx, dy = s.dy, cx = mv.centre_px.x(), cy = mv.centre_px.y();
           BlockStatus bs;
           block_texture[i] = 0.f;
           block_residual[i] = -1.f;
@@ -665,8 +670,9 @@ struct BlockMatcher::Impl {
           if (!s.found || n.out_of_range || leaves_view)
             bs = BlockStatus::out_of_range;
           else
-            bs = refine(n, s, n.ambiguous, dx, dy, block_texture[i], block_residual[i]);
+            bs = refine(n, s, n.ambiguous, dx, dy, cx, cy, block_texture[i], block_residual[i]);
           mv.displacement_px = {static_cast<float>(dx), static_cast<float>(dy)};
+          mv.centre_px = {static_cast<float>(cx), static_cast<float>(cy)};
           block_status[i] = bs;
         }
       if (l > 0) {
