@@ -23,6 +23,10 @@ gyro:
   # its x along the image's x and its z towards the ground
   camera_R_gyro: [1, 0, 0, 0, 1, 0, 0, 0, 1]
   time_offset_s: 0                        # camera clock = gyro clock + offset
+  # A known calibration (what the gyro reads at rest, deg/s in its own axes, and its sigma): the
+  # bias filters' prior, which the vision yaw cannot pull away. Both keys or neither.
+  # bias_dps: [0.12, -0.30, 0.05]
+  # bias_sigma_dps: 0.02
 
 range:
   source: serial:/dev/ttyAMA0             # or pwm:gpiochip0:17:27 (pulse width on 17, trigger on 27)

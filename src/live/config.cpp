@@ -77,7 +77,9 @@ const std::map<std::string, std::vector<std::string>>& known_keys() {
   static const std::map<std::string, std::vector<std::string>> k{
       {"camera", {"calibration", "camera_R_body"}},
       {"motion", {"source", "realtime", "pts_clock"}},
-      {"gyro", {"source", "rate_hz", "bandwidth_hz", "full_scale_dps", "calibrate_s", "camera_R_gyro", "time_offset_s"}},
+      {"gyro",
+       {"source", "rate_hz", "bandwidth_hz", "full_scale_dps", "calibrate_s", "camera_R_gyro", "time_offset_s", "bias_dps",
+        "bias_sigma_dps"}},
       {"range", {"source", "min_m", "max_m"}},
       {"attitude", {"source"}},
       {"output", {"csv", "udp", "status", "mavlink", "mavlink_profile"}},
@@ -162,6 +164,20 @@ LiveConfig read_config(const std::string& path) {
   rotation("gyro.camera_R_gyro", c.pipeline.estimator.camera_R_gyro);
   rotation("camera.camera_R_body", c.camera_R_body);
   c.pipeline.estimator.gyro_time_offset_s = r.num("gyro.time_offset_s", 0);
+  // A known gyro calibration (what the gyro reads at rest, its axes; issue 27): the bias filters'
+  // prior. Both keys or neither.
+  if (r.has("gyro.bias_dps") != r.has("gyro.bias_sigma_dps"))
+    throw r.error(r.at(r.has("gyro.bias_dps") ? "gyro.bias_dps" : "gyro.bias_sigma_dps"),
+                  "a gyro calibration needs both bias_dps (3 numbers) and bias_sigma_dps (> 0)");
+  if (r.has("gyro.bias_dps")) {
+    const auto b = r.numbers("gyro.bias_dps", 3);
+    const double sigma = r.num("gyro.bias_sigma_dps", 0);
+    if (!(sigma > 0))
+      throw r.error(r.at("gyro.bias_sigma_dps"), "bias_sigma_dps: expected a positive number, found " + std::to_string(sigma));
+    GyroCalibration& cal = c.pipeline.estimator.gyro_calibration;
+    cal.bias_rps = Eigen::Vector3d(b[0], b[1], b[2]) * (M_PI / 180);
+    cal.bias_sigma_rps = sigma * M_PI / 180;
+  }
   c.range = r.str("range.source", c.range);
   // The range sensor's limits (defaults: the HRLV-EZ4's 0.30 m and 5.00 m = no echo).
   RangeOptions& ro = c.pipeline.estimator.range;

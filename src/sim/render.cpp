@@ -161,6 +161,14 @@ float Ground::sample(double x_m, double y_m, const Lod& lod) const noexcept {
   return a + lod.blend * (b - a);
 }
 
+double Ground::intersect(const Eigen::Vector3d& c, const Eigen::Vector3d& d) const noexcept {
+  // Ground: z = a·x + b·y (z down). c.z + k·d.z = a·(c.x + k·d.x) + b·(c.y + k·d.y).
+  const double a = std::tan(opt_.slope_rad.x()), b = std::tan(opt_.slope_rad.y());
+  const double den = d.z() - a * d.x() - b * d.y();
+  if (den <= 1e-6) return -1;  // above the horizon
+  return (a * c.x() + b * c.y() - c.z()) / den;
+}
+
 Renderer::Renderer(const CameraModel<double>& cam, const Ground& ground, const RenderOptions& opt)
     : cam_(cam), ground_(ground), opt_(opt) {
   if (opt_.supersample < 1 || opt_.supersample > 4) throw std::runtime_error("supersampling must be 1 to 4 per axis");
@@ -200,22 +208,40 @@ void Renderer::render(const Trajectory& traj, double t_s, double gain, const std
     std::vector<Eigen::Vector2d> objects;
     std::vector<double> object_angle;
   };
-  std::vector<Slot> slots(static_cast<std::size_t>(ns));
-  for (int s = 0; s < ns; ++s) {
-    const double t = t_s + opt_.exposure_s * ((s + 0.5) / ns - 0.5);
-    const Pose p = traj.pose(t);
-    slots[std::size_t(s)].R = p.world_R_cam();
-    slots[std::size_t(s)].C = p.centre_w;
-    slots[std::size_t(s)].objects = object_positions(traj, t, objects);
-    for (const MovingObject& o : objects) slots[std::size_t(s)].object_angle.push_back(o.phase_rad + o.angular_rate_rps * t);
-  }
+  auto make_slots = [&](double t_centre, std::vector<Slot>& slots) {
+    slots.resize(static_cast<std::size_t>(ns));
+    for (int s = 0; s < ns; ++s) {
+      const double t = t_centre + opt_.exposure_s * ((s + 0.5) / ns - 0.5);
+      const Pose p = traj.pose(t);
+      Slot& sl = slots[std::size_t(s)];
+      sl.R = p.world_R_cam();
+      sl.C = p.centre_w;
+      sl.objects = object_positions(traj, t, objects);
+      sl.object_angle.clear();
+      for (const MovingObject& o : objects) sl.object_angle.push_back(o.phase_rad + o.angular_rate_rps * t);
+    }
+  };
+  const int W = cam_.width_px, H = cam_.height_px;
+  // A rolling shutter exposes row y at t_s + readout·(y/(H − 1) − ½) (the frame's time is its
+  // middle row's); a global one exposes every row at t_s, and the slots are made once.
+  auto row_time = [&](int y) {
+    if (opt_.readout_s <= 0 || H < 2) return t_s;
+    const double r = double(opt_.bottom_up ? H - 1 - y : y) / double(H - 1);
+    return t_s + opt_.readout_s * (r - 0.5);
+  };
+  std::vector<Slot> global_slots;
+  if (opt_.readout_s <= 0) make_slots(t_s, global_slots);
   // Filter the texture for the ground spacing of the subsamples at the image centre.
   const Pose p0 = traj.pose(t_s);
-  const double depth = p0.height_m() / std::max(0.2, p0.world_R_cam()(2, 2));
+  const Eigen::Vector3d axis = p0.world_R_cam() * Eigen::Vector3d(0, 0, 1);
+  const double k_axis = ground_.intersect(p0.centre_w, axis);
+  const double depth = k_axis > 0 ? k_axis : p0.height_m() / std::max(0.2, p0.world_R_cam()(2, 2));
   const Ground::Lod lod = ground_.lod(depth / (cam_.focal() * n));
-  const int W = cam_.width_px, H = cam_.height_px;
   cv::parallel_for_(cv::Range(0, H), [&](const cv::Range& rows) {
+    std::vector<Slot> row_slots;
     for (int y = rows.start; y < rows.end; ++y) {
+      if (opt_.readout_s > 0) make_slots(row_time(y), row_slots);
+      const std::vector<Slot>& slots = opt_.readout_s > 0 ? row_slots : global_slots;
       RowNoise noise{seed * 0x2545F4914F6CDD1Dull ^ (frame << 20) ^ std::uint64_t(y)};
       const float* ray = &rays_[std::size_t(y) * std::size_t(W) * std::size_t(ns) * 2];
       for (int x = 0; x < W; ++x) {
@@ -223,8 +249,8 @@ void Renderer::render(const Trajectory& traj, double t_s, double gain, const std
         for (int s = 0; s < ns; ++s, ray += 2) {
           const Slot& sl = slots[std::size_t((s + x * 3 + y * 5) % ns)];  // scramble slots between pixels
           const Eigen::Vector3d d = sl.R * Eigen::Vector3d(ray[0], ray[1], 1.0);
-          if (d.z() <= 1e-6) continue;  // above the horizon: black
-          const double k = -sl.C.z() / d.z();
+          const double k = ground_.intersect(sl.C, d);
+          if (k <= 0) continue;  // above the horizon: black
           const double gx = sl.C.x() + k * d.x(), gy = sl.C.y() + k * d.y();
           float v = -1;
           for (std::size_t o = 0; o < objects.size(); ++o) {

@@ -39,11 +39,13 @@ CameraModel<double> default_camera() {
 
 // Where the ground point seen at pixel `px` at pose b is seen at pose a (nullopt-free: a huge
 // value if it is behind the camera).
-Eigen::Vector2d reproject(const CameraModel<double>& cam, const Pose& a, const Pose& b, const Eigen::Vector2d& px) {
+Eigen::Vector2d reproject(const CameraModel<double>& cam, const Ground& ground, const Pose& a, const Pose& b,
+                          const Eigen::Vector2d& px) {
   const Eigen::Vector2d n = cam.undistort(px, 20);
   const Eigen::Vector3d ray = b.world_R_cam() * Eigen::Vector3d(n.x(), n.y(), 1);
-  if (ray.z() <= 1e-9) return Eigen::Vector2d(1e9, 1e9);
-  const Eigen::Vector3d X = b.centre_w + (-b.centre_w.z() / ray.z()) * ray;
+  const double k = ground.intersect(b.centre_w, ray);
+  if (k <= 0) return Eigen::Vector2d(1e9, 1e9);
+  const Eigen::Vector3d X = b.centre_w + k * ray;
   const Eigen::Vector3d xa = a.world_R_cam().transpose() * (X - a.centre_w);
   if (xa.z() <= 1e-9) return Eigen::Vector2d(1e9, 1e9);
   return cam.project(Eigen::Vector2d(xa.x() / xa.z(), xa.y() / xa.z()));
@@ -53,8 +55,9 @@ Eigen::Vector2d reproject(const CameraModel<double>& cam, const Pose& a, const P
 // its partitions), rounded to 2 px, clamped to ±64, and the SAD at that vector.
 class PiVectorWriter {
  public:
-  PiVectorWriter(const CameraModel<double>& cam, std::uint64_t seed, const PiEncoderModel* pi)
+  PiVectorWriter(const CameraModel<double>& cam, const Ground& ground, std::uint64_t seed, const PiEncoderModel* pi)
       : cam_(cam),
+        ground_(ground),
         layout_{cam.width_px, cam.height_px, 16},
         rng_(seed ^ 0x1b7a),
         tie_(0, 1),
@@ -100,7 +103,7 @@ class PiVectorWriter {
         const Eigen::Vector2d centre(16.0 * c + 7.5, 16.0 * r + 7.5);
         if (weight_[b] > 0) {
           const Eigen::Vector2d d = sum_[b] / weight_[b];
-          const Eigen::Vector2d truth = reproject(cam_, pose_prev, pose_cur, centre) - centre;
+          const Eigen::Vector2d truth = reproject(cam_, ground_, pose_prev, pose_cur, centre) - centre;
           const double e = (d - truth).norm();
           errors.push_back(e);
           wrong_[b] = e > 4;
@@ -166,6 +169,7 @@ class PiVectorWriter {
     return s;
   }
   CameraModel<double> cam_;
+  const Ground& ground_;
   InlineVectorLayout layout_;
   std::mt19937_64 rng_;
   std::uniform_int_distribution<int> tie_;
@@ -177,8 +181,8 @@ class PiVectorWriter {
   std::vector<std::uint8_t> records_;
 };
 
-Eigen::Vector3d write_sensors(recorded::RecordingWriter& rec, const SimOptions& opt, const Trajectory& traj, double t_end,
-                              std::mt19937_64& rng) {
+Eigen::Vector3d write_sensors(recorded::RecordingWriter& rec, const SimOptions& opt, const Trajectory& traj, const Ground& ground,
+                              double t_end, std::mt19937_64& rng, Eigen::Vector3d& bias_end) {
   const SensorErrors& se = opt.sensors;
   std::normal_distribution<double> N(0, 1);
   std::uniform_real_distribution<double> U(0, 1);
@@ -186,11 +190,22 @@ Eigen::Vector3d write_sensors(recorded::RecordingWriter& rec, const SimOptions& 
   {
     const Eigen::Vector3d bias = se.gyro_bias_sigma_rps * Eigen::Vector3d(N(rng), N(rng), N(rng));
     gyro_bias = bias;
+    // The real world's gyro: its axes turned from the camera's, a scale error, a bias that walks
+    // and drifts, and its own clock (a sample stamped t measured the rate at camera time t + offset).
+    const double mis = se.gyro_misalignment_rad.norm();
+    const Eigen::Matrix3d gyro_R_cam =
+        mis > 0 ? Eigen::AngleAxisd(mis, se.gyro_misalignment_rad / mis).toRotationMatrix() : Eigen::Matrix3d::Identity();
+    Eigen::Vector3d walk = Eigen::Vector3d::Zero();
+    const double dt = 1.0 / se.gyro_rate_hz, walk_step = se.gyro_bias_walk_rps_per_sqrt_s * std::sqrt(dt);
     for (long i = 0;; ++i) {
       const double t = -0.5 + double(i) / se.gyro_rate_hz;
       if (t > t_end + 0.5) break;
-      const Eigen::Vector3d w = traj.body_rate_rps(t) + bias + se.gyro_noise_rps * Eigen::Vector3d(N(rng), N(rng), N(rng));
+      if (walk_step > 0 && i > 0) walk += walk_step * Eigen::Vector3d(N(rng), N(rng), N(rng));
+      const Eigen::Vector3d b = bias + walk + Eigen::Vector3d::Constant(se.gyro_bias_drift_rps_per_s * (t + 0.5));
+      const Eigen::Vector3d w = (1 + se.gyro_scale_error) * (gyro_R_cam * traj.body_rate_rps(t + se.gyro_time_offset_s)) + b +
+                                se.gyro_noise_rps * Eigen::Vector3d(N(rng), N(rng), N(rng));
       rec.gyro(t, w.x(), w.y(), w.z());
+      bias_end = b;
     }
   }
   {
@@ -199,9 +214,9 @@ Eigen::Vector3d write_sensors(recorded::RecordingWriter& rec, const SimOptions& 
       const double t = -0.5 + phase + double(i) / se.range_rate_hz;
       if (t > t_end + 0.5) break;
       const Pose p = traj.pose(t);
-      // Along the optical axis: the axis meets the ground at height / cos(tilt).
-      const double axis_z = std::max(1e-3, p.world_R_cam()(2, 2));
-      double r = p.height_m() / axis_z;
+      // Along the optical axis, to where it meets the ground (height / cos(tilt) on flat ground).
+      const double k = ground.intersect(p.centre_w, p.world_R_cam().col(2));
+      double r = k > 0 ? k : se.range_max_m;
       r += (se.range_noise_m + se.range_noise_rel * r) * N(rng);
       r = std::round(r / se.range_resolution_m) * se.range_resolution_m;
       r = std::clamp(r, se.range_min_m, se.range_max_m);
@@ -233,8 +248,13 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
     throw std::runtime_error("camera image " + std::to_string(cam.width_px) + "x" + std::to_string(cam.height_px) +
                              ": H.264 (4:2:0) needs an even width and height");
   if (!(opt.drop_probability >= 0 && opt.drop_probability < 1)) throw std::runtime_error("drop probability must be in [0, 1)");
-  const Trajectory traj = opt.trajectory_path.empty() ? make_preset(opt.preset, opt.seconds)
-                                                      : load_trajectory(opt.trajectory_path, opt.file_attitude);
+  Trajectory traj = opt.trajectory_path.empty() ? make_preset(opt.preset, opt.seconds)
+                                                : load_trajectory(opt.trajectory_path, opt.file_attitude);
+  if (opt.vibration.amplitude_rad != 0) {
+    if (!(opt.vibration.frequency_hz > 0)) throw std::runtime_error("vibration frequency must be positive");
+    const double a = opt.vibration.amplitude_rad, w = 2 * M_PI * opt.vibration.frequency_hz;
+    traj = traj.with_extra_tilt([a, w](double t) { return Eigen::Vector2d(a * std::sin(w * t), a * std::cos(w * t)); });
+  }
 
   std::mt19937_64 rng(opt.seed);
   std::normal_distribution<double> N(0, 1);
@@ -252,8 +272,17 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
     }
     times.push_back(double(k) / fps + (k > 0 ? jitter : 0.0));
   }
-  // camera.yaml now; frames.pts, vectors.bin and the sensor files as they are made.
-  recorded::RecordingWriter rec(opt.out_dir, cam);
+  // camera.yaml now (with the calibration error, if any: the frames are rendered with `cam`);
+  // frames.pts, vectors.bin and the sensor files as they are made.
+  CameraModel<double> written = cam;
+  if (opt.calibration_error.any()) {
+    written.fx *= 1 + opt.calibration_error.focal_rel;
+    written.fy *= 1 + opt.calibration_error.focal_rel;
+    written.cx += opt.calibration_error.principal_px.x();
+    written.cy += opt.calibration_error.principal_px.y();
+    written.k1 += opt.calibration_error.k1;
+  }
+  recorded::RecordingWriter rec(opt.out_dir, written);
 
   GroundOptions go = opt.ground;
   if (go.texture_path.empty()) go.seed = opt.seed;
@@ -295,7 +324,7 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
   ffmpeg::LiveEncoder encoder(eo);
   sum.encoder = encoder.encoder();
 
-  PiVectorWriter pi(cam, opt.seed, pi_model ? &opt.pi : nullptr);
+  PiVectorWriter pi(cam, ground, opt.seed, pi_model ? &opt.pi : nullptr);
   const std::size_t npx = std::size_t(cam.width_px) * std::size_t(cam.height_px);
   std::vector<std::uint8_t> prev(npx), cur(npx);
   ffmpeg::VectorFrame decoded;
@@ -336,7 +365,7 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
     }
     close_checked(f, path);
   }
-  sum.gyro_bias_rps = write_sensors(rec, opt, traj, times.back(), rng);
+  sum.gyro_bias_rps = write_sensors(rec, opt, traj, ground, times.back(), rng, sum.gyro_bias_end_rps);
   rec.close();
 
   sum.frames = times.size();

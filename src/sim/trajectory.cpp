@@ -302,6 +302,13 @@ Pose Trajectory::pose(double t) const {
   return p;
 }
 
+Trajectory Trajectory::with_extra_tilt(Tilt more) const {
+  Tilt sum = [a = extra_, b = std::move(more)](double t) {
+    return Eigen::Vector2d((a ? a(t) : Eigen::Vector2d::Zero()) + (b ? b(t) : Eigen::Vector2d::Zero()));
+  };
+  return Trajectory(path_, attitude_, duration_s_, std::move(sum));
+}
+
 Eigen::Vector3d Trajectory::body_rate_rps(double t) const {
   const double h = 5e-5;
   const Eigen::Matrix3d a = pose(t - h).world_R_cam(), b = pose(t + h).world_R_cam();

@@ -53,6 +53,8 @@ void add_replay(CLI::App& app) {
     double vector_sigma = -1, slope_sigma = -1, yaw_sigma_floor = -1;
     bool fixed_sigma = false, no_guard = false, no_stationary = false;
     double range_min = RangeOptions{}.min_range_m, range_max = RangeOptions{}.max_range_m;
+    std::vector<double> gyro_bias_dps;
+    double gyro_bias_sigma_dps = 0, gyro_time_offset_ms = 0, vision_scale_sigma = YawFusionOptions{}.vision_scale_sigma;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("dir", a->dir, "Recording directory")->required();
@@ -98,9 +100,30 @@ void add_replay(CLI::App& app) {
   cmd->add_option("--mavlink-profile", a->mavlink_profile, "MAVLink messages for px4, ardupilot or all")
       ->check(CLI::IsMember({"px4", "ardupilot", "all"}))
       ->capture_default_str();
+  cmd->add_option(
+         "--gyro-bias-dps", a->gyro_bias_dps,
+         "A known gyro calibration: what the gyro reads at rest, X,Y,Z deg/s in its own axes (needs --gyro-bias-sigma-dps)")
+      ->delimiter(',')
+      ->expected(3);
+  cmd->add_option("--gyro-bias-sigma-dps", a->gyro_bias_sigma_dps, "The calibration's sigma, deg/s: the bias filters' prior")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--gyro-time-offset-ms", a->gyro_time_offset_ms, "Camera clock = gyro clock + this, ms")->capture_default_str();
+  cmd->add_option("--vision-scale-sigma", a->vision_scale_sigma,
+                  "Prior sigma of the vision yaw's scale error, estimated against the gyro (0: not modelled)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
   cmd->callback([a]() {
     runtime::ReplayOptions opt;
+    if (a->gyro_bias_dps.empty() != (a->gyro_bias_sigma_dps <= 0))
+      throw CLI::ValidationError("--gyro-bias-dps/--gyro-bias-sigma-dps", "a gyro calibration needs both");
+    if (!a->gyro_bias_dps.empty()) {
+      opt.estimator.gyro_calibration.bias_rps =
+          Eigen::Vector3d(a->gyro_bias_dps[0], a->gyro_bias_dps[1], a->gyro_bias_dps[2]) * (M_PI / 180);
+      opt.estimator.gyro_calibration.bias_sigma_rps = a->gyro_bias_sigma_dps * M_PI / 180;
+    }
+    opt.estimator.gyro_time_offset_s = a->gyro_time_offset_ms * 1e-3;
+    opt.estimator.yaw.vision_scale_sigma = a->vision_scale_sigma;
     opt.source = a->source;
     if (a->source != "vectors") {
       opt.source_factory = load_source_module(a->source);

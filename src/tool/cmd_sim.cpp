@@ -18,6 +18,8 @@ void add_sim(CLI::App& app) {
     sim::SimOptions o;
     std::string tilt = "multirotor", tile = "mirror", encoder = "x264";
     double exposure_ms = 4, jitter_ms = 0, gyro_bias_dps = 0, gyro_noise_dps = 0, range_noise_mm = 3;
+    double readout_ms = 0, gyro_offset_ms = 0, gyro_walk_dps = 0, gyro_drift_dps = 0, vibration_deg = 0;
+    std::vector<double> principal_px, misalignment_deg, slope_deg;
     bool list = false, quiet = false, no_attitude = false;
   };
   auto a = std::make_shared<Args>();
@@ -76,6 +78,39 @@ void add_sim(CLI::App& app) {
   cmd->add_option("--no-echo", opt.sensors.range_no_echo_probability, "Share of range readings without echo")
       ->capture_default_str();
   cmd->add_flag("--no-attitude", a->no_attitude, "Do not write attitude.csv (no autopilot attitude)");
+  // The real world's effects (issue 27); all off by default.
+  cmd->add_option("--readout-ms", a->readout_ms, "Rolling shutter: time from the first row to the last, ms (0: global shutter)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_flag("--bottom-up", opt.render.bottom_up, "Rolling shutter: the last row is read first");
+  cmd->add_option("--gyro-offset-ms", a->gyro_offset_ms,
+                  "Camera clock = gyro clock + this, ms (replay's gyro time offset): the gyro's stamps are this late")
+      ->capture_default_str();
+  cmd->add_option("--focal-error", opt.calibration_error.focal_rel,
+                  "camera.yaml's focal length is (1 + this) times the one the frames were rendered with")
+      ->capture_default_str();
+  cmd->add_option("--principal-error-px", a->principal_px, "camera.yaml's principal point is off by X,Y px")
+      ->delimiter(',')
+      ->expected(2);
+  cmd->add_option("--k1-error", opt.calibration_error.k1, "Added to camera.yaml's k1 (radial distortion)")->capture_default_str();
+  cmd->add_option("--gyro-misalignment-deg", a->misalignment_deg,
+                  "Gyro axes turned from the camera's: rotation vector X,Y,Z, deg")
+      ->delimiter(',')
+      ->expected(3);
+  cmd->add_option("--gyro-scale-error", opt.sensors.gyro_scale_error, "The gyro reads (1 + this) times the rate")
+      ->capture_default_str();
+  cmd->add_option("--gyro-bias-walk-dps", a->gyro_walk_dps, "Random walk of the gyro bias, deg/s per sqrt(s), each axis")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  cmd->add_option("--gyro-bias-drift-dps", a->gyro_drift_dps, "Steady drift of the gyro bias, deg/s per s, every axis")
+      ->capture_default_str();
+  cmd->add_option("--vibration-deg", a->vibration_deg, "Vibration: roll/pitch amplitude, deg")->capture_default_str();
+  cmd->add_option("--vibration-hz", opt.vibration.frequency_hz, "Vibration frequency, Hz")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
+  cmd->add_option("--slope-deg", a->slope_deg, "Ground sloping by X,Y deg along world x and y (not flat ground)")
+      ->delimiter(',')
+      ->expected(2);
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
   cmd->callback([a, noise]() {
     const auto* m = module<SimModule>("sim", "egoflow sim");
@@ -93,6 +128,17 @@ void add_sim(CLI::App& app) {
     o.sensors.gyro_noise_rps = a->gyro_noise_dps * M_PI / 180;
     o.sensors.range_noise_m = a->range_noise_mm * 1e-3;
     o.write_attitude = !a->no_attitude;
+    const double deg = M_PI / 180;
+    o.render.readout_s = a->readout_ms * 1e-3;
+    o.sensors.gyro_time_offset_s = a->gyro_offset_ms * 1e-3;
+    o.sensors.gyro_bias_walk_rps_per_sqrt_s = a->gyro_walk_dps * deg;
+    o.sensors.gyro_bias_drift_rps_per_s = a->gyro_drift_dps * deg;
+    o.vibration.amplitude_rad = a->vibration_deg * deg;
+    if (a->principal_px.size() == 2) o.calibration_error.principal_px = {a->principal_px[0], a->principal_px[1]};
+    if (a->misalignment_deg.size() == 3)
+      o.sensors.gyro_misalignment_rad =
+          deg * Eigen::Vector3d(a->misalignment_deg[0], a->misalignment_deg[1], a->misalignment_deg[2]);
+    if (a->slope_deg.size() == 2) o.ground.slope_rad = deg * Eigen::Vector2d(a->slope_deg[0], a->slope_deg[1]);
     o.encoder = a->encoder == "pi" ? sim::EncoderModel::pi : sim::EncoderModel::x264;
     if (noise->count() > 0) o.pi.image_noise_dn = o.render.noise_dn;
     const bool tty = !a->quiet && isatty(STDERR_FILENO);

@@ -302,6 +302,20 @@ TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][co
     std::ofstream(path) << "camera:\n  camera_R_body: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n";
     CHECK(live::read_config(path).camera_R_body.isIdentity());  // mounted with the image's up to the right
   }
+  {  // a gyro calibration (issue 27): the bias filters' prior, in rad/s
+    const std::string path = dir + "/cal.yaml";
+    std::ofstream(path) << "gyro:\n  bias_dps: [0.1, -0.2, 0.3]\n  bias_sigma_dps: 0.02\n";
+    const GyroCalibration cal = live::read_config(path).pipeline.estimator.gyro_calibration;
+    CHECK(cal.known());
+    CHECK(cal.bias_rps.isApprox(Eigen::Vector3d(0.1, -0.2, 0.3) * M_PI / 180));
+    CHECK(cal.bias_sigma_rps == Approx(0.02 * M_PI / 180));
+    CHECK_FALSE(
+        live::read_config(std::string(EGOFLOW_SOURCE_DIR) + "/config/egoflow.yaml").pipeline.estimator.gyro_calibration.known());
+  }
+  check("gyro:\n  bias_dps: [0.1, -0.2, 0.3]\n",
+        "c.yaml:2: a gyro calibration needs both bias_dps (3 numbers) and bias_sigma_dps");
+  check("gyro:\n  bias_dps: [0.1, 0.3]\n  bias_sigma_dps: 0.02\n", "expected 3 numbers");
+  check("gyro:\n  bias_dps: [0, 0, 0]\n  bias_sigma_dps: 0\n", "c.yaml:3: bias_sigma_dps: expected a positive number");
   check("output:\n  status: maybe\n", "c.yaml:2: status: expected auto, on or off");
   check("range:\n  min_m: 0.5\n  max_m: 0.4\n", "c.yaml:3: range limits: expected 0 <= min_m < max_m");
   check("motion source\n", "c.yaml:1: expected 'key: value'");

@@ -259,12 +259,19 @@ TEMPLATE_TEST_CASE("Encoder-like vectors: 2-px rounding, outliers, gyro bias and
   // Rounding (σ = 2/√12 px), noise and outliers: measured 0.0024 m/s mean error; 0.004 fails a 2×
   // regression.
   CHECK(mean_velocity_error(f, 30) < 0.004);
-  // The bias is learnt: x/y from the attitude source, z from the vision yaw.
+  // The bias is learnt: x/y from the attitude source (measured 1.0e-3 rad/s off), z from the
+  // vision yaw. This flight turns at a steady 0.4 rad/s from before its first frame: there the z
+  // bias cannot be told from a vision yaw scale error (YawBiasFilter, issue 27), and the priors
+  // split the 0.003 rad/s between them (measured 1.75e-3 rad/s left in z; 0.6e-3 with the scale
+  // not modelled). A flight whose rate varies tells them apart (test_filters).
   const Eigen::Vector3d b = f.est.back().gyro_bias_rps;
-  CHECK((b - fl.gyro_bias).norm() < 1.5e-3);  // measured 1.05e-3 rad/s
+  INFO("bias error " << (b - fl.gyro_bias).transpose());
+  CHECK((b - fl.gyro_bias).head<2>().norm() < 1.5e-3);
+  CHECK(std::abs(b.z() - fl.gyro_bias.z()) < 2.5e-3);
   double yaw2 = 0;
   for (std::size_t i = 30; i < f.est.size(); ++i) yaw2 += std::pow(f.est[i].yaw_rate_rps - f.yaw_rate_true[i], 2);
-  CHECK(std::sqrt(yaw2 / double(f.est.size() - 30)) < 0.002);  // rad/s; measured 1.2e-3 (0.07 deg/s)
+  // rad/s; measured 3.5e-3 (0.20 deg/s: the z bias's unresolved share), 1.2e-3 without the scale
+  CHECK(std::sqrt(yaw2 / double(f.est.size() - 30)) < 0.005);
 }
 
 TEMPLATE_TEST_CASE("Rounded vectors are fitted as their intervals: no rounding bias in a uniform field", "[pipeline]", float,

@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 
 namespace egoflow {
 
@@ -17,6 +18,13 @@ struct YawFusionOptions {
   /// its random walk (it depends on the motion: rate, height, image size; issue 27).
   double vision_scale_sigma = 0.02;
   double vision_scale_walk_per_sqrt_s = 1e-3;
+  /// A missed yaw further from the filter's expectation than this many σ of the innovation
+  /// teaches only as much as one this far would (Huber): one transient frame at the start, where
+  /// the turn-on σ makes the gain large, would otherwise set the bias, and in a steady turn (s and
+  /// b not told apart) it stays there (issue 27: a spin's first interval put 0.14 °/s into b). A
+  /// clamp, not a gate: where the vision's σ is understated (rounded vectors) a gate kept every
+  /// frame out and the bias was never learnt. 0: no clamp.
+  double innovation_clamp_sigma = 4.0;
   double min_inlier_ratio = 0.15;  ///< vision yaw used only from fits at least this good
   /// Optional floor on the per-frame σ of the vision yaw increment (0: none). The variance comes
   /// from the residuals themselves, clustered by image tile (encoder vectors err together), see
@@ -65,7 +73,15 @@ class YawBiasFilter {
     const double r_meas = (theta_var + gyro_increment_var) / (dt * dt) + speed_over_height * speed_over_height * tilt_var;
     const Eigen::Vector2d H(-1.0, gyro_dyaw_rad / dt);  // rate units
     const double nu = eps_rad / dt - scale_ * H.y();
-    update(bias_z, H, nu, r_meas);
+    double nu_used = nu;
+    if (opt_.innovation_clamp_sigma > 0) {
+      const double limit = opt_.innovation_clamp_sigma * std::sqrt(H.dot(P_ * H) + r_meas);
+      if (std::abs(nu) > limit) {
+        nu_used = std::copysign(limit, nu);
+        ++clamped_;
+      }
+    }
+    update(bias_z, H, nu_used, r_meas);
   }
 
   /// The gyro's mean z rate over dt while the vehicle is still (variance rate_var): the bias itself.
@@ -80,11 +96,12 @@ class YawBiasFilter {
   double variance() const noexcept { return P_(0, 0); }
   double scale() const noexcept { return scale_; }
   double scale_variance() const noexcept { return P_(1, 1); }
+  std::size_t clamped() const noexcept { return clamped_; }  ///< missed yaws the clamp shortened
 
  private:
   void predict(double dt) noexcept {
     P_(0, 0) += opt_.bias_walk_rps_per_sqrt_s * opt_.bias_walk_rps_per_sqrt_s * dt;
-    P_(1, 1) += opt_.vision_scale_walk_per_sqrt_s * opt_.vision_scale_walk_per_sqrt_s * dt;
+    if (opt_.vision_scale_sigma > 0) P_(1, 1) += opt_.vision_scale_walk_per_sqrt_s * opt_.vision_scale_walk_per_sqrt_s * dt;
   }
   void update(double& bias_z, const Eigen::Vector2d& H, double nu, double r) noexcept {
     const Eigen::Vector2d PH = P_ * H;
@@ -99,6 +116,7 @@ class YawBiasFilter {
   YawFusionOptions opt_;
   Eigen::Matrix2d P_ = Eigen::Matrix2d::Identity() * 1e-4;
   double scale_ = 0;
+  std::size_t clamped_ = 0;
 };
 
 }  // namespace egoflow

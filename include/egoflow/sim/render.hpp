@@ -15,8 +15,11 @@ struct GroundOptions {
   std::string texture_path;  ///< an image file (any format OpenCV reads; used as grey); empty: procedural
   double texel_m = 0.002;    ///< ground size of one texture pixel
   bool mirror = true;        ///< mirrored tiling (seamless for any photo); false: plain repetition
-  double contrast = 1.0;     ///< around mid-grey
-  std::uint64_t seed = 1;    ///< the procedural texture's
+  /// Not flat ground: a plane sloping by these angles along world x and y (the ground's z, down,
+  /// is tan(slope_x)·x + tan(slope_y)·y; the texture is laid on its x, y).
+  Eigen::Vector2d slope_rad = Eigen::Vector2d::Zero();
+  double contrast = 1.0;   ///< around mid-grey
+  std::uint64_t seed = 1;  ///< the procedural texture's
 };
 
 /// An unbounded ground plane covered by a texture, filtered for any viewing distance.
@@ -31,6 +34,9 @@ class Ground {
   Lod lod(double footprint_m) const noexcept;
   /// Texture value (0–1) at ground point (x, y), trilinear.
   float sample(double x_m, double y_m, const Lod& lod) const noexcept;
+  /// Where the ray from centre c along d meets the ground: its parameter k (c + k·d), or a
+  /// negative value when it does not (the horizon, or the ground behind the camera).
+  double intersect(const Eigen::Vector3d& c, const Eigen::Vector3d& d) const noexcept;
   int width_px() const noexcept { return levels_.front().w; }
   int height_px() const noexcept { return levels_.front().h; }
   double texel_m() const noexcept { return opt_.texel_m; }
@@ -59,6 +65,10 @@ struct RenderOptions {
   int supersample = 2;        ///< n×n samples per pixel
   double exposure_s = 0.004;  ///< the samples are spread over the exposure (motion blur); 0: none
   double noise_dn = 1.0;      ///< Gaussian image noise, σ in grey levels
+  /// Rolling shutter: rows are exposed one after another over this time (0: a global shutter);
+  /// the frame's time is its middle row's. bottom_up: the last row first.
+  double readout_s = 0;
+  bool bottom_up = false;
 };
 
 class Renderer {

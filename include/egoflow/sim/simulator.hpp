@@ -19,6 +19,14 @@ struct SensorErrors {
   double gyro_rate_hz = 200;
   double gyro_bias_sigma_rps = 0.005;  ///< per-axis constant bias drawn with this σ (~0.3 °/s)
   double gyro_noise_rps = 0.002;       ///< white noise per sample (~0.11 °/s: the L3GD20H at 200 Hz)
+  // The real world's gyro (issue 27); all zero: an ideal one.
+  double gyro_bias_walk_rps_per_sqrt_s = 0;                         ///< random walk of the bias, per axis
+  double gyro_bias_drift_rps_per_s = 0;                             ///< a steady drift of every axis' bias (a warming die)
+  double gyro_scale_error = 0;                                      ///< the gyro reads (1 + this) × the rate, every axis
+  Eigen::Vector3d gyro_misalignment_rad = Eigen::Vector3d::Zero();  ///< gyro axes turned from the camera's (rotation vector)
+  /// Camera clock = gyro clock + this (EgoMotionOptions::gyro_time_offset_s): a gyro sample
+  /// stamped t measured the rate at camera time t + offset.
+  double gyro_time_offset_s = 0;
   double range_rate_hz = 10;
   double range_noise_m = 0.003;  ///< σ = range_noise_m + range_noise_rel · range
   double range_noise_rel = 0.005;
@@ -58,6 +66,22 @@ enum class EncoderModel {
   pi,    ///< plus what the Pi's encoder does (PiEncoderModel)
 };
 
+/// What camera.yaml says against the camera the frames were rendered with (issue 27): the
+/// recording's camera.yaml carries these errors, the images do not.
+struct CalibrationError {
+  double focal_rel = 0;                                    ///< written fx, fy = (1 + this) × the true ones
+  Eigen::Vector2d principal_px = Eigen::Vector2d::Zero();  ///< written cx, cy = true + this
+  double k1 = 0;                                           ///< added to the written k1
+  bool any() const { return focal_rel != 0 || principal_px != Eigen::Vector2d::Zero() || k1 != 0; }
+};
+
+/// A vibration of the camera above the frame rate (motor imbalance): roll and pitch
+/// oscillate at frequency_hz with this amplitude, 90° apart.
+struct Vibration {
+  double amplitude_rad = 0;
+  double frequency_hz = 80;
+};
+
 struct SimOptions {
   std::string out_dir;
   std::string preset = "squares";                 ///< used when trajectory_path is empty
@@ -81,6 +105,8 @@ struct SimOptions {
   bool write_attitude = true;
   EncoderModel encoder = EncoderModel::x264;
   PiEncoderModel pi;  ///< used with EncoderModel::pi (its image noise replaces render.noise_dn)
+  CalibrationError calibration_error;
+  Vibration vibration;
 };
 
 struct SimSummary {
@@ -91,7 +117,8 @@ struct SimSummary {
   /// How good the encoder's vectors were against the true flow (before the 2-px rounding):
   /// median error, and the share of blocks off by more than 4 px or coded intra.
   double median_vector_error_px = 0, outlier_share = 0;
-  Eigen::Vector3d gyro_bias_rps = Eigen::Vector3d::Zero();  ///< the constant bias drawn for gyro.csv
+  Eigen::Vector3d gyro_bias_rps = Eigen::Vector3d::Zero();      ///< the constant bias drawn for gyro.csv
+  Eigen::Vector3d gyro_bias_end_rps = Eigen::Vector3d::Zero();  ///< the bias at the last sample (with walk and drift)
 };
 
 /// Writes the recording into opt.out_dir (created if missing). Throws std::runtime_error or

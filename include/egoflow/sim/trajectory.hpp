@@ -46,6 +46,8 @@ class Trajectory {
   Eigen::Vector3d acceleration_mps2(double t_s) const;
   double duration_s() const { return duration_s_; }
   Attitude attitude() const { return attitude_; }
+  /// The same flight with `more` added to its extra roll/pitch (vibration, a mount's wobble).
+  Trajectory with_extra_tilt(Tilt more) const;
 
  private:
   Path path_;
