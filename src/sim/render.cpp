@@ -87,7 +87,7 @@ struct RowNoise {
 
 }  // namespace
 
-Ground::Ground(const GroundOptions& opt) : opt_(opt) {
+Ground::Ground(const GroundOptions& opt) : opt_(opt), slope_tan_(std::tan(opt.slope_rad.x()), std::tan(opt.slope_rad.y())) {
   if (!(opt.texel_m > 0)) throw std::runtime_error("texel size must be positive, got " + std::to_string(opt.texel_m) + " m");
   Level base;
   if (opt.texture_path.empty()) {
@@ -163,7 +163,7 @@ float Ground::sample(double x_m, double y_m, const Lod& lod) const noexcept {
 
 double Ground::intersect(const Eigen::Vector3d& c, const Eigen::Vector3d& d) const noexcept {
   // Ground: z = a·x + b·y (z down). c.z + k·d.z = a·(c.x + k·d.x) + b·(c.y + k·d.y).
-  const double a = std::tan(opt_.slope_rad.x()), b = std::tan(opt_.slope_rad.y());
+  const double a = slope_tan_.x(), b = slope_tan_.y();
   const double den = d.z() - a * d.x() - b * d.y();
   if (den <= 1e-6) return -1;  // above the horizon
   return (a * c.x() + b * c.y() - c.z()) / den;

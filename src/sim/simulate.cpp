@@ -192,9 +192,7 @@ Eigen::Vector3d write_sensors(recorded::RecordingWriter& rec, const SimOptions& 
     gyro_bias = bias;
     // The real world's gyro: its axes turned from the camera's, a scale error, a bias that walks
     // and drifts, and its own clock (a sample stamped t measured the rate at camera time t + offset).
-    const double mis = se.gyro_misalignment_rad.norm();
-    const Eigen::Matrix3d gyro_R_cam =
-        mis > 0 ? Eigen::AngleAxisd(mis, se.gyro_misalignment_rad / mis).toRotationMatrix() : Eigen::Matrix3d::Identity();
+    const Eigen::Matrix3d gyro_R_cam = so3_exp(se.gyro_misalignment_rad).toRotationMatrix();
     Eigen::Vector3d walk = Eigen::Vector3d::Zero();
     const double dt = 1.0 / se.gyro_rate_hz, walk_step = se.gyro_bias_walk_rps_per_sqrt_s * std::sqrt(dt);
     for (long i = 0;; ++i) {
@@ -275,13 +273,11 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
   // camera.yaml now (with the calibration error, if any: the frames are rendered with `cam`);
   // frames.pts, vectors.bin and the sensor files as they are made.
   CameraModel<double> written = cam;
-  if (opt.calibration_error.any()) {
-    written.fx *= 1 + opt.calibration_error.focal_rel;
-    written.fy *= 1 + opt.calibration_error.focal_rel;
-    written.cx += opt.calibration_error.principal_px.x();
-    written.cy += opt.calibration_error.principal_px.y();
-    written.k1 += opt.calibration_error.k1;
-  }
+  written.fx *= 1 + opt.calibration_error.focal_rel;
+  written.fy *= 1 + opt.calibration_error.focal_rel;
+  written.cx += opt.calibration_error.principal_px.x();
+  written.cy += opt.calibration_error.principal_px.y();
+  written.k1 += opt.calibration_error.k1;
   recorded::RecordingWriter rec(opt.out_dir, written);
 
   GroundOptions go = opt.ground;

@@ -20,14 +20,7 @@ constexpr double kDeg = M_PI / 180;
 
 sim::SimOptions base_options(const std::string& name) {
   const std::string base = testing::make_temp_dir(name);
-  CameraModel<double> c;
-  c.width_px = 320;
-  c.height_px = 240;
-  c.fx = c.fy = 300;
-  c.cx = 159.5;
-  c.cy = 119.5;
-  c.fps = 30;
-  recorded::write_camera_yaml(base + "/cam.yaml", c);
+  recorded::write_camera_yaml(base + "/cam.yaml", testing::pinhole_camera(320, 240, 300));
   sim::SimOptions o;
   o.out_dir = base + "/rec";
   o.camera_path = base + "/cam.yaml";

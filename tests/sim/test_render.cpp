@@ -4,23 +4,14 @@
 #include <numeric>
 
 #include "egoflow/sim/render.hpp"
+#include "support/scene.hpp"
 
 using namespace egoflow;
 using namespace egoflow::sim;
 
 namespace {
 
-CameraModel<double> small_camera(double k1 = 0) {
-  CameraModel<double> c;
-  c.width_px = 160;
-  c.height_px = 120;
-  c.fx = c.fy = 180;
-  c.cx = 79.5;
-  c.cy = 59.5;
-  c.k1 = k1;
-  c.fps = 30;
-  return c;
-}
+CameraModel<double> small_camera(double k1 = 0) { return testing::pinhole_camera(160, 120, 180, k1); }
 
 Trajectory still(Pose p) {
   return Trajectory(

@@ -25,15 +25,7 @@ std::string slurp(const std::string& path) {
 
 // A w×h camera at 30 fps, focal f, centred, with radial distortion k1; written as dir/cam.yaml.
 std::string camera_yaml(const std::string& dir, int w, int h, double f, double k1) {
-  CameraModel<double> c;
-  c.width_px = w;
-  c.height_px = h;
-  c.fx = c.fy = f;
-  c.cx = 0.5 * w - 0.5;
-  c.cy = 0.5 * h - 0.5;
-  c.k1 = k1;
-  c.fps = 30;
-  recorded::write_camera_yaml(dir + "/cam.yaml", c);
+  recorded::write_camera_yaml(dir + "/cam.yaml", testing::pinhole_camera(w, h, f, k1));
   return dir + "/cam.yaml";
 }
 

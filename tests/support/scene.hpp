@@ -25,6 +25,19 @@ struct Pose {
 };
 using Trajectory = std::function<Pose(double)>;
 
+/// A w×h camera, focal f, principal point at the image centre, radial distortion k1.
+inline CameraModel<double> pinhole_camera(int w, int h, double f, double k1 = 0, double fps = 30) {
+  CameraModel<double> c;
+  c.width_px = w;
+  c.height_px = h;
+  c.fx = c.fy = f;
+  c.cx = 0.5 * w - 0.5;
+  c.cy = 0.5 * h - 0.5;
+  c.k1 = k1;
+  c.fps = fps;
+  return c;
+}
+
 inline CameraModel<double> test_camera() {
   CameraModel<double> c;
   c.width_px = c.height_px = 480;

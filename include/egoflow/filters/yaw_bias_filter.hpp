@@ -6,7 +6,6 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
-#include <cstddef>
 
 namespace egoflow {
 
@@ -76,10 +75,7 @@ class YawBiasFilter {
     double nu_used = nu;
     if (opt_.innovation_clamp_sigma > 0) {
       const double limit = opt_.innovation_clamp_sigma * std::sqrt(H.dot(P_ * H) + r_meas);
-      if (std::abs(nu) > limit) {
-        nu_used = std::copysign(limit, nu);
-        ++clamped_;
-      }
+      if (std::abs(nu) > limit) nu_used = std::copysign(limit, nu);
     }
     update(bias_z, H, nu_used, r_meas);
   }
@@ -95,8 +91,6 @@ class YawBiasFilter {
   double expected_missed_yaw(double gyro_dyaw_rad) const noexcept { return scale_ * gyro_dyaw_rad; }
   double variance() const noexcept { return P_(0, 0); }
   double scale() const noexcept { return scale_; }
-  double scale_variance() const noexcept { return P_(1, 1); }
-  std::size_t clamped() const noexcept { return clamped_; }  ///< missed yaws the clamp shortened
 
  private:
   void predict(double dt) noexcept {
@@ -116,7 +110,6 @@ class YawBiasFilter {
   YawFusionOptions opt_;
   Eigen::Matrix2d P_ = Eigen::Matrix2d::Identity() * 1e-4;
   double scale_ = 0;
-  std::size_t clamped_ = 0;
 };
 
 }  // namespace egoflow

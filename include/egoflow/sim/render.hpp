@@ -49,6 +49,7 @@ class Ground {
   float bilinear(const Level& l, double u, double v) const noexcept;
   int wrap(int i, int n) const noexcept;
   GroundOptions opt_;
+  Eigen::Vector2d slope_tan_;  ///< tan of the slope: intersect() runs per ray
   std::vector<Level> levels_;
 };
 

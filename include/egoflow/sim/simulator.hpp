@@ -72,7 +72,6 @@ struct CalibrationError {
   double focal_rel = 0;                                    ///< written fx, fy = (1 + this) × the true ones
   Eigen::Vector2d principal_px = Eigen::Vector2d::Zero();  ///< written cx, cy = true + this
   double k1 = 0;                                           ///< added to the written k1
-  bool any() const { return focal_rel != 0 || principal_px != Eigen::Vector2d::Zero() || k1 != 0; }
 };
 
 /// A vibration of the camera above the frame rate (motor imbalance): roll and pitch
