@@ -294,6 +294,7 @@ py::dict estimate_dict(const EgoMotionEstimate& e) {
   d["ground_tilt_rad"] = py::make_tuple(e.ground_tilt_rad.x(), e.ground_tilt_rad.y());
   d["encoder_sigma_px"] = e.encoder_sigma_px;
   d["outlier_share"] = e.outlier_share;
+  d["yaw_sigma_rad"] = e.yaw_sigma_rad;
   return d;
 }
 

@@ -75,6 +75,14 @@ TEST_CASE("The attitude filter keeps a source's roll offset apart from the gyro 
   CHECK(std::abs(run.filter.source_offset_rad().y()) < 0.002);
 }
 
+namespace {
+MissedYaw missed(double eps_rad, double theta_var) {
+  MissedYaw m;
+  m.eps_rad = eps_rad, m.dt_s = kDt, m.theta_var = theta_var;
+  return m;
+}
+}  // namespace
+
 TEST_CASE("The yaw-bias filter converges within its own sigma from missed-yaw measurements", "[filters][yaw]") {
   YawFusionOptions opt;
   YawBiasFilter f(opt);
@@ -86,24 +94,28 @@ TEST_CASE("The yaw-bias filter converges within its own sigma from missed-yaw me
   double bias = 0;  // estimate
   for (int k = 0; k < 900; ++k) {
     // The field sees the yaw the bias-corrected gyro missed: (b̂ − b)·Δt.
-    const double eps = (bias - true_bias) * kDt + n(rng);
-    f.observe_missed_yaw(bias, eps, kDt, theta_sd * theta_sd, 0.0, 0.0, 0.0);
+    f.predict(kDt);
+    f.observe_missed_yaw(bias, missed((bias - true_bias) * kDt + n(rng), theta_sd * theta_sd));
   }
-  // Its σ: near the steady state √(q·r) of a random walk q = (2e-4)²·Δt measured with
-  // r = σ_θ²/Δt² per frame: 1.05e-3 rad/s (900 frames is about one time constant √(r/q) in).
+  // Its σ: near the steady state √(q·r) of a random walk q = (1e-4)²·Δt measured with
+  // r = σ_θ²/Δt² per frame: 0.74e-3 rad/s (900 frames is about 0.7 of a time constant √(r/q) in).
   const double sd = std::sqrt(f.variance());
-  CHECK(sd > 0.9e-3);
-  CHECK(sd < 1.5e-3);
+  CHECK(sd > 0.65e-3);
+  CHECK(sd < 1.1e-3);
   CHECK(std::abs(bias - true_bias) < 4 * sd);
   // A tilt error makes the vision yaw worth less: same data, far larger measurement variance.
   YawBiasFilter tilted(opt);
   tilted.start(false);
   double b2 = 0;
-  tilted.observe_missed_yaw(b2, (0 - true_bias) * kDt, kDt, theta_sd * theta_sd, 0.0, 2.0, 0.05 * 0.05);
+  MissedYaw m = missed((0 - true_bias) * kDt, theta_sd * theta_sd);
+  m.velocity_over_height_hz = Eigen::Vector2d(2.0, 0.0);
+  m.tilt_var = 0.05 * 0.05;
+  tilted.observe_missed_yaw(b2, m);
   double b1 = 0;
   YawBiasFilter level(opt);
   level.start(false);
-  level.observe_missed_yaw(b1, (0 - true_bias) * kDt, kDt, theta_sd * theta_sd, 0.0, 2.0, 0.0);
+  m.tilt_var = 0;
+  level.observe_missed_yaw(b1, m);
   CHECK(std::abs(b2) < 0.5 * std::abs(b1));
 }
 
@@ -123,7 +135,10 @@ TEST_CASE("The yaw-bias filter tells the vision's scale error from the gyro's bi
       const double w = 0.5 + 0.4 * std::sin(0.6 * k * kDt);
       const double dpsi_gyro = (w + true_bias - bias) * kDt;
       const double eps = (1 + s) * w * kDt - dpsi_gyro + n(rng);
-      f.observe_missed_yaw(bias, eps, kDt, theta_sd * theta_sd, 0.0, 0.0, 0.0, dpsi_gyro);
+      MissedYaw m = missed(eps, theta_sd * theta_sd);
+      m.gyro_dyaw_rad = dpsi_gyro;
+      f.predict(kDt);
+      f.observe_missed_yaw(bias, m);
     }
     scale = f.scale();
   };
@@ -143,7 +158,10 @@ TEST_CASE("The yaw-bias filter takes a still gyro's mean as the bias", "[filters
   const double rate_sd = 0.003;  // σ of one frame's mean rate
   std::normal_distribution<double> n(0, rate_sd);
   double bias = 0;
-  for (int k = 0; k < 300; ++k) f.observe_still_rate(bias, -0.004 + n(rng), rate_sd * rate_sd, kDt);
+  for (int k = 0; k < 300; ++k) {
+    f.predict(kDt);
+    f.observe_still_rate(bias, -0.004 + n(rng), rate_sd * rate_sd);
+  }
   const double sd = std::sqrt(f.variance());
   CHECK(sd < 5e-4);
   CHECK(std::abs(bias + 0.004) < 4 * sd);

@@ -55,6 +55,7 @@ void add_replay(CLI::App& app) {
     double range_min = RangeOptions{}.min_range_m, range_max = RangeOptions{}.max_range_m;
     std::vector<double> gyro_bias_dps;
     double gyro_bias_sigma_dps = 0, gyro_time_offset_ms = 0, vision_scale_sigma = YawFusionOptions{}.vision_scale_sigma;
+    double vision_coupling_sigma_s = YawFusionOptions{}.vision_coupling_sigma_s;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("dir", a->dir, "Recording directory")->required();
@@ -112,6 +113,11 @@ void add_replay(CLI::App& app) {
                   "Prior sigma of the vision yaw's scale error, estimated against the gyro (0: not modelled)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  cmd->add_option("--vision-coupling-sigma-s", a->vision_coupling_sigma_s,
+                  "Prior sigma of the vision yaw's motion-coupled error k, s (the field reads omega*(1 + s + k.v/h)); 0: not "
+                  "modelled")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
   cmd->callback([a]() {
     runtime::ReplayOptions opt;
@@ -124,6 +130,7 @@ void add_replay(CLI::App& app) {
     }
     opt.estimator.gyro_time_offset_s = a->gyro_time_offset_ms * 1e-3;
     opt.estimator.yaw.vision_scale_sigma = a->vision_scale_sigma;
+    opt.estimator.yaw.vision_coupling_sigma_s = a->vision_coupling_sigma_s;
     opt.source = a->source;
     if (a->source != "vectors") {
       opt.source_factory = load_source_module(a->source);

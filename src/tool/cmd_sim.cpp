@@ -151,6 +151,10 @@ void add_sim(CLI::App& app) {
                 s.path_length_m, s.encoder.c_str(), o.x264_preset.c_str(), s.seconds_wall);
     std::printf("encoder vectors against the true flow: median error %.2f px, %.1f %% of blocks off by > 4 px or intra\n",
                 s.median_vector_error_px, 100.0 * s.outlier_share);
+    // The truth a bias estimate is scored against (gyro.csv holds the biased readings only).
+    const Eigen::Vector3d b0 = s.gyro_bias_rps / deg, b1 = s.gyro_bias_end_rps / deg;
+    std::printf("gyro bias in its own axes: %.4f,%.4f,%.4f deg/s at the start, %.4f,%.4f,%.4f at the end\n", b0.x(), b0.y(),
+                b0.z(), b1.x(), b1.y(), b1.z());
   });
 }
 

@@ -23,6 +23,9 @@ struct FlightOptions {
   /// end turned about the image centre by this share of the true increment (issue 27's spins
   /// read 0.1–1.4 % slow: −0.001 … −0.014).
   double vision_yaw_scale_error = 0;
+  /// And by Δψ·(kₓ·vₓ/h + k_y·v_y/h) more, k in s, v the true velocity in the interval's heading,
+  /// h the true height (issue 27: a real flight's fields read k ≈ (+0.03, −0.15) s).
+  Eigen::Vector2d vision_yaw_coupling_s = Eigen::Vector2d::Zero();
 };
 
 struct Flight {
@@ -64,8 +67,10 @@ Flight fly(const Trajectory& traj, EgoMotionOptions opt, const FlightOptions& fl
     FieldOptions fo = fl.field;
     fo.seed = fl.field.seed + std::uint64_t(k);
     auto f = render_field(traj, test_camera(), t_prev, t, fo);
-    if (fl.vision_yaw_scale_error != 0) {
-      const double a = fl.vision_yaw_scale_error * wrap_angle(traj(t).yaw - traj(t_prev).yaw);
+    if (fl.vision_yaw_scale_error != 0 || !fl.vision_yaw_coupling_s.isZero()) {
+      const Eigen::Vector2d vh = true_velocity(traj, t_prev, t) / traj(t_prev).height();
+      const double a =
+          (fl.vision_yaw_scale_error + fl.vision_yaw_coupling_s.dot(vh)) * wrap_angle(traj(t).yaw - traj(t_prev).yaw);
       const Eigen::Vector2d c(test_camera().cx, test_camera().cy);
       const Eigen::Matrix2d R = Eigen::Rotation2Dd(a).toRotationMatrix();
       for (auto& v : f) v.displacement_px = c + R * (v.previous_px() - c) - v.centre_px;

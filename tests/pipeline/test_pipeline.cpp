@@ -261,13 +261,18 @@ TEMPLATE_TEST_CASE("Encoder-like vectors: 2-px rounding, outliers, gyro bias and
   CHECK(mean_velocity_error(f, 30) < 0.004);
   // The bias is learnt: x/y from the attitude source (measured 1.0e-3 rad/s off), z from the
   // vision yaw. This flight turns at a steady 0.4 rad/s from before its first frame: there the z
-  // bias cannot be told from a vision yaw scale error (YawBiasFilter, issue 27), and the priors
-  // split the 0.003 rad/s between them (measured 1.75e-3 rad/s left in z; 0.6e-3 with the scale
-  // not modelled). A flight whose rate varies tells them apart (test_filters).
+  // bias cannot be told from the vision yaw's scale and motion-coupled errors (YawBiasFilter,
+  // issue 27), and the priors split the 0.003 rad/s between them (measured 2.6e-3 rad/s left in z;
+  // 1.75e-3 with the scale alone modelled, 0.6e-3 with neither). A flight whose rate varies tells
+  // them apart (test_filters, "A motion-coupled vision yaw error…"). What must hold: z no worse
+  // than unlearnt, and the heading within 3 of its σ.
   const Eigen::Vector3d b = f.est.back().gyro_bias_rps;
-  INFO("bias error " << (b - fl.gyro_bias).transpose());
+  const double heading_err = wrap_angle(f.est.back().yaw_rad - (traj(fl.seconds).yaw - traj(0).yaw));
+  INFO("bias error " << (b - fl.gyro_bias).transpose() << "; heading " << heading_err << " rad, sigma "
+                     << f.est.back().yaw_sigma_rad);
   CHECK((b - fl.gyro_bias).head<2>().norm() < 1.5e-3);
-  CHECK(std::abs(b.z() - fl.gyro_bias.z()) < 2.5e-3);
+  CHECK(std::abs(b.z() - fl.gyro_bias.z()) < std::abs(fl.gyro_bias.z()));
+  CHECK(std::abs(heading_err) < 3 * f.est.back().yaw_sigma_rad);
   double yaw2 = 0;
   for (std::size_t i = 30; i < f.est.size(); ++i) yaw2 += std::pow(f.est[i].yaw_rate_rps - f.yaw_rate_true[i], 2);
   // rad/s; measured 3.5e-3 (0.20 deg/s: the z bias's unresolved share), 1.2e-3 without the scale
@@ -620,4 +625,136 @@ TEMPLATE_TEST_CASE("A gyro calibration holds against a vision yaw that reads a s
   CHECK((vision - rate) * 180 / M_PI == Approx(-0.36).margin(0.05));  // the field does read slow
   CHECK(std::abs(heading_err_deg) < 1.5);
   CHECK(std::abs(bias_err_dps) < 0.1);
+}
+
+namespace {
+// A level flight that turns left at a varying rate, ω = 0.5 + 0.3·sin(0.4t) rad/s, with a body
+// velocity (0.4 + 0.2·sin(0.25t), 0.15·cos(0.35t)) m/s at 1 m: ω·vₓ/h and ω·v_y/h both vary,
+// and ω·vₓ/h has a mean (0.2/s²), so a motion-coupled vision yaw error has one too. Positions
+// integrated on a 1-ms grid (no closed form), linearly interpolated.
+Trajectory varying_turns(double seconds) {
+  const double step = 1e-3;
+  auto yaw = [](double t) { return 0.5 * t + 0.75 * (1 - std::cos(0.4 * t)); };
+  auto v_world = [&](double t) -> Eigen::Vector2d {  // not auto: an Eigen product of temporaries
+    return Eigen::Rotation2Dd(yaw(t)).toRotationMatrix() *
+           Eigen::Vector2d(0.4 + 0.2 * std::sin(0.25 * t), 0.15 * std::cos(0.35 * t));
+  };
+  const double t0 = -1.0;
+  const std::size_t n = std::size_t((seconds + 2.0) / step) + 2;
+  auto xy = std::make_shared<std::vector<Eigen::Vector2d>>(n);
+  (*xy)[0].setZero();
+  for (std::size_t i = 1; i < n; ++i) {
+    const double ta = t0 + double(i - 1) * step;
+    (*xy)[i] = (*xy)[i - 1] + 0.5 * step * (v_world(ta) + v_world(ta + step));
+  }
+  return [xy, yaw, t0, step, n](double t) {
+    const double u = std::clamp((t - t0) / step, 0.0, double(n - 2));
+    const std::size_t i = std::size_t(u);
+    const Eigen::Vector2d p = (*xy)[i] + (u - double(i)) * ((*xy)[i + 1] - (*xy)[i]);
+    Pose pose;
+    pose.centre_w = Eigen::Vector3d(p.x(), p.y(), -1.0);
+    pose.yaw = yaw(t);
+    return pose;
+  };
+}
+
+struct HeadingRun {
+  double heading_err_deg = 0, heading_sigma_deg = 0, bias_err_20s_dps = 0, vision_err_dps = 0;
+};
+
+template <class S>
+HeadingRun fly_heading(const Trajectory& traj, const EgoMotionOptions& opt, const FlightOptions& fl) {
+  const Flight f = fly<S>(traj, opt, fl);
+  HeadingRun r;
+  REQUIRE(valid_count(f) == f.est.size());
+  double vision = 0;
+  for (std::size_t i = 0; i < f.est.size(); ++i) {
+    vision += f.est[i].vision_yaw_rate_rps - f.yaw_rate_true[i];
+    if (f.est[i].t_s <= 20.0 + 1e-9) r.bias_err_20s_dps = (f.est[i].gyro_bias_rps.z() - fl.gyro_bias.z()) * 180 / M_PI;
+  }
+  r.vision_err_dps = vision / double(f.est.size()) * 180 / M_PI;
+  r.heading_err_deg = wrap_angle(f.est.back().yaw_rad - (traj(fl.seconds).yaw - traj(0).yaw)) * 180 / M_PI;
+  r.heading_sigma_deg = f.est.back().yaw_sigma_rad * 180 / M_PI;
+  return r;
+}
+}  // namespace
+
+// Issue 27's done criteria on a flight whose yaw rate and ω·v/h vary. The field reads the yaw
+// increment (1 + k·v/h) times its size with the k a real 320×240 flight's fields showed (+0.03,
+// −0.15 s): here a mean vision error of +0.27 °/s, within the real flight's −0.17…−0.32. The gyro
+// has a bias of 0.15–0.3 °/s per axis and white noise 0.002 rad/s; the vectors 0.1 px of noise (a
+// sub-pixel source: the vision then carries most of each increment). The heading must also stay
+// within 3σ of its own sigma_yaw. Measured (double; float within 0.001°): 0.71°, 0.13° and 1.30°.
+// The code before the coupling state and the heading's correction (3aad757, this test ported to
+// it) gives 1.22°, 6.09° and 7.68° (the bias 0.56 °/s off): all three sections fail there. With the
+// same k at 0.6 m (a mean vision error of 0.45 °/s, above the measured size) the last reads 1.75°.
+TEMPLATE_TEST_CASE("A motion-coupled vision yaw error is learnt, not taken for gyro bias or heading", "[pipeline][yaw]", float,
+                   double) {
+  using S = TestType;
+  FlightOptions fl;
+  fl.seconds = 30;
+  fl.gyro_bias = Eigen::Vector3d(0.0045, -0.0026, 0.0052);  // 0.26, −0.15, 0.30 °/s
+  fl.gyro_noise_rps = 0.002;
+  fl.field.noise_px = 0.1;
+  const Trajectory traj = varying_turns(fl.seconds);
+  const Eigen::Vector2d k_true(0.03, -0.15);
+
+  SECTION("unbiased vision, no calibration: the bias within 0.05 deg/s in 20 s, the heading within 1 deg") {
+    const HeadingRun r = fly_heading<S>(traj, EgoMotionOptions{}, fl);
+    INFO("heading " << r.heading_err_deg << " deg (sigma " << r.heading_sigma_deg << "), bias " << r.bias_err_20s_dps
+                    << " deg/s off at 20 s, vision " << r.vision_err_dps << " deg/s");
+    CHECK(std::abs(r.bias_err_20s_dps) < 0.05);
+    CHECK(std::abs(r.heading_err_deg) < 1.0);
+    CHECK(std::abs(r.heading_err_deg) < 3 * r.heading_sigma_deg);
+  }
+  fl.vision_yaw_coupling_s = k_true;
+  SECTION("the coupled error with a calibration (sigma 0.02 deg/s): the heading within 1.5 deg over 30 s") {
+    EgoMotionOptions opt;
+    opt.gyro_calibration.bias_rps = fl.gyro_bias;
+    opt.gyro_calibration.bias_sigma_rps = 0.02 * M_PI / 180;
+    const HeadingRun r = fly_heading<S>(traj, opt, fl);
+    INFO("heading " << r.heading_err_deg << " deg (sigma " << r.heading_sigma_deg << "), vision " << r.vision_err_dps
+                    << " deg/s");
+    CHECK(r.vision_err_dps == Approx(0.27).margin(0.05));  // the field does read the error
+    CHECK(std::abs(r.heading_err_deg) < 1.5);
+    CHECK(std::abs(r.heading_err_deg) < 3 * r.heading_sigma_deg);
+  }
+  SECTION("the coupled error without a calibration: the heading within 1.5 deg over 30 s") {
+    const HeadingRun r = fly_heading<S>(traj, EgoMotionOptions{}, fl);
+    INFO("heading " << r.heading_err_deg << " deg (sigma " << r.heading_sigma_deg << "), bias " << r.bias_err_20s_dps
+                    << " deg/s off at 20 s, vision " << r.vision_err_dps << " deg/s");
+    CHECK(std::abs(r.heading_err_deg) < 1.5);
+    CHECK(std::abs(r.heading_err_deg) < 3 * r.heading_sigma_deg);
+  }
+}
+
+// sigma_yaw is the heading error's σ: over flights whose gyro z bias and vision yaw errors are drawn
+// from the filter's own priors (YawFusionOptions: b 0.01 rad/s, s 0.02, k 0.1 s), the heading error
+// over σ has an RMS near 1. Measured 0.70 over these 16 flights (±0.18 from the count alone; the
+// fixed flight path makes it a little conservative); a σ twice as large reads 0.35, half 1.39.
+TEST_CASE("The heading's sigma is the size of the heading's error", "[pipeline][yaw]") {
+  const Trajectory traj = varying_turns(10);
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> n(0, 1);
+  double sum_z2 = 0;
+  const int flights = 16;
+  for (int i = 0; i < flights; ++i) {
+    FlightOptions fl;
+    fl.seconds = 10;
+    const YawFusionOptions prior;
+    fl.gyro_bias = Eigen::Vector3d(0.003 * n(rng), 0.003 * n(rng), prior.initial_bias_sigma_rps * n(rng));
+    fl.vision_yaw_scale_error = prior.vision_scale_sigma * n(rng);
+    fl.vision_yaw_coupling_s = prior.vision_coupling_sigma_s * Eigen::Vector2d(n(rng), n(rng));
+    fl.gyro_noise_rps = 0.002;
+    fl.field.noise_px = 0.1;
+    fl.field.seed = std::uint64_t(100 + i);
+    const HeadingRun r = fly_heading<double>(traj, EgoMotionOptions{}, fl);
+    INFO("flight " << i << ": heading " << r.heading_err_deg << " deg, sigma " << r.heading_sigma_deg);
+    REQUIRE(r.heading_sigma_deg > 0);
+    sum_z2 += (r.heading_err_deg / r.heading_sigma_deg) * (r.heading_err_deg / r.heading_sigma_deg);
+  }
+  const double rms_z = std::sqrt(sum_z2 / flights);
+  INFO("RMS of heading error / sigma: " << rms_z);
+  CHECK(rms_z > 0.5);
+  CHECK(rms_z < 1.25);
 }

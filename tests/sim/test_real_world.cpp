@@ -164,12 +164,17 @@ TEST_CASE("a gyro scale error goes into the heading: the fusion takes it for the
   CHECK(r.heading_error_deg < 1.1 * gyro_excess_deg);
 }
 
+// The walk and drift here are ~15× what the L3GD20H's temperature coefficient gives (the filter's
+// default walk, YawFusionOptions::bias_walk_rps_per_sqrt_s): a gyro known to drift that fast is
+// told so. With the default walk the learnt bias lags by 0.108 °/s at the end.
 TEST_CASE("a gyro bias that walks and drifts is followed by the learnt bias", "[sim][real_world]") {
   sim::SimOptions o = base_options("rw_walk");
   o.sensors.gyro_bias_sigma_rps = 0.004;
   o.sensors.gyro_bias_walk_rps_per_sqrt_s = 0.01 * kDeg;
   o.sensors.gyro_bias_drift_rps_per_s = 0.02 * kDeg;
-  const Outcome r = fly(o);
+  runtime::ReplayOptions ro;
+  ro.estimator.yaw.bias_walk_rps_per_sqrt_s = 0.05 * kDeg;  // the drift's 0.12 °/s in 6 s as a walk
+  const Outcome r = fly(o, ro);
   report("bias walk + drift", r);
   INFO("true bias at the end " << r.sim.gyro_bias_end_rps.transpose() / kDeg << " deg/s");
   CHECK((r.sim.gyro_bias_end_rps - r.sim.gyro_bias_rps).norm() > 0.1 * kDeg);  // it did move

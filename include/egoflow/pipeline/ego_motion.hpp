@@ -189,7 +189,10 @@ struct EgoMotionEstimate {
   std::size_t inliers = 0;
   double residual_rms_px = 0;
   double x_m = 0, y_m = 0, yaw_rad = 0;  ///< integrated planar pose (start at 0)
-  double roll_rad = 0, pitch_rad = 0;    ///< attitude used for rectification
+  /// σ of yaw_rad's error: the gyro's and the vision's noise and the bias's and the vision's
+  /// systematic errors' uncertainty, carried coherently (YawBiasFilter); it only grows.
+  double yaw_sigma_rad = 0;
+  double roll_rad = 0, pitch_rad = 0;  ///< attitude used for rectification
   Eigen::Vector3d gyro_bias_rps = Eigen::Vector3d::Zero();
   /// The ground's normal in the level frame as the field sees it: (Δpitch, −Δroll) for an attitude
   /// estimate off by (Δroll, Δpitch), or the slope; only its component across the translation is
@@ -394,6 +397,7 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       return e;
     }
     e.dt_s = iv.dt;
+    yaw_bias_.predict(iv.dt);
     if (opt_.camera.fps > 0 && iv.dt > 1.5 / opt_.camera.fps) e.flags |= flag_frame_gap;
 
     rotate(iv, e);  // 1. the gyro's rotation over the interval
@@ -714,19 +718,28 @@ class EgoMotionEstimator : private detail::EgoMotionState {
                  fit.th_inflation;
     const bool still = iv.gyro_still && iv.range_still &&
                        stationary_.field_still(Eigen::Vector3d(fit.tx, fit.ty, fit.theta + iv.gyro_dyaw), fit.field_cov, g_var);
+    // The motion-coupled error's regressor: v/h in this frame's heading (the fit's velocity).
+    const Eigen::Vector2d vh = e.velocity_mps / std::max(iv.h_cur, 0.1);
     if (still) {
       e.velocity_mps.setZero();
       e.flags |= flag_stationary;
       if (iv.gyro_ok && opt_.yaw.estimate_bias)
-        yaw_bias_.observe_still_rate(bias_.z(), iv.gyro_mean.z(), gyro_var_ / std::max(1.0, double(iv.gyro_mean_n)), dt);
+        yaw_bias_.observe_still_rate(bias_.z(), iv.gyro_mean.z(), gyro_var_ / std::max(1.0, double(iv.gyro_mean_n)));
     } else if (iv.gyro_ok && opt_.yaw.estimate_bias && inlier_ratio >= opt_.yaw.min_inlier_ratio) {
-      const double vh = e.velocity_mps.norm() / std::max(iv.h_cur, 0.1);
-      yaw_bias_.observe_missed_yaw(bias_.z(), eps, dt, fit.th_var, g_var, vh, attitude_filter_.tilt_variance(), iv.gyro_dyaw);
+      MissedYaw m;
+      m.eps_rad = eps, m.dt_s = dt, m.theta_var = fit.th_var, m.gyro_increment_var = g_var;
+      m.gyro_dyaw_rad = iv.gyro_dyaw, m.velocity_over_height_hz = vh, m.tilt_var = attitude_filter_.tilt_variance();
+      yaw_bias_.observe_missed_yaw(bias_.z(), m);
     }
+    // The weights: the gyro's increment errs by its noise and the bias's uncertainty, the vision's
+    // by its noise and what is not yet known of its own errors (both would otherwise pass into
+    // the heading at the vision's share).
     const double gvar = iv.gyro_ok ? g_var + yaw_bias_.variance() * dt * dt : 1e6;
-    const double w = gvar / (gvar + fit.th_var);
+    const double vvar = fit.th_var + yaw_bias_.expected_missed_yaw_variance(iv.gyro_dyaw, vh);
+    const double w = still ? 0.0 : gvar / (gvar + vvar);
     e.vision_yaw_rate_rps = (iv.gyro_dyaw + eps) / dt;
-    eps = still ? 0.0 : w * (eps - yaw_bias_.expected_missed_yaw(iv.gyro_dyaw));  // the vision's scale error removed
+    eps = w * (eps - yaw_bias_.expected_missed_yaw(iv.gyro_dyaw, vh));  // the vision's own errors removed
+    yaw_bias_.propagate_heading(w, dt, iv.gyro_ok ? g_var : 0.0, fit.th_var, iv.gyro_dyaw, vh);  // the systematic part via P
     e.quality = quality(true, inlier_ratio, std::sqrt(e.velocity_cov.trace()), opt_.quality_sigma_mps);
     return eps;
   }
@@ -741,6 +754,12 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     const double dyaw = wrap_angle(yaw_of(R_wc_) - yaw_of(iv.R_prev));  // fused Δψ
     e.yaw_rate_rps = dyaw / dt;
     if (!vision_ok) {
+      // The gyro's increment alone; without a gyro the yaw is held and may be off by up to
+      // kUnobservedYawRate·Δt.
+      if (iv.gyro_ok)
+        yaw_bias_.propagate_heading(0.0, dt, gyro_increment_var(dt), 0.0, iv.gyro_dyaw, Eigen::Vector2d::Zero());
+      else
+        yaw_bias_.propagate_heading_unobserved(dt, kUnobservedYawRateRps);
       e.vision_yaw_rate_rps = 0;
       e.velocity_mps = last_velocity_;
       e.flags |= flag_bridged;
@@ -753,7 +772,11 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     }
     // The chord in the world: the velocity of the interval in its middle heading.
     const Eigen::Vector2d dp = SE2<double>(yaw_ + 0.5 * dyaw, Eigen::Vector2d::Zero()).rotation() * e.velocity_mps * dt;
-    yaw_ += dyaw;
+    // What the yaw filter's observations say of the heading integrated so far (YawFusionOptions::
+    // correct_heading): taken here, not in this interval's increment (the yaw rate stays the fused one).
+    const double heading_err = yaw_bias_.take_heading_error();
+    R_wc_ = rot_z(-heading_err) * R_wc_;
+    yaw_ += dyaw - heading_err;
     x_ += dp.x();
     y_ += dp.y();
     fill_pose(e);
@@ -889,8 +912,12 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     e.x_m = x_;
     e.y_m = y_;
     e.yaw_rad = yaw_;
+    e.yaw_sigma_rad = yaw_bias_.heading_sigma();
     e.gyro_bias_rps = bias_;
   }
+
+  // What an interval with neither gyro nor vision may have turned, for the heading's σ.
+  static constexpr double kUnobservedYawRateRps = 1.0;
 
   double gyro_increment_var(double dt) const noexcept {
     // Integrated white noise over dt: σ²·dt_sample·dt (variance of a mean of dt/dt_sample samples, times dt²).
