@@ -56,6 +56,7 @@ void add_replay(CLI::App& app) {
     std::vector<double> gyro_bias_dps;
     double gyro_bias_sigma_dps = 0, gyro_time_offset_ms = 0, vision_scale_sigma = YawFusionOptions{}.vision_scale_sigma;
     double vision_coupling_sigma_s = YawFusionOptions{}.vision_coupling_sigma_s;
+    bool no_heading_correction = false;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("dir", a->dir, "Recording directory")->required();
@@ -118,6 +119,9 @@ void add_replay(CLI::App& app) {
                   "modelled")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
+  cmd->add_flag("--no-heading-correction", a->no_heading_correction,
+                "Keep the heading the plain integral of the fused increments (do not correct it by what the bias learnt later "
+                "says of it)");
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
   cmd->callback([a]() {
     runtime::ReplayOptions opt;
@@ -131,6 +135,7 @@ void add_replay(CLI::App& app) {
     opt.estimator.gyro_time_offset_s = a->gyro_time_offset_ms * 1e-3;
     opt.estimator.yaw.vision_scale_sigma = a->vision_scale_sigma;
     opt.estimator.yaw.vision_coupling_sigma_s = a->vision_coupling_sigma_s;
+    opt.estimator.yaw.correct_heading = !a->no_heading_correction;
     opt.source = a->source;
     if (a->source != "vectors") {
       opt.source_factory = load_source_module(a->source);

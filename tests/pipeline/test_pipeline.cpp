@@ -685,7 +685,7 @@ HeadingRun fly_heading(const Trajectory& traj, const EgoMotionOptions& opt, cons
 // has a bias of 0.15–0.3 °/s per axis and white noise 0.002 rad/s; the vectors 0.1 px of noise (a
 // sub-pixel source: the vision then carries most of each increment). The heading must also stay
 // within 3σ of its own sigma_yaw. Measured (double; float within 0.001°): 0.71°, 0.13° and 1.30°.
-// The code before the coupling state and the heading's correction (3aad757, this test ported to
+// The code before the coupling state and the heading's correction (ce86f11, this test ported to
 // it) gives 1.22°, 6.09° and 7.68° (the bias 0.56 °/s off): all three sections fail there. With the
 // same k at 0.6 m (a mean vision error of 0.45 °/s, above the measured size) the last reads 1.75°.
 TEMPLATE_TEST_CASE("A motion-coupled vision yaw error is learnt, not taken for gyro bias or heading", "[pipeline][yaw]", float,
