@@ -264,7 +264,7 @@ TEMPLATE_TEST_CASE("Encoder-like vectors: 2-px rounding, outliers, gyro bias and
   // bias cannot be told from the vision yaw's scale and motion-coupled errors (YawBiasFilter,
   // issue 27), and the priors split the 0.003 rad/s between them (measured 2.6e-3 rad/s left in z;
   // 1.75e-3 with the scale alone modelled, 0.6e-3 with neither). A flight whose rate varies tells
-  // them apart (test_filters, "A motion-coupled vision yaw error…"). What must hold: z no worse
+  // them apart (test_filters; "A motion-coupled vision yaw error…" below). What must hold: z no worse
   // than unlearnt, and the heading within 3 of its σ.
   const Eigen::Vector3d b = f.est.back().gyro_bias_rps;
   const double heading_err = wrap_angle(f.est.back().yaw_rad - (traj(fl.seconds).yaw - traj(0).yaw));

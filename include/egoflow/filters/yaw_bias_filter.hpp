@@ -166,7 +166,6 @@ class YawBiasFilter {
   }
   double variance() const noexcept { return P_(kB, kB); }  ///< of the z bias
   double scale() const noexcept { return x_(kS); }
-  Eigen::Vector2d coupling_s() const noexcept { return Eigen::Vector2d(x_(kKx), x_(kKy)); }
   double heading_sigma() const noexcept { return std::sqrt(std::max(0.0, P_(kPsi, kPsi))); }
   /// What the observations since the last call say the heading is off by (estimate − truth, rad):
   /// the caller subtracts it from its heading. Zero unless YawFusionOptions::correct_heading.
