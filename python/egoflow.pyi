@@ -7,6 +7,8 @@ __version__: str
 
 class FormatError(ValueError): ...
 class SourceError(ValueError): ...
+class RecordingCutWarning(UserWarning):
+    """replay() and read_recording() read a recording cut at its end as far as its files agree."""
 
 def replay(path: str, source: str = "vectors", single_precision: bool = False, use_gyro: bool = True,
            use_attitude: bool = True, fixed_height_m: float = 0.0) -> Dict[str, np.ndarray]:

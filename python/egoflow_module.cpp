@@ -42,6 +42,16 @@ std::vector<std::string> estimate_columns() {
   return cols;
 }
 
+// egoflow.RecordingCutWarning (a UserWarning), set up by the module.
+PyObject* g_cut_warning = nullptr;
+
+// A recording cut at its end is replayed, and said so through Python's warnings (filterable,
+// turnable into errors with `warnings.simplefilter("error", egoflow.RecordingCutWarning)`).
+void warn_cut(const std::string& text) {
+  if (text.empty()) return;
+  if (PyErr_WarnEx(g_cut_warning ? g_cut_warning : PyExc_UserWarning, text.c_str(), 1) != 0) throw py::error_already_set();
+}
+
 py::dict replay(const std::string& path, const std::string& source, bool single_precision, bool use_gyro, bool use_attitude,
                 double fixed_height_m) {
   runtime::ReplayOptions opt;
@@ -102,7 +112,10 @@ py::dict replay(const std::string& path, const std::string& source, bool single_
     }
   }
   py::list warnings;
-  for (const auto& w : summary.warnings) warnings.append(w);
+  for (const auto& w : summary.warnings) {
+    warnings.append(w);
+    if (w.rfind("recording cut: ", 0) == 0) warn_cut(w);
+  }
   out.attr("__setitem__")("_warnings", warnings);
   return out;
 }
@@ -218,18 +231,20 @@ py::dict columns_of(const std::vector<std::string>& names, const std::vector<Row
 
 py::dict read_recording(const std::string& path) {
   py::dict d;
-  const CameraModel<double> cam = recorded::read_camera_yaml(path + "/camera.yaml");
+  // As replay() reads it: a recording cut at its end gives its whole records and one warning.
+  recorded::RecordingIndex ix = recorded::index_recording(path, recorded::file_exists(path + "/vectors.bin"));
+  const CameraModel<double>& cam = ix.camera;
   py::dict c;
   c["width_px"] = cam.width_px;
   c["height_px"] = cam.height_px;
   c["fps"] = cam.fps;
   d["camera"] = c;
-  const std::vector<double> t = recorded::read_frames_pts(path + "/frames.pts");
+  const std::vector<double>& t = ix.frame_times_s;
   d["frame_t_s"] = py::array_t<double>(py::ssize_t(t.size()), t.data());
   auto csv = [&](const char* file, const std::vector<std::string>& header) -> py::object {
     const std::string p = path + "/" + file;
     if (!recorded::file_exists(p)) return py::none();
-    recorded::CsvReader r(p, header);
+    recorded::CsvReader r(p, header, &ix.cut);
     std::vector<std::vector<double>> rows;
     for (std::vector<double> v; r.next(v);) rows.push_back(v);
     return columns_of(header, rows);
@@ -238,6 +253,7 @@ py::dict read_recording(const std::string& path) {
   d["range"] = csv("range.csv", recorded::range_header());
   d["attitude"] = csv("attitude.csv", recorded::attitude_header());
   d["truth"] = csv("truth.csv", recorded::truth_header());
+  warn_cut(ix.warning());
   return d;
 }
 
@@ -560,6 +576,12 @@ PYBIND11_MODULE(egoflow, m) {
                           std::to_string(EGOFLOW_VERSION_PATCH);
   py::register_exception<recorded::FormatError>(m, "FormatError", PyExc_ValueError);
   py::register_exception<runtime::SourceError>(m, "SourceError", PyExc_ValueError);
+  g_cut_warning = PyErr_NewExceptionWithDoc("egoflow.RecordingCutWarning",
+                                            "A recording cut at its end (a power loss while recording) was read as far "
+                                            "as its files agree.",
+                                            PyExc_UserWarning, nullptr);
+  if (!g_cut_warning) throw py::error_already_set();
+  m.attr("RecordingCutWarning") = py::handle(g_cut_warning);
   m.def("replay", &replay, py::arg("path"), py::arg("source") = "vectors", py::arg("single_precision") = false,
         py::arg("use_gyro") = true, py::arg("use_attitude") = true, py::arg("fixed_height_m") = 0.0,
         "Runs the pipeline over a recording directory; returns the estimate CSV's columns as 1-D arrays\n"

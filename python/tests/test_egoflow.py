@@ -112,11 +112,16 @@ def test_read_recording():
 
 def test_the_gil_is_released_during_a_replay():
     done = threading.Event()
+    failed = []
     ticks = 0
 
     def work():
-        egoflow.replay(SAMPLE, source="frames")  # ~1 s of C++
-        done.set()
+        try:
+            egoflow.replay(SAMPLE, source="frames")  # ~1 s of C++
+        except Exception as e:  # a build without OpenCV: reported below, not waited out
+            failed.append(e)
+        finally:
+            done.set()
 
     th = threading.Thread(target=work)
     t0 = time.perf_counter()
@@ -125,9 +130,39 @@ def test_the_gil_is_released_during_a_replay():
         ticks += 1  # Python runs while the replay does
         time.sleep(0.001)
     th.join()
+    assert not failed, failed
     elapsed = time.perf_counter() - t0
     assert elapsed > 0.1
     assert ticks > 0.3 * elapsed / 0.001 * 0.5  # far more than a held GIL would allow (~0)
+
+
+def cut_copy(tmp_path, vectors_cut_bytes, gyro_cut_chars):
+    d = tmp_path / "cut"
+    d.mkdir()
+    for f in os.listdir(SAMPLE):
+        (d / f).write_bytes(open(os.path.join(SAMPLE, f), "rb").read())
+    v = (d / "vectors.bin").read_bytes()
+    (d / "vectors.bin").write_bytes(v[: len(v) - vectors_cut_bytes])
+    g = (d / "gyro.csv").read_bytes()
+    (d / "gyro.csv").write_bytes(g[: len(g) - gyro_cut_chars])
+    return d
+
+
+def test_a_cut_recording_replays_with_a_warning(tmp_path):
+    # Cut as a power loss cuts: vectors.bin 1880 bytes into its last frame, gyro.csv mid-line.
+    d = cut_copy(tmp_path, 3720 - 1880, 20)
+    with pytest.warns(egoflow.RecordingCutWarning, match=r"recording cut: .*599 frames.*vectors.bin: byte offset 2224560.*gyro.csv"):
+        est = egoflow.replay(str(d))
+    assert len(est["t_s"]) == 598 and est["valid"].all()
+    with pytest.warns(egoflow.RecordingCutWarning, match="recording cut"):
+        r = egoflow.read_recording(str(d))
+    assert len(r["frame_t_s"]) == 599 and r["gyro"]["t_s"][-1] < 20.465
+    # Damage in the middle is still an error, naming the line.
+    lines = (d / "gyro.csv").read_text().split("\n")
+    lines[100] = "1.0,x,2,3"
+    (d / "gyro.csv").write_text("\n".join(lines))
+    with pytest.raises(egoflow.FormatError, match="gyro.csv:101"):
+        egoflow.replay(str(d))
 
 
 def test_to_pandas_or_a_clear_import_error():

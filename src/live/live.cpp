@@ -385,7 +385,7 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
   std::vector<double> times;
   if (mscheme == "recording") {
     if (cam_path.empty()) cam_path = mrest + "/camera.yaml";
-    if (recorded::file_exists(cam_path)) times = recorded::read_frames_pts(mrest + "/frames.pts");
+    if (recorded::file_exists(cam_path)) times = recorded::index_recording(mrest, false).frame_times_s;
   }
   if (cam_path.empty()) throw SourceError("camera.calibration: needed for motion source '" + cfg.motion + "'");
   const CameraModel<double> cam = recorded::read_camera_yaml(cam_path);
@@ -429,7 +429,13 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
 #endif
   const runtime::SourceRegistry reg = device_registry(dev);
   std::unique_ptr<recorded::RecordingWriter> rec;
-  if (!cfg.record_dir.empty()) rec = std::make_unique<recorded::RecordingWriter>(cfg.record_dir, cam);
+  if (!cfg.record_dir.empty()) {
+    // A full disk (or a pulled card) stops the recording, never the estimates: said once, at once.
+    recorded::RecordingWriterOptions wo;
+    wo.refuse_existing = true;
+    wo.on_failure = [](const std::string& what) { std::fprintf(stderr, "egoflow: warning: recording: %s\n", what.c_str()); };
+    rec = std::make_unique<recorded::RecordingWriter>(cfg.record_dir, cam, wo);
+  }
   recorded::RecordingWriter* r = rec.get();
 
   // Ctrl-C and SIGTERM must reach this thread (its blocking reads end with EINTR), never a
@@ -520,7 +526,13 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
   range.reset();
   attitude.reset();
   sinks.close();
-  if (rec) rec->close();
+  if (rec) {
+    try {
+      rec->close();
+    } catch (const recorded::FormatError& e) {
+      summary.recording_error = e.what();
+    }
+  }
   summary.gyro_samples = gh.samples;
   summary.range_readings = rh.samples;
   summary.range_rejected = rh.rejected;

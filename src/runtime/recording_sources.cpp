@@ -20,7 +20,7 @@ AttitudeSample attitude_of(const std::vector<double>& v) { return AttitudeSample
 template <class Sample, Sample (*Of)(const std::vector<double>&)>
 class CsvStream final : public SampleStream<Sample> {
  public:
-  CsvStream(const std::string& path, const std::vector<std::string>& header) : r_(path, header) {}
+  CsvStream(const std::string& path, const std::vector<std::string>& header, recorded::Cut* cut) : r_(path, header, cut) {}
   Pull next(Sample& out) override {
     if (!r_.next(row_)) return Pull::end;
     out = Of(row_);
@@ -35,15 +35,21 @@ class CsvStream final : public SampleStream<Sample> {
   StreamHealth health_;
 };
 
-// vectors.bin as a motion source.
+// vectors.bin as a motion source: one frame per time (a cut recording's index has decided how many).
 class InlineVectorSource final : public MotionSource {
  public:
-  InlineVectorSource(const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& times)
-      : times_(times), reader_(dir + "/vectors.bin", InlineVectorLayout{cam.width_px, cam.height_px, 16}) {
-    if (reader_.frames() + 1 != times.size())
+  // `indexed`: the times are a recorded::RecordingIndex's, which has checked the cut, so vectors.bin
+  // may hold more (and a partial last frame); otherwise the two must agree exactly.
+  InlineVectorSource(const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& times, bool indexed,
+                     std::string warning = {})
+      : times_(times),
+        warning_(std::move(warning)),
+        reader_(dir + "/vectors.bin", InlineVectorLayout{cam.width_px, cam.height_px, 16}, indexed ? &cut_ : nullptr) {
+    if (reader_.frames() + 1 < times.size() || (!indexed && reader_.frames() + 1 != std::max<std::size_t>(1, times.size())))
       throw FormatError(dir + "/vectors.bin: holds " + std::to_string(reader_.frames()) +
                         " frames of vectors but frames.pts lists " + std::to_string(times.size()) +
-                        " frames: expected one block fewer than frames (" + std::to_string(times.size() - 1) + ")");
+                        " frames: expected one block fewer than frames (" + std::to_string(times.empty() ? 0 : times.size() - 1) +
+                        ")");
   }
   bool next(MotionFrame& out) override {
     if (k_ >= times_.size()) return false;
@@ -56,11 +62,63 @@ class InlineVectorSource final : public MotionSource {
     ++k_;
     return true;
   }
+  std::vector<std::string> warnings() const override {
+    return warning_.empty() ? std::vector<std::string>{} : std::vector<std::string>{warning_};
+  }
 
  private:
   std::vector<double> times_;
+  std::string warning_;
+  recorded::Cut cut_;  // a partial last frame: the index reports it
   recorded::InlineVectorReader reader_;
   std::size_t k_ = 0;
+};
+
+// Another source over a recording's video (h264, frames): the frames frames.pts lists, no more.
+// A video that goes on past them or ends before them is said once, not per frame.
+class ListedFrames final : public MotionSource {
+ public:
+  ListedFrames(std::unique_ptr<MotionSource> inner, std::string dir, std::size_t frames)
+      : inner_(std::move(inner)), dir_(std::move(dir)), frames_(frames) {}
+  bool next(MotionFrame& out) override {
+    if (k_ < frames_) {
+      if (inner_->next(out)) {
+        ++k_;
+        return true;
+      }
+      if (!said_)
+        notes_.push_back(dir_ + "/video.h264: ends after " + std::to_string(k_) + " of the " + std::to_string(frames_) +
+                         " frames frames.pts lists (recording cut?)");
+      said_ = true;
+      return false;
+    }
+    if (!said_) {
+      said_ = true;
+      bool more = false;
+      try {
+        MotionFrame extra;
+        more = inner_->next(extra);
+      } catch (const std::exception&) {
+        more = true;  // a frame the source could not time: there was one
+      }
+      if (more)
+        notes_.push_back(dir_ + "/video.h264: holds more frames than the " + std::to_string(frames_) +
+                         " frames.pts lists: those are not replayed (recording cut?)");
+    }
+    return false;
+  }
+  std::vector<std::string> warnings() const override {
+    std::vector<std::string> w = inner_->warnings();
+    w.insert(w.end(), notes_.begin(), notes_.end());
+    return w;
+  }
+
+ private:
+  std::unique_ptr<MotionSource> inner_;
+  std::string dir_;
+  std::size_t frames_, k_ = 0;
+  bool said_ = false;
+  std::vector<std::string> notes_;
 };
 
 void sleep_until(double t_mono, const std::atomic<bool>& stop) {
@@ -91,21 +149,22 @@ class PacedMotion final : public MotionSource {
 
 // A sensor file as a device-like stream: its own thread, on demand or paced.
 template <class Sample>
-std::unique_ptr<SampleStream<Sample>> file_stand_in(std::unique_ptr<SampleStream<Sample>> file, double wait_s,
-                                                    const OpenContext& ctx, const std::function<void(const Sample&)>& hook) {
+std::unique_ptr<SampleStream<Sample>> file_stand_in(std::unique_ptr<SampleStream<Sample>> file, const recorded::Cut& cut,
+                                                    double wait_s, const OpenContext& ctx,
+                                                    const std::function<void(const Sample&)>& hook) {
   const bool realtime = ctx.realtime;
   auto wall_of = ctx.wall_of;
   // Shared so the producer lambda (copied into a std::function) can own the reader.
   std::shared_ptr<SampleStream<Sample>> reader(std::move(file));
   return std::make_unique<ThreadedStream<Sample>>(
-      realtime, wait_s, hook, [reader, realtime, wall_of](SampleChannel<Sample>& ch, const std::atomic<bool>& stop) {
+      realtime, wait_s, hook, [reader, realtime, wall_of, cut](SampleChannel<Sample>& ch, const std::atomic<bool>& stop) {
         ch.set_status("ok");
         Sample s;
         while (!stop && reader->next(s) == Pull::sample) {
           if (realtime) sleep_until(wall_of(s.t_s), stop);
           ch.push(s);
         }
-        ch.set_status(stop ? "stopped" : "end of file");
+        ch.set_status(stop ? "stopped" : cut.empty() ? "end of file" : "end of file, cut: " + cut.front());
       });
 }
 
@@ -113,66 +172,79 @@ std::unique_ptr<SampleStream<Sample>> file_stand_in(std::unique_ptr<SampleStream
 
 std::unique_ptr<MotionSource> vectors_source(const std::string& dir, const CameraModel<double>& cam,
                                              const std::vector<double>& frame_times_s) {
-  return std::make_unique<InlineVectorSource>(dir, cam, frame_times_s);
+  return std::make_unique<InlineVectorSource>(dir, cam, frame_times_s, false);
 }
 
-std::unique_ptr<GyroStream> gyro_file(const std::string& path) {
-  return std::make_unique<CsvStream<GyroSample, gyro_of>>(path, recorded::gyro_header());
+std::unique_ptr<GyroStream> gyro_file(const std::string& path, recorded::Cut* cut) {
+  return std::make_unique<CsvStream<GyroSample, gyro_of>>(path, recorded::gyro_header(), cut);
 }
-std::unique_ptr<RangeStream> range_file(const std::string& path) {
-  return std::make_unique<CsvStream<RangeSample, range_of>>(path, recorded::range_header());
+std::unique_ptr<RangeStream> range_file(const std::string& path, recorded::Cut* cut) {
+  return std::make_unique<CsvStream<RangeSample, range_of>>(path, recorded::range_header(), cut);
 }
-std::unique_ptr<AttitudeStream> attitude_file(const std::string& path) {
-  return std::make_unique<CsvStream<AttitudeSample, attitude_of>>(path, recorded::attitude_header());
+std::unique_ptr<AttitudeStream> attitude_file(const std::string& path, recorded::Cut* cut) {
+  return std::make_unique<CsvStream<AttitudeSample, attitude_of>>(path, recorded::attitude_header(), cut);
 }
 
 void add_recording_stand_ins(SourceRegistry& reg) {
   reg.motion.add("recording", "recording:DIR", [](const std::string& dir, const OpenContext& ctx, const auto&) {
     if (!ctx.camera) throw SourceError("motion source 'recording:" + dir + "': no camera model");
-    std::unique_ptr<MotionSource> m = vectors_source(dir, *ctx.camera, recorded::read_frames_pts(dir + "/frames.pts"));
+    // A cut recording plays its consistent prefix; the summary's warnings say what was cut.
+    const recorded::RecordingIndex ix = recorded::index_recording(dir, true);
+    std::unique_ptr<MotionSource> m =
+        std::make_unique<InlineVectorSource>(dir, *ctx.camera, ix.frame_times_s, true, ix.warning());
     if (ctx.realtime) m = std::make_unique<PacedMotion>(std::move(m), ctx.wall_of);
     return m;
   });
   // The pipeline waits up to 50 ms for a paced gyro (it must cover the interval), not for the others.
   reg.gyro.add("file", "file:PATH", [](const std::string& path, const OpenContext& ctx, const auto& hook) {
-    return file_stand_in<GyroSample>(gyro_file(path), 0.05, ctx, hook);
+    recorded::Cut cut;
+    auto file = gyro_file(path, &cut);
+    return file_stand_in<GyroSample>(std::move(file), cut, 0.05, ctx, hook);
   });
   reg.range.add("file", "file:PATH", [](const std::string& path, const OpenContext& ctx, const auto& hook) {
-    return file_stand_in<RangeSample>(range_file(path), 0.0, ctx, hook);
+    recorded::Cut cut;
+    auto file = range_file(path, &cut);
+    return file_stand_in<RangeSample>(std::move(file), cut, 0.0, ctx, hook);
   });
   reg.attitude.add("file", "file:PATH", [](const std::string& path, const OpenContext& ctx, const auto& hook) {
-    return file_stand_in<AttitudeSample>(attitude_file(path), 0.0, ctx, hook);
+    recorded::Cut cut;
+    auto file = attitude_file(path, &cut);
+    return file_stand_in<AttitudeSample>(std::move(file), cut, 0.0, ctx, hook);
   });
 }
 
 RunSummary replay(const std::string& dir, const ReplayOptions& opt, const EstimateCallback& on_estimate,
                   const ProgressCallback& progress) {
   using recorded::file_exists;
-  const CameraModel<double> cam = recorded::read_camera_yaml(dir + "/camera.yaml");
-  const std::vector<double> times = recorded::read_frames_pts(dir + "/frames.pts");
+  // A recording cut at its end (a power loss while recording) replays as far as its files agree,
+  // with one warning; damage elsewhere throws.
+  recorded::RecordingIndex ix = recorded::index_recording(dir, opt.source == "vectors");
+  const CameraModel<double>& cam = ix.camera;
+  const std::vector<double>& times = ix.frame_times_s;
   PipelineSources src;
   src.expected_frames = times.size();
   if (opt.source == "vectors")
-    src.motion = vectors_source(dir, cam, times);
+    src.motion = std::make_unique<InlineVectorSource>(dir, cam, times, true);
   else if (opt.source_factory)
-    src.motion = opt.source_factory(dir, cam, times);
+    src.motion = std::make_unique<ListedFrames>(opt.source_factory(dir, cam, times), dir, times.size());
   else
     throw FormatError("unknown motion source '" + opt.source + "' (this build has: vectors)");
   std::vector<std::string> warnings;
   const std::string g = dir + "/gyro.csv", r = dir + "/range.csv", a = dir + "/attitude.csv";
   if (opt.use_gyro && file_exists(g))
-    src.gyro = gyro_file(g);
+    src.gyro = gyro_file(g, &ix.cut);
   else
     warnings.push_back(opt.use_gyro ? "no gyro.csv: rotation is not compensated (flag gyro_uncompensated)"
                                     : "gyro disabled: rotation is not compensated");
   if (opt.fixed_height_m <= 0) {
     if (!file_exists(r)) throw FormatError(r + ": missing (give --height to run with a fixed height)");
-    src.range = range_file(r);
+    src.range = range_file(r, &ix.cut);
   }
   if (opt.use_attitude && file_exists(a))
-    src.attitude = attitude_file(a);
+    src.attitude = attitude_file(a, &ix.cut);
   else
     warnings.push_back("no attitude source: tilt from the gyro relative to a level start (flag attitude_from_gyro)");
+  if (!ix.cut.empty()) warnings.insert(warnings.begin(), ix.warning());
   RunSummary s = run_pipeline(cam, std::move(src), opt, on_estimate, progress);
   s.warnings.insert(s.warnings.begin(), warnings.begin(), warnings.end());
   return s;

@@ -278,7 +278,9 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
   written.cx += opt.calibration_error.principal_px.x();
   written.cy += opt.calibration_error.principal_px.y();
   written.k1 += opt.calibration_error.k1;
-  recorded::RecordingWriter rec(opt.out_dir, written);
+  recorded::RecordingWriterOptions wo;
+  wo.sync = false;  // written as fast as it renders; no power to lose
+  recorded::RecordingWriter rec(opt.out_dir, written, wo);
 
   GroundOptions go = opt.ground;
   if (go.texture_path.empty()) go.seed = opt.seed;

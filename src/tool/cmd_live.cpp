@@ -53,7 +53,11 @@ void report(const live::LiveSummary& s, const std::string& record_dir) {
   if (s.wall_s > 0)
     std::fprintf(stderr, "egoflow live: CPU %.2f s in %.2f s (%.1f %% of one core)\n", s.cpu_s, s.wall_s,
                  100 * s.cpu_s / s.wall_s);
-  if (!record_dir.empty()) std::fprintf(stderr, "recording written to %s\n", record_dir.c_str());
+  if (!s.recording_error.empty())
+    std::fprintf(stderr, "egoflow: warning: the recording in %s is incomplete: %s\n", record_dir.c_str(),
+                 s.recording_error.c_str());
+  else if (!record_dir.empty())
+    std::fprintf(stderr, "recording written to %s\n", record_dir.c_str());
 }
 
 }  // namespace
@@ -100,7 +104,9 @@ void add_live(CLI::App& app) {
     cfg.udp = "none";
     add_camera_factory(cfg);
     install_signal_handlers();
-    report(live::run(cfg, g_stop), cfg.record_dir);
+    const live::LiveSummary sum = live::run(cfg, g_stop);
+    report(sum, cfg.record_dir);
+    if (!sum.recording_error.empty()) throw CLI::RuntimeError(1);  // recording was the whole job
   });
 
   struct SensorArgs {

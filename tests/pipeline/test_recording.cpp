@@ -4,6 +4,7 @@
 #include <catch2/catch.hpp>
 #include <cstdio>
 #include <fstream>
+#include <functional>
 #include <string>
 #include <type_traits>
 
@@ -162,19 +163,93 @@ TEST_CASE("The inspection hook shows each pair's field and the fit's inliers", "
   CHECK(calls == 30);
 }
 
-TEST_CASE("vectors.bin that is not a whole number of frames", "[recording][errors]") {
-  const std::string dir = fresh("trunc");
-  std::string v = read_file(dir + "/vectors.bin");
-  v.resize(v.size() - 7);
-  write_file(dir + "/vectors.bin", v);
-  CHECK_THROWS_WITH(run(dir), Contains("vectors.bin") && Contains("byte offset") && Contains("truncated frame"));
+TEST_CASE("A recording cut at its end replays as far as its files agree, with one warning", "[recording][cut]") {
+  // What a power loss or a SIGKILL while recording leaves: files ending mid-record, or a flush apart.
+  std::vector<EgoMotionEstimate> whole;
+  CHECK(run(fresh("cut_ref"), {}, &whole).frames == 31);
+  struct Case {
+    const char* name;
+    std::function<void(const std::string&)> cut;
+    std::size_t frames;
+    std::vector<std::string> says;
+  };
+  const std::vector<Case> cases = {
+      {"vectors.bin ends inside a frame",
+       [](const std::string& d) {
+         std::string v = read_file(d + "/vectors.bin");
+         write_file(d + "/vectors.bin", v.substr(0, v.size() - 7));
+       },
+       30,
+       {"vectors.bin: byte offset", "truncated frame", "frames.pts: lists 1 frame more than vectors.bin holds"}},
+      {"frames.pts lists a frame more",
+       [](const std::string& d) { write_file(d + "/frames.pts", read_file(d + "/frames.pts") + "1033.333\n"); },
+       31,
+       {"frames.pts: lists 1 frame more"}},
+      {"frames.pts behind vectors.bin by two frames, its last line half written",
+       [](const std::string& d) {
+         const std::string p = read_file(d + "/frames.pts");
+         std::size_t e = p.size() - 1;
+         for (int k = 0; k < 2; ++k) e = p.rfind('\n', e - 1);
+         write_file(d + "/frames.pts", p.substr(0, e + 1) + "9");  // "9" ms: half a time, not increasing
+       },
+       29,
+       {"frames.pts:31: the last line is cut ('9')", "vectors.bin: holds 2 frames more than frames.pts lists"}},
+      {"gyro.csv ends mid-line",
+       [](const std::string& d) {
+         const std::string g = read_file(d + "/gyro.csv");
+         write_file(d + "/gyro.csv", g.substr(0, g.size() - 12));
+       },
+       31,
+       {"gyro.csv: byte offset", "the last line is cut"}},
+      {"range.csv ends in NUL bytes (blocks allocated, never written)",
+       [](const std::string& d) { write_file(d + "/range.csv", read_file(d + "/range.csv") + std::string(300, '\0')); },
+       31,
+       {"range.csv: byte offset", "NUL bytes"}},
+  };
+  for (const Case& c : cases) {
+    DYNAMIC_SECTION(c.name) {
+      const std::string dir = fresh("cut");
+      c.cut(dir);
+      std::vector<EgoMotionEstimate> est;
+      const auto sum = run(dir, {}, &est);
+      CHECK(sum.frames == c.frames);
+      REQUIRE(!sum.warnings.empty());
+      const std::string& w = sum.warnings.front();
+      CHECK_THAT(w, Catch::Matchers::StartsWith("recording cut: " + dir + ": replaying " + std::to_string(c.frames) +
+                                                " frames, the last whole one at "));
+      for (const auto& part : c.says) CHECK_THAT(w, Contains(part));
+      CHECK(std::count_if(sum.warnings.begin(), sum.warnings.end(),
+                          [](const std::string& x) { return x.find("recording cut") != std::string::npos; }) == 1);
+      // What is replayed is what the whole recording gives for those frames.
+      REQUIRE(est.size() == c.frames - 1);
+      for (std::size_t k = 0; k + 1 < est.size(); ++k) CHECK(est[k].velocity_mps == whole[k].velocity_mps);
+    }
+  }
 }
 
-TEST_CASE("frames.pts whose count does not fit vectors.bin", "[recording][errors]") {
-  const std::string dir = fresh("count");
-  std::string p = read_file(dir + "/frames.pts");
-  write_file(dir + "/frames.pts", p + "1033.333\n");
-  CHECK_THROWS_WITH(run(dir), Contains("vectors.bin") && Contains("frames.pts lists 32 frames"));
+TEST_CASE("Damage before the end of a recording is still an error", "[recording][errors]") {
+  SECTION("vectors.bin and frames.pts apart by more than a cut") {
+    const std::string dir = fresh("count", 3.0);  // 91 frames at 30 fps: a cut differs by at most 60
+    std::string v = read_file(dir + "/vectors.bin");
+    write_file(dir + "/vectors.bin", v.substr(0, v.size() / 90 * 20));
+    CHECK_THROWS_WITH(run(dir), Contains("vectors.bin: holds 20 frames of vectors but frames.pts lists 91 frames") &&
+                                    Contains("differs by at most 60"));
+  }
+  SECTION("a half-written line before the last one") {
+    const std::string dir = fresh("middle");
+    replace_line(dir + "/frames.pts", 10, "30");
+    CHECK_THROWS_WITH(run(dir), Contains("frames.pts:10:") && Contains("does not increase"));
+    const std::string d2 = fresh("middle_gyro");
+    replace_line(d2 + "/gyro.csv", 10, "0.04,0.1");
+    CHECK_THROWS_WITH(run(d2), Contains("gyro.csv:10:") && Contains("expected 4 fields, found 2"));
+  }
+  SECTION("the strict readers, given no Cut, refuse a cut file as before") {
+    const std::string dir = fresh("strict");
+    std::string v = read_file(dir + "/vectors.bin");
+    write_file(dir + "/vectors.bin", v.substr(0, v.size() - 7));
+    CHECK_THROWS_WITH(recorded::InlineVectorReader(dir + "/vectors.bin", InlineVectorLayout{480, 480, 16}),
+                      Contains("truncated frame"));
+  }
 }
 
 TEST_CASE("Times that go backwards", "[recording][errors]") {

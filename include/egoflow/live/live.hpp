@@ -105,6 +105,8 @@ struct LiveSummary {
   runtime::LatencyStats latency;
   double wall_s = 0;  ///< the run's duration
   double cpu_s = 0;   ///< the process's CPU time (user + system, every thread) over the run
+  /// Empty, or why the recording stopped early (a full disk): the run itself went on.
+  std::string recording_error;
 };
 
 /// Runs until the motion source ends or *stop becomes true (Ctrl-C, SIGTERM); every file it

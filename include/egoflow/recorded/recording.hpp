@@ -5,6 +5,7 @@
 // offset, and what was expected.
 #include <cstdint>
 #include <cstdio>
+#include <functional>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -25,15 +26,25 @@ class FormatError : public std::runtime_error {
 CameraModel<double> read_camera_yaml(const std::string& path);
 void write_camera_yaml(const std::string& path, const CameraModel<double>& cam);
 
+/// What was cut off the end of a recording's files (a power loss, a SIGKILL while recording): one
+/// sentence per file, each naming it. A reader given a Cut takes the whole records before the cut
+/// and notes what it dropped; without one, it throws as for any other damage.
+using Cut = std::vector<std::string>;
+
 /// `frames.pts` (raspivid -pts, "# timecode format v2", one time in ms per line) → seconds.
-std::vector<double> read_frames_pts(const std::string& path);
+/// With `cut`: an unterminated last line that does not parse (or trailing NUL bytes, what a file
+/// system leaves of unwritten blocks) is dropped and noted; a file cut before its first frame has
+/// none. Damage before the last line is still an error.
+std::vector<double> read_frames_pts(const std::string& path, Cut* cut = nullptr);
 void write_frames_pts(const std::string& path, const std::vector<double>& t_s);
 
 /// Streaming CSV reader with a fixed header of numeric columns. Every row must have exactly the
 /// header's fields, each a finite number; the first column is a time that must not go backwards.
 class CsvReader {
  public:
-  CsvReader(const std::string& path, const std::vector<std::string>& header);
+  /// With `cut`: an unterminated last line that is not a whole row (and trailing NUL bytes) is not
+  /// read, and noted there; an empty file or one cut inside its header has no rows.
+  CsvReader(const std::string& path, const std::vector<std::string>& header, Cut* cut = nullptr);
   ~CsvReader();
   CsvReader(const CsvReader&) = delete;
   CsvReader& operator=(const CsvReader&) = delete;
@@ -46,6 +57,7 @@ class CsvReader {
   std::string path_;
   std::FILE* f_ = nullptr;
   std::size_t columns_ = 0, line_ = 0;
+  std::size_t offset_ = 0, end_ = std::size_t(-1);  // bytes read; where the rows end (a cut)
   double last_t_ = -1e300;
   std::string buf_;
 };
@@ -53,7 +65,8 @@ class CsvReader {
 /// `vectors.bin` (raspivid -x inline motion vectors), read one frame at a time.
 class InlineVectorReader {
  public:
-  InlineVectorReader(const std::string& path, InlineVectorLayout layout);
+  /// With `cut`: a partial last frame is not read, and noted there (else it is an error).
+  InlineVectorReader(const std::string& path, InlineVectorLayout layout, Cut* cut = nullptr);
   ~InlineVectorReader();
   InlineVectorReader(const InlineVectorReader&) = delete;
   InlineVectorReader& operator=(const InlineVectorReader&) = delete;
@@ -104,13 +117,45 @@ NamedCsv read_csv_by_name(const std::string& path, const std::vector<std::string
 
 bool file_exists(const std::string& path);
 
-/// Writes a recording while it happens (egoflow live/record): camera.yaml at once, then frames,
-/// vectors and sensor rows as they come, in the formats the readers take, flushed twice a second
-/// and completely on close(). Each stream may be written from its own thread.
+/// A recording's frames as far as its files agree (docs/recording-format.md, "A cut recording").
+/// A recording cut at its end (every file a whole prefix, or ending mid-record, frames.pts and
+/// vectors.bin disagreeing by at most max(10, 2 s of frames)) yields the longest consistent prefix
+/// and what was cut; damage anywhere else throws FormatError as before.
+struct RecordingIndex {
+  std::string dir;
+  CameraModel<double> camera;
+  std::vector<double> frame_times_s;  ///< the frames to replay
+  Cut cut;                            ///< what was cut off the end; empty for a whole recording
+  /// "recording cut: DIR: ..." naming the last whole frame and every cut, or "" for a whole recording.
+  std::string warning() const;
+};
+/// `with_vectors`: vectors.bin is the motion source and must agree with frames.pts.
+RecordingIndex index_recording(const std::string& dir, bool with_vectors);
+
+struct RecordingWriterOptions {
+  /// Pending records reach the files this often (a background thread writes and syncs them), so a
+  /// cut loses at most this much and the frame path makes no system call.
+  double flush_interval_s = 0.25;
+  bool sync = true;              ///< fdatasync after each flush: what a power loss keeps
+  bool refuse_existing = false;  ///< a directory that holds a recording (frames.pts) is refused
+  /// Called once, from the writer's thread, when a write fails (ENOSPC...): the recording stops
+  /// there, whole records before it stay readable, and frame()/gyro()/... go on returning at once.
+  std::function<void(const std::string&)> on_failure;
+  /// The write(2) to use (tests fake a full disk with it); null: ::write.
+  long (*write_fn)(int fd, const void* buf, std::size_t n) = nullptr;
+};
+
+/// Writes a recording while it happens (egoflow live/record): camera.yaml and every file's header
+/// at once (synced, with the directory), then frames, vectors and sensor rows as they come, in the
+/// formats the readers take. Records are appended to memory; a thread writes them as whole records
+/// every flush interval, the data files before frames.pts, and fdatasyncs them, so after a cut at
+/// any moment the files hold whole records up to a flush ago (recorded::index_recording reads
+/// that). Each stream may be written from its own thread.
 class RecordingWriter {
  public:
-  /// Creates `dir` (and parents) and camera.yaml; throws FormatError naming what cannot be written.
-  RecordingWriter(const std::string& dir, const CameraModel<double>& cam);
+  /// Creates `dir` (and parents), camera.yaml and the files; throws FormatError naming what cannot
+  /// be written (or, with refuse_existing, the recording already there).
+  RecordingWriter(const std::string& dir, const CameraModel<double>& cam, const RecordingWriterOptions& opt = {});
   ~RecordingWriter();
   RecordingWriter(const RecordingWriter&) = delete;
   RecordingWriter& operator=(const RecordingWriter&) = delete;
@@ -119,10 +164,14 @@ class RecordingWriter {
   void gyro(double t_s, double wx, double wy, double wz);
   void range(double t_s, double range_m);
   void attitude(double t_s, double roll_rad, double pitch_rad);
-  /// Flushes and closes every file (also done by the destructor). Throws FormatError if a write failed.
+  /// Writes what is pending, syncs and closes every file (also done by the destructor). Throws
+  /// FormatError naming the file and the error if a write failed.
   void close();
   const std::string& dir() const noexcept { return dir_; }
   std::size_t frames() const noexcept;
+  /// Empty while every write succeeded; else what failed (the file, the error): the recording
+  /// stopped there.
+  std::string failure() const;
 
  private:
   struct Impl;
@@ -131,6 +180,7 @@ class RecordingWriter {
 };
 
 /// Reads one line of f (without the newline; a trailing '\r' removed); false at the end.
-bool read_line(std::FILE* f, std::string& out);
+/// `consumed` (optional) gets the bytes read including the newline, `terminated` whether it had one.
+bool read_line(std::FILE* f, std::string& out, std::size_t* consumed = nullptr, bool* terminated = nullptr);
 
 }  // namespace egoflow::recorded

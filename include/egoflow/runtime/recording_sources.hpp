@@ -22,9 +22,10 @@ using MotionSourceFactory = std::function<std::unique_ptr<MotionSource>(const st
 std::unique_ptr<MotionSource> vectors_source(const std::string& dir, const CameraModel<double>& cam,
                                              const std::vector<double>& frame_times_s);
 /// A recording's CSV as a stream (range rows are good readings: the file holds what was measured).
-std::unique_ptr<GyroStream> gyro_file(const std::string& path);
-std::unique_ptr<RangeStream> range_file(const std::string& path);
-std::unique_ptr<AttitudeStream> attitude_file(const std::string& path);
+/// With `cut`, a cut last line is not read and is noted there (recorded::CsvReader).
+std::unique_ptr<GyroStream> gyro_file(const std::string& path, recorded::Cut* cut = nullptr);
+std::unique_ptr<RangeStream> range_file(const std::string& path, recorded::Cut* cut = nullptr);
+std::unique_ptr<AttitudeStream> attitude_file(const std::string& path, recorded::Cut* cut = nullptr);
 
 struct ReplayOptions : PipelineOptions {
   std::string source = "vectors";      ///< motion source: "vectors" (vectors.bin) or a factory's name
@@ -34,7 +35,8 @@ struct ReplayOptions : PipelineOptions {
 };
 
 /// Runs the pipeline over DIR; one call of `on_estimate` per frame pair. Throws
-/// recorded::FormatError for bad input.
+/// recorded::FormatError for bad input. A recording cut at its end replays its consistent prefix
+/// (recorded::index_recording); the summary's first warning then starts with "recording cut: ".
 RunSummary replay(const std::string& dir, const ReplayOptions& opt, const EstimateCallback& on_estimate,
                   const ProgressCallback& progress = {});
 

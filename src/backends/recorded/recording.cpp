@@ -4,19 +4,25 @@
 // fixed numeric subset that std::from_chars parses exactly and fast, with file:line errors.
 #include "egoflow/recorded/recording.hpp"
 
+#include <fcntl.h>
 #include <sys/stat.h>
+#include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cerrno>
 #include <charconv>
+#include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstring>
 #include <limits>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <sstream>
+#include <thread>
 
 namespace egoflow::recorded {
 
@@ -33,16 +39,23 @@ std::FILE* open_or_throw(const std::string& path, const char* mode) {
 }  // namespace
 
 // Reads one line (without the newline, a trailing '\r' removed); false at EOF.
-bool read_line(std::FILE* f, std::string& out) {
+bool read_line(std::FILE* f, std::string& out, std::size_t* consumed, bool* terminated) {
   out.clear();
   int c;
-  bool any = false;
+  bool any = false, nl = false;
+  std::size_t n = 0;
   while ((c = std::fgetc(f)) != EOF) {
     any = true;
-    if (c == '\n') break;
+    ++n;
+    if (c == '\n') {
+      nl = true;
+      break;
+    }
     out.push_back(static_cast<char>(c));
   }
   if (!out.empty() && out.back() == '\r') out.pop_back();
+  if (consumed) *consumed = n;
+  if (terminated) *terminated = nl;
   return any;
 }
 
@@ -67,11 +80,92 @@ bool parse_double(const char* b, const char* e, double& v) {
 
 std::string quoted(const std::string& s) { return "'" + (s.size() > 40 ? s.substr(0, 40) + "..." : s) + "'"; }
 
+// Without its trailing NUL bytes.
+std::string strip_nul(std::string s) {
+  while (!s.empty() && s.back() == '\0') s.pop_back();
+  return s;
+}
+
+// Parses a CSV row of exactly `columns` finite numbers into `values`; on failure `error` says what.
+bool parse_row(const std::string& line, std::size_t columns, std::vector<double>& values, std::string& error) {
+  values.resize(columns);
+  const char* p = line.data();
+  const char* end = p + line.size();
+  std::size_t col = 0;
+  while (true) {
+    const char* comma = static_cast<const char*>(std::memchr(p, ',', std::size_t(end - p)));
+    const char* fe = comma ? comma : end;
+    if (col >= columns) {
+      error = "expected " + std::to_string(columns) + " fields, found more";
+      return false;
+    }
+    if (!parse_double(p, fe, values[col])) {
+      error = "field " + std::to_string(col + 1) + " (" + (col == 0 ? std::string("time") : std::string("value")) +
+              "): expected a finite number, found " + quoted(std::string(p, fe));
+      return false;
+    }
+    ++col;
+    if (!comma) break;
+    p = comma + 1;
+  }
+  if (col != columns) {
+    error = "expected " + std::to_string(columns) + " fields, found " + std::to_string(col);
+    return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 bool file_exists(const std::string& path) {
   struct stat st {};
   return ::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode);
+}
+
+// ------------------------------------------------------------------------------ the index
+
+RecordingIndex index_recording(const std::string& dir, bool with_vectors) {
+  RecordingIndex ix;
+  ix.dir = dir;
+  ix.camera = read_camera_yaml(dir + "/camera.yaml");  // written (and synced) first: never cut
+  ix.frame_times_s = read_frames_pts(dir + "/frames.pts", &ix.cut);
+  if (!with_vectors) return ix;
+  const std::string vpath = dir + "/vectors.bin";
+  const InlineVectorReader vectors(vpath, InlineVectorLayout{ix.camera.width_px, ix.camera.height_px, 16}, &ix.cut);
+  // Block k belongs to frame k+1: a whole recording has one block fewer than frames. The files of
+  // a cut one end a flush apart; more than a few seconds is a different or damaged recording.
+  const std::size_t v = vectors.frames(), p = ix.frame_times_s.size();
+  const std::size_t fps = std::size_t(std::lround(ix.camera.fps > 0 ? ix.camera.fps : 30.0));
+  const std::size_t tolerance = std::max<std::size_t>(10, 2 * fps);
+  if (v + 1 == p || (v == 0 && p == 0)) return ix;
+  const std::size_t diff = v + 1 > p ? v + 1 - p : p - (v + 1);
+  if (diff > tolerance)
+    throw FormatError(vpath + ": holds " + std::to_string(v) + " frames of vectors but frames.pts lists " + std::to_string(p) +
+                      " frames: expected one block fewer than frames (" + std::to_string(p ? p - 1 : 0) +
+                      "); a recording cut at its end differs by at most " + std::to_string(tolerance));
+  if (v + 1 < p) {
+    ix.cut.push_back(dir + "/frames.pts: lists " + std::to_string(diff) + " frame" + (diff > 1 ? "s" : "") +
+                     " more than vectors.bin holds: dropped");
+    ix.frame_times_s.resize(v + 1);
+  } else {
+    ix.cut.push_back(vpath + ": holds " + std::to_string(diff) + " frame" + (diff > 1 ? "s" : "") +
+                     " more than frames.pts lists: not replayed");
+  }
+  return ix;
+}
+
+std::string RecordingIndex::warning() const {
+  if (cut.empty()) return {};
+  std::string w = "recording cut: " + dir + ": ";
+  char b[96];
+  if (frame_times_s.empty()) {
+    w += "no whole frame";
+  } else {
+    std::snprintf(b, sizeof b, "replaying %zu frames, the last whole one at %.3f s", frame_times_s.size(), frame_times_s.back());
+    w += b;
+  }
+  for (const auto& c : cut) w += "; " + c;
+  return w;
 }
 
 // ------------------------------------------------------------------------------ camera.yaml
@@ -200,30 +294,52 @@ void write_camera_yaml(const std::string& path, const CameraModel<double>& c) {
 
 // ------------------------------------------------------------------------------- frames.pts
 
-std::vector<double> read_frames_pts(const std::string& path) {
+std::vector<double> read_frames_pts(const std::string& path, Cut* cut) {
   std::FILE* f = open_or_throw(path, "rb");
   std::unique_ptr<std::FILE, int (*)(std::FILE*)> guard(f, &std::fclose);
+  static const std::string header = "# timecode format v2";
   std::string line;
   std::size_t n = 0;
+  bool terminated = true;
   std::vector<double> t;
-  if (!read_line(f, line)) throw FormatError(path + ": empty file, expected '# timecode format v2'");
+  if (!read_line(f, line, nullptr, &terminated)) {
+    if (!cut) throw FormatError(path + ": empty file, expected '# timecode format v2'");
+    cut->push_back(path + ": empty (cut before its first line)");
+    return t;
+  }
   ++n;
-  if (trim(line) != "# timecode format v2")
+  if (trim(line) != header) {
+    if (cut && !terminated && header.compare(0, strip_nul(line).size(), strip_nul(line)) == 0) {
+      cut->push_back(path + ": cut inside its first line");
+      return t;
+    }
     throw FormatError(where(path, 1) + "expected '# timecode format v2', found " + quoted(line));
-  while (read_line(f, line)) {
+  }
+  while (read_line(f, line, nullptr, &terminated)) {
     ++n;
-    const std::string s = trim(line);
+    std::string s = trim(line);
+    // The last line of a file cut while it was written: no newline, maybe NUL bytes (blocks the
+    // file system had allocated but not written), maybe half a number.
+    const bool last_cut = cut && !terminated;
+    if (last_cut) s = trim(strip_nul(s));
     if (s.empty() || s[0] == '#') continue;
     double ms;
-    if (!parse_double(s.data(), s.data() + s.size(), ms))
-      throw FormatError(where(path, n) + "expected a frame time in milliseconds, found " + quoted(s));
+    const bool parsed = parse_double(s.data(), s.data() + s.size(), ms);
+    if (last_cut && (!parsed || (!t.empty() && !(ms * 1e-3 > t.back())))) {
+      cut->push_back(where(path, n) + "the last line is cut (" + quoted(s) + "): dropped");
+      break;
+    }
+    if (!parsed) throw FormatError(where(path, n) + "expected a frame time in milliseconds, found " + quoted(s));
     const double ts = ms * 1e-3;
     if (!t.empty() && !(ts > t.back()))
       throw FormatError(where(path, n) + "frame time " + s + " ms does not increase (previous " + std::to_string(t.back() * 1e3) +
                         " ms)");
     t.push_back(ts);
   }
-  if (t.empty()) throw FormatError(path + ": no frame times");
+  if (t.empty()) {
+    if (!cut) throw FormatError(path + ": no frame times");
+    cut->push_back(path + ": no frame time (cut before the first frame)");
+  }
   return t;
 }
 
@@ -236,19 +352,61 @@ void write_frames_pts(const std::string& path, const std::vector<double>& t_s) {
 
 // ---------------------------------------------------------------------------------- CSV
 
-CsvReader::CsvReader(const std::string& path, const std::vector<std::string>& header) : path_(path), columns_(header.size()) {
+CsvReader::CsvReader(const std::string& path, const std::vector<std::string>& header, Cut* cut)
+    : path_(path), columns_(header.size()) {
   f_ = open_or_throw(path, "rb");
   std::string expected;
   for (std::size_t i = 0; i < header.size(); ++i) expected += (i ? "," : "") + header[i];
-  if (!read_line(f_, buf_)) {
+  auto fail = [&](const std::string& what) {
     std::fclose(f_);
-    throw FormatError(path + ": empty file, expected the header '" + expected + "'");
+    f_ = nullptr;
+    throw FormatError(what);
+  };
+  bool terminated = true;
+  if (!read_line(f_, buf_, &offset_, &terminated)) {
+    if (!cut) fail(path + ": empty file, expected the header '" + expected + "'");
+    cut->push_back(path + ": empty (cut before its header)");
+    end_ = 0;
+    return;
   }
   line_ = 1;
   if (trim(buf_) != expected) {
-    std::fclose(f_);
-    throw FormatError(where(path, 1) + "expected the header '" + expected + "', found " + quoted(buf_));
+    const std::string got = strip_nul(buf_);
+    if (cut && !terminated && expected.compare(0, got.size(), got) == 0) {
+      cut->push_back(path + ": cut inside its header");
+      end_ = 0;
+      return;
+    }
+    fail(where(path, 1) + "expected the header '" + expected + "', found " + quoted(buf_));
   }
+  if (!cut || !terminated) return;
+  // A cut shows at the end: find the last newline in the file's last 64 KiB (a row is far shorter).
+  struct stat st {};
+  if (::fstat(::fileno(f_), &st) != 0) return;
+  const std::size_t size = std::size_t(st.st_size);
+  if (size <= offset_) return;
+  const std::size_t from = size > offset_ + 65536 ? size - 65536 : offset_;
+  std::string tail(size - from, '\0');
+  if (std::fseek(f_, long(from), SEEK_SET) != 0 || std::fread(tail.data(), 1, tail.size(), f_) != tail.size()) {
+    std::clearerr(f_);
+    std::fseek(f_, long(offset_), SEEK_SET);
+    return;
+  }
+  std::fseek(f_, long(offset_), SEEK_SET);
+  if (tail.back() == '\n') return;
+  const std::size_t nl = tail.rfind('\n');
+  const std::size_t start = nl == std::string::npos ? (from == offset_ ? 0 : std::string::npos) : nl + 1;
+  if (start == std::string::npos) return;  // no row boundary in 64 KiB: damage, reported as it is read
+  std::string last = tail.substr(start);
+  const bool nul = strip_nul(last).size() != last.size();
+  last = strip_nul(last);
+  if (!last.empty() && last.back() == '\r') last.pop_back();
+  std::vector<double> v;
+  std::string error;
+  if (!nul && parse_row(last, columns_, v, error)) return;  // a whole row, only its newline missing
+  end_ = from + start;
+  cut->push_back(path + ": byte offset " + std::to_string(end_) + ": the last line is cut (" +
+                 (last.empty() ? std::string("NUL bytes") : quoted(last)) + "): dropped");
 }
 
 CsvReader::~CsvReader() {
@@ -257,29 +415,13 @@ CsvReader::~CsvReader() {
 
 bool CsvReader::next(std::vector<double>& values) {
   values.resize(columns_);
-  while (read_line(f_, buf_)) {
+  std::size_t consumed = 0;
+  while (offset_ < end_ && read_line(f_, buf_, &consumed)) {
+    offset_ += consumed;
     ++line_;
     if (trim(buf_).empty()) continue;
-    const char* p = buf_.data();
-    const char* end = p + buf_.size();
-    std::size_t col = 0;
-    while (true) {
-      const char* comma = static_cast<const char*>(std::memchr(p, ',', std::size_t(end - p)));
-      const char* fe = comma ? comma : end;
-      if (col >= columns_)
-        throw FormatError(where(path_, line_) + "expected " + std::to_string(columns_) + " fields, found more");
-      if (!parse_double(p, fe, values[col])) {
-        const std::string field(p, fe);
-        throw FormatError(where(path_, line_) + "field " + std::to_string(col + 1) + " (" +
-                          (col == 0 ? std::string("time") : std::string("value")) + "): expected a finite number, found " +
-                          quoted(field.empty() ? std::string("") : field));
-      }
-      ++col;
-      if (!comma) break;
-      p = comma + 1;
-    }
-    if (col != columns_)
-      throw FormatError(where(path_, line_) + "expected " + std::to_string(columns_) + " fields, found " + std::to_string(col));
+    std::string error;
+    if (!parse_row(buf_, columns_, values, error)) throw FormatError(where(path_, line_) + error);
     if (values[0] < last_t_)
       throw FormatError(where(path_, line_) + "time " + std::to_string(values[0]) + " s goes backwards (previous " +
                         std::to_string(last_t_) + " s)");
@@ -353,41 +495,120 @@ NamedCsv read_csv_by_name(const std::string& path, const std::vector<std::string
 
 // ------------------------------------------------------------------------------ RecordingWriter
 
+namespace {
+
+long posix_write(int fd, const void* buf, std::size_t n) { return long(::write(fd, buf, n)); }
+
+// What a power loss keeps of a file created now: its data and its name (the directory's entry).
+void sync_path(const std::string& path, bool directory) {
+  const int fd = ::open(path.c_str(), (directory ? O_DIRECTORY : 0) | O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return;
+  ::fsync(fd);
+  ::close(fd);
+}
+
+}  // namespace
+
 struct RecordingWriter::Impl {
   struct Stream {
-    std::mutex m;
-    std::FILE* f = nullptr;
+    std::mutex m;         // guards pending
+    std::string pending;  // whole records not yet handed to the file
+    std::string writing;  // the writer thread's (swapped with pending, so both keep their capacity)
+    int fd = -1;
     std::string path;
-    double last_flush = -1e300;
-    bool failed = false;
-    void open(const std::string& p, const char* header) {
-      path = p;
-      f = std::fopen(p.c_str(), "wb");
-      if (!f) throw FormatError(p + ": cannot create: " + std::strerror(errno));
-      if (header) std::fputs(header, f);
-    }
-    // Flushes at most twice a second of the stream's own time.
-    void maybe_flush(double t) {
-      if (t - last_flush >= 0.5 || t < last_flush) {
-        if (std::fflush(f) != 0) failed = true;
-        last_flush = t;
-      }
-    }
-    void close() {
-      if (!f) return;
-      if (std::fflush(f) != 0 || std::ferror(f)) failed = true;
-      if (std::fclose(f) != 0) failed = true;
-      f = nullptr;
+    bool dirty = false;  // written since the last fdatasync
+    ~Stream() {
+      if (fd >= 0) ::close(fd);
     }
   };
-  Stream pts, vectors, gyro, range, attitude;
-  std::size_t bytes_per_frame = 0, frames = 0;
-  bool attitude_open = false;
+  RecordingWriterOptions opt;
+  long (*write_fn)(int, const void*, std::size_t) = posix_write;
   std::string dir;
+  // The camera's two files share one lock, so a flush takes the same frames of both.
+  Stream vectors, pts, gyro, range, attitude;
+  std::size_t bytes_per_frame = 0;
+  std::atomic<std::size_t> frames{0};
+  std::atomic<bool> failed{false};
+  mutable std::mutex failure_m;
+  std::string failure;
+  std::mutex wake_m;
+  std::condition_variable wake;
+  bool stopping = false;
+  std::thread writer;
+  bool closed = false;
+
+  void fail(const Stream& s, int err) {
+    if (failed.exchange(true)) return;
+    const std::string what = s.path + ": " + std::strerror(err) + ": the recording stops after frame " +
+                             std::to_string(frames.load()) + " (what is on disk stays readable)";
+    {
+      std::lock_guard<std::mutex> l(failure_m);
+      failure = what;
+    }
+    if (opt.on_failure) opt.on_failure(what);
+  }
+  bool write_all(Stream& s, const std::string& bytes) {
+    std::size_t done = 0;
+    while (done < bytes.size()) {
+      const long w = write_fn(s.fd, bytes.data() + done, bytes.size() - done);
+      if (w < 0 && errno == EINTR) continue;
+      if (w <= 0) {
+        fail(s, w < 0 ? errno : ENOSPC);
+        return false;
+      }
+      done += std::size_t(w);
+    }
+    s.dirty = true;
+    return true;
+  }
+  void create(Stream& s, const std::string& name, const char* header) {
+    s.path = dir + "/" + name;
+    s.fd = ::open(s.path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (s.fd < 0) throw FormatError(s.path + ": cannot create: " + std::strerror(errno));
+    if (header && !write_all(s, header)) throw FormatError(s.path + ": cannot write: " + failure);
+    if (opt.sync) ::fdatasync(s.fd);
+    s.dirty = false;
+  }
+  // Takes what is pending (the camera's files together), writes the data files before frames.pts,
+  // then syncs them in the same order: frames.pts never gets ahead of what it lists.
+  void flush() {
+    {
+      std::lock_guard<std::mutex> l(vectors.m);
+      std::swap(vectors.pending, vectors.writing);
+      std::swap(pts.pending, pts.writing);
+    }
+    for (Stream* s : {&gyro, &range, &attitude}) {
+      std::lock_guard<std::mutex> l(s->m);
+      std::swap(s->pending, s->writing);
+    }
+    for (Stream* s : {&vectors, &gyro, &range, &attitude, &pts}) {
+      if (!s->writing.empty() && s->fd >= 0 && !failed) write_all(*s, s->writing);
+      s->writing.clear();
+    }
+    if (!opt.sync) return;
+    for (Stream* s : {&vectors, &gyro, &range, &attitude, &pts})
+      if (s->dirty && s->fd >= 0 && !failed) {
+        if (::fdatasync(s->fd) != 0 && errno != EINVAL) fail(*s, errno);  // EINVAL: a pipe or device
+        s->dirty = false;
+      }
+  }
+  void run() {
+    std::unique_lock<std::mutex> l(wake_m);
+    while (!stopping) {
+      wake.wait_for(l, std::chrono::duration<double>(opt.flush_interval_s));
+      l.unlock();
+      flush();
+      l.lock();
+    }
+  }
 };
 
-RecordingWriter::RecordingWriter(const std::string& dir, const CameraModel<double>& cam)
+RecordingWriter::RecordingWriter(const std::string& dir, const CameraModel<double>& cam, const RecordingWriterOptions& opt)
     : impl_(std::make_unique<Impl>()), dir_(dir) {
+  Impl& w = *impl_;
+  w.opt = opt;
+  if (opt.write_fn) w.write_fn = opt.write_fn;
+  w.dir = dir;
   std::string partial;
   for (std::size_t i = 0; i <= dir.size(); ++i)
     if (i == dir.size() || (dir[i] == '/' && i > 0)) {
@@ -395,13 +616,26 @@ RecordingWriter::RecordingWriter(const std::string& dir, const CameraModel<doubl
       if (::mkdir(partial.c_str(), 0755) != 0 && errno != EEXIST)
         throw FormatError(partial + ": cannot create the directory: " + std::strerror(errno));
     }
-  impl_->dir = dir;
+  if (opt.refuse_existing && file_exists(dir + "/frames.pts")) {
+    std::string what;
+    try {
+      const RecordingIndex ix = index_recording(dir, false);
+      what = std::to_string(ix.frame_times_s.size()) + " frames" + (ix.cut.empty() ? "" : ", cut at its end");
+    } catch (const FormatError& e) {
+      what = std::string("damaged: ") + e.what();
+    }
+    throw FormatError(dir + ": holds a recording already (" + what +
+                      "): record into a new directory, or move this one away first");
+  }
   write_camera_yaml(dir + "/camera.yaml", cam);
-  impl_->bytes_per_frame = InlineVectorLayout{cam.width_px, cam.height_px, 16}.bytes_per_frame();
-  impl_->pts.open(dir + "/frames.pts", "# timecode format v2\n");
-  impl_->vectors.open(dir + "/vectors.bin", nullptr);
-  impl_->gyro.open(dir + "/gyro.csv", "t_s,wx_rps,wy_rps,wz_rps\n");
-  impl_->range.open(dir + "/range.csv", "t_s,range_m\n");
+  if (opt.sync) sync_path(dir + "/camera.yaml", false);
+  w.bytes_per_frame = InlineVectorLayout{cam.width_px, cam.height_px, 16}.bytes_per_frame();
+  w.create(w.pts, "frames.pts", "# timecode format v2\n");
+  w.create(w.vectors, "vectors.bin", nullptr);
+  w.create(w.gyro, "gyro.csv", "t_s,wx_rps,wy_rps,wz_rps\n");
+  w.create(w.range, "range.csv", "t_s,range_m\n");
+  if (opt.sync) sync_path(dir, true);
+  w.writer = std::thread([&w] { w.run(); });
 }
 
 RecordingWriter::~RecordingWriter() {
@@ -413,56 +647,83 @@ RecordingWriter::~RecordingWriter() {
 }
 
 void RecordingWriter::frame(double t, const std::uint8_t* records) {
-  {
-    std::lock_guard<std::mutex> l(impl_->pts.m);
-    std::fprintf(impl_->pts.f, "%.3f\n", t * 1e3);
-    impl_->pts.maybe_flush(t);
-    ++impl_->frames;
-  }
-  if (!records) return;
-  std::lock_guard<std::mutex> l(impl_->vectors.m);
-  if (std::fwrite(records, 1, impl_->bytes_per_frame, impl_->vectors.f) != impl_->bytes_per_frame) impl_->vectors.failed = true;
-  impl_->vectors.maybe_flush(t);
+  Impl& w = *impl_;
+  if (w.failed) return;
+  char line[32];
+  const int n = std::snprintf(line, sizeof line, "%.3f\n", t * 1e3);
+  std::lock_guard<std::mutex> l(w.vectors.m);
+  w.pts.pending.append(line, std::size_t(n));
+  if (records) w.vectors.pending.append(reinterpret_cast<const char*>(records), w.bytes_per_frame);
+  ++w.frames;
 }
 
+namespace {
+template <class... A>
+void append_row(std::string& to, const char* fmt, A... a) {
+  char line[128];
+  const int n = std::snprintf(line, sizeof line, fmt, a...);
+  if (n > 0) to.append(line, std::size_t(std::min(n, int(sizeof line) - 1)));
+}
+}  // namespace
+
 void RecordingWriter::gyro(double t, double wx, double wy, double wz) {
+  if (impl_->failed) return;
   std::lock_guard<std::mutex> l(impl_->gyro.m);
-  std::fprintf(impl_->gyro.f, "%.6f,%.7f,%.7f,%.7f\n", t, wx, wy, wz);
-  impl_->gyro.maybe_flush(t);
+  append_row(impl_->gyro.pending, "%.6f,%.7f,%.7f,%.7f\n", t, wx, wy, wz);
 }
 
 void RecordingWriter::range(double t, double r) {
+  if (impl_->failed) return;
   std::lock_guard<std::mutex> l(impl_->range.m);
-  std::fprintf(impl_->range.f, "%.6f,%.4f\n", t, r);
-  impl_->range.maybe_flush(t);
+  append_row(impl_->range.pending, "%.6f,%.4f\n", t, r);
 }
 
 void RecordingWriter::attitude(double t, double roll, double pitch) {
-  std::lock_guard<std::mutex> l(impl_->attitude.m);
-  if (!impl_->attitude_open) {
-    impl_->attitude.open(impl_->dir + "/attitude.csv", "t_s,roll_rad,pitch_rad\n");
-    impl_->attitude_open = true;
+  Impl& w = *impl_;
+  if (w.failed) return;
+  std::lock_guard<std::mutex> l(w.attitude.m);
+  if (w.attitude.fd < 0) {  // only a run with an attitude source has the file
+    try {
+      w.create(w.attitude, "attitude.csv", "t_s,roll_rad,pitch_rad\n");
+    } catch (const FormatError&) {
+      w.fail(w.attitude, errno ? errno : EIO);  // a sensor's thread: a status, never an exception
+      return;
+    }
+    if (w.opt.sync) sync_path(w.dir, true);
   }
-  std::fprintf(impl_->attitude.f, "%.6f,%.7f,%.7f\n", t, roll, pitch);
-  impl_->attitude.maybe_flush(t);
+  append_row(w.attitude.pending, "%.6f,%.7f,%.7f\n", t, roll, pitch);
 }
 
 std::size_t RecordingWriter::frames() const noexcept { return impl_->frames; }
 
+std::string RecordingWriter::failure() const {
+  std::lock_guard<std::mutex> l(impl_->failure_m);
+  return impl_->failure;
+}
+
 void RecordingWriter::close() {
-  std::string failed;
-  for (Impl::Stream* s : {&impl_->pts, &impl_->vectors, &impl_->gyro, &impl_->range, &impl_->attitude}) {
-    std::lock_guard<std::mutex> l(s->m);
-    s->close();
-    if (s->failed) failed += (failed.empty() ? "" : ", ") + s->path;
-    s->failed = false;
+  Impl& w = *impl_;
+  if (w.closed) return;
+  w.closed = true;
+  {
+    std::lock_guard<std::mutex> l(w.wake_m);
+    w.stopping = true;
   }
-  if (!failed.empty()) throw FormatError(failed + ": write failed (disk full?)");
+  w.wake.notify_all();
+  if (w.writer.joinable()) w.writer.join();
+  w.flush();
+  for (Impl::Stream* s : {&w.vectors, &w.gyro, &w.range, &w.attitude, &w.pts})
+    if (s->fd >= 0) {
+      if (::close(s->fd) != 0 && !w.failed) w.fail(*s, errno);
+      s->fd = -1;
+    }
+  const std::string f = failure();
+  if (!f.empty()) throw FormatError(f);
 }
 
 // ------------------------------------------------------------------------------ vectors.bin
 
-InlineVectorReader::InlineVectorReader(const std::string& path, InlineVectorLayout layout)
+InlineVectorReader::InlineVectorReader(const std::string& path, InlineVectorLayout layout, Cut* cut)
     : path_(path), layout_(layout), buf_(layout.bytes_per_frame()) {
   f_ = open_or_throw(path, "rb");
   if (std::fseek(f_, 0, SEEK_END) != 0) {
@@ -476,15 +737,19 @@ InlineVectorReader::InlineVectorReader(const std::string& path, InlineVectorLayo
     std::fclose(f_);
     throw FormatError(path + ": cannot determine the size");
   }
-  if (std::size_t(size) % fb != 0) {
-    const std::size_t whole = std::size_t(size) / fb;
-    std::fclose(f_);
-    throw FormatError(path + ": byte offset " + std::to_string(whole * fb) +
-                      ": truncated frame: " + std::to_string(std::size_t(size) - whole * fb) +
-                      " bytes left, expected a whole frame of " + std::to_string(fb) + " bytes ((" +
-                      std::to_string(layout.mb_cols()) + "+1) x " + std::to_string(layout.mb_rows()) + " records of 4 bytes)");
-  }
   frames_ = std::size_t(size) / fb;
+  if (std::size_t(size) % fb != 0) {
+    const std::string what = path + ": byte offset " + std::to_string(frames_ * fb) +
+                             ": truncated frame: " + std::to_string(std::size_t(size) - frames_ * fb) +
+                             " bytes left, expected a whole frame of " + std::to_string(fb) + " bytes ((" +
+                             std::to_string(layout.mb_cols()) + "+1) x " + std::to_string(layout.mb_rows()) +
+                             " records of 4 bytes)";
+    if (!cut) {
+      std::fclose(f_);
+      throw FormatError(what);
+    }
+    cut->push_back(what + ": dropped");
+  }
 }
 
 InlineVectorReader::~InlineVectorReader() {
