@@ -565,7 +565,8 @@ struct RecordingWriter::Impl {
     s.path = dir + "/" + name;
     s.fd = ::open(s.path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
     if (s.fd < 0) throw FormatError(s.path + ": cannot create: " + std::strerror(errno));
-    if (header && !write_all(s, header)) throw FormatError(s.path + ": cannot write: " + failure);
+    // A disk full from the start: said (on_failure) like one that fills later, not thrown.
+    if (header && !failed) write_all(s, header);
     if (opt.sync) ::fdatasync(s.fd);
     s.dirty = false;
   }
@@ -619,8 +620,9 @@ RecordingWriter::RecordingWriter(const std::string& dir, const CameraModel<doubl
   if (opt.refuse_existing && file_exists(dir + "/frames.pts")) {
     std::string what;
     try {
-      const RecordingIndex ix = index_recording(dir, false);
-      what = std::to_string(ix.frame_times_s.size()) + " frames" + (ix.cut.empty() ? "" : ", cut at its end");
+      Cut cut;
+      const std::size_t n = read_frames_pts(dir + "/frames.pts", &cut).size();  // before cut is read
+      what = std::to_string(n) + " frames" + (cut.empty() ? "" : ", cut at its end");
     } catch (const FormatError& e) {
       what = std::string("damaged: ") + e.what();
     }
