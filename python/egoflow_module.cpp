@@ -59,7 +59,7 @@ py::dict replay(const std::string& path, const std::string& source, bool single_
   opt.single_precision = single_precision;
   opt.use_gyro = use_gyro;
   opt.use_attitude = use_attitude;
-  opt.fixed_height_m = fixed_height_m;
+  opt.estimator.fixed_height_m = fixed_height_m;
   if (source == "h264") {
 #ifdef EGOFLOW_PY_HAVE_FFMPEG
     opt.source_factory = ffmpeg::h264_replay_source();

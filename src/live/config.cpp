@@ -204,7 +204,7 @@ LiveConfig read_config(const std::string& path) {
   if (model != "se2" && model != "similarity")
     throw r.error(r.at("estimator.model"), "model: expected se2 or similarity, found '" + model + "'");
   c.pipeline.estimator.model = model == "similarity" ? MotionModel::similarity : MotionModel::se2;
-  c.pipeline.fixed_height_m = r.num("estimator.fixed_height_m", 0);
+  c.pipeline.estimator.fixed_height_m = r.num("estimator.fixed_height_m", 0);
   c.pipeline.single_precision = r.flag("estimator.float", false);
   // The fit's options, as replay's flags name them (--no-dequantise, --vector-sigma, ...).
   EgoMotionOptions& eo = c.pipeline.estimator;

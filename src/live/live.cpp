@@ -470,14 +470,14 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
   pthread_sigmask(SIG_SETMASK, &old_mask, nullptr);
 
   // Outputs.
+  // The config's values name a sink by its URI's rest (output.csv: a path or stdout; output.udp: host:port).
   runtime::SinkSet sinks;
-  if (cfg.csv == "stdout")
-    sinks.add(runtime::csv_sink("-", true));
-  else if (cfg.csv != "none" && !cfg.csv.empty())
-    sinks.add(runtime::csv_sink(cfg.csv, true));
+  const auto uri = [](const char* scheme, const std::string& v) {
+    return v.empty() || v == "none" ? std::string("none") : v == "stdout" ? v : scheme + v;
+  };
+  if (auto csv = runtime::open_sink(uri("csv:", cfg.csv), true)) sinks.add(std::move(csv));
   runtime::Sink* udp = nullptr;
-  if (cfg.udp != "none" && !cfg.udp.empty()) {
-    auto u = runtime::udp_sink(cfg.udp);
+  if (auto u = runtime::open_sink(uri("udp:", cfg.udp))) {
     udp = u.get();
     sinks.add(std::move(u));
   }

@@ -54,7 +54,6 @@ RunSummary run(const CameraModel<double>& cam, PipelineSources& src, const Pipel
   const InlineVectorLayout layout{cam.width_px, cam.height_px, 16};
   EgoMotionOptions eo = opt.estimator;
   eo.camera = cam;
-  if (opt.fixed_height_m > 0) eo.fixed_height_m = opt.fixed_height_m;
   eo.max_vectors = std::max(eo.max_vectors, 4 * layout.blocks());  // partitions: up to four 8×8 per block
   SensorFeed feed(src);
   EgoMotionEstimator<S> est(eo);
@@ -116,7 +115,8 @@ RunSummary run(const CameraModel<double>& cam, PipelineSources& src, const Pipel
 RunSummary run_pipeline(const CameraModel<double>& cam, PipelineSources sources, const PipelineOptions& opt,
                         const EstimateCallback& on_estimate, const ProgressCallback& progress, const std::atomic<bool>* stop) {
   if (!sources.motion) throw SourceError("no motion source");
-  if (opt.fixed_height_m <= 0 && !sources.range) throw SourceError("no range source (give a fixed height to run without one)");
+  if (opt.estimator.fixed_height_m <= 0 && !sources.range)
+    throw SourceError("no range source (give a fixed height to run without one)");
   return opt.single_precision ? run<float>(cam, sources, opt, on_estimate, progress, stop)
                               : run<double>(cam, sources, opt, on_estimate, progress, stop);
 }

@@ -236,7 +236,7 @@ RunSummary replay(const std::string& dir, const ReplayOptions& opt, const Estima
   else
     warnings.push_back(opt.use_gyro ? "no gyro.csv: rotation is not compensated (flag gyro_uncompensated)"
                                     : "gyro disabled: rotation is not compensated");
-  if (opt.fixed_height_m <= 0) {
+  if (opt.estimator.fixed_height_m <= 0) {
     if (!file_exists(r)) throw FormatError(r + ": missing (give --height to run with a fixed height)");
     src.range = range_file(r, &ix.cut);
   }

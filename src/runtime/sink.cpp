@@ -17,7 +17,7 @@ namespace {
 
 class CsvSink final : public Sink {
  public:
-  CsvSink(const std::string& path, bool flush_each) : path_(path), flush_each_(flush_each) {
+  CsvSink(const std::string& path, bool flush_each) : flush_each_(flush_each) {
     if (path == "-" || path == "stdout") {
       f_ = stdout;
     } else {
@@ -44,7 +44,6 @@ class CsvSink final : public Sink {
   std::size_t errors() const override { return errors_; }
 
  private:
-  std::string path_;
   bool flush_each_;
   std::FILE* f_ = nullptr;
   bool owned_ = false;

@@ -94,7 +94,9 @@ void add_replay(CLI::App& app) {
   cmd->add_flag("--fixed-vector-sigma", a->fixed_sigma,
                 "Keep the encoder's vector error at --vector-sigma (do not learn it from the data)");
   cmd->add_flag("--no-plain-fit-guard", a->no_guard,
-                "Keep the interval/tilt fit even where it stays inside the plain least-squares fit's 99 % region");
+                "Keep the interval/tilt fit even where the data do not support it (the guard: the interval fit's "
+                "departure from plain least squares beyond z 3.09, one-sided 99.9 %; a tilt while the flight's "
+                "evidence stays below chi2(2) 5.99)");
   cmd->add_flag("--no-stationary", a->no_stationary, "No stationary detection (velocity held at 0, gyro bias from the gyro)");
   cmd->add_option(
       "--mavlink", a->mavlink,
@@ -156,13 +158,13 @@ void add_replay(CLI::App& app) {
     opt.use_gyro = !a->no_gyro;
     opt.use_attitude = !a->no_attitude;
     opt.single_precision = a->single;
-    opt.fixed_height_m = a->height;
+    opt.estimator.fixed_height_m = a->height;
     opt.estimator.model = a->model == "similarity" ? MotionModel::similarity : MotionModel::se2;
     // Outputs: the runtime's sinks (the estimate CSV here), all given every estimate in order.
     runtime::SinkSet sinks;
     std::string csv = a->output;
     if (csv.empty() && !a->plot.empty()) csv = a->plot + ".csv";
-    if (!csv.empty()) sinks.add(runtime::csv_sink(csv, false));
+    if (!csv.empty()) sinks.add(runtime::open_sink("csv:" + csv, false));
     if (!a->mavlink.empty()) {
 #ifdef EGOFLOW_TOOL_MAVLINK
       mavlink::SinkOptions mo;

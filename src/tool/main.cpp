@@ -2,7 +2,6 @@
 #include <cstdio>
 
 #include "commands.hpp"
-#include "egoflow/recorded/recording.hpp"
 #include "egoflow/version.hpp"
 
 int main(int argc, char** argv) {
@@ -21,10 +20,7 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
-  } catch (const egoflow::recorded::FormatError& e) {
-    std::fprintf(stderr, "egoflow: error: %s\n", e.what());
-    return 2;
-  } catch (const std::exception& e) {
+  } catch (const std::exception& e) {  // recorded::FormatError, SourceError, a device's error: exit 2
     std::fprintf(stderr, "egoflow: error: %s\n", e.what());
     return 2;
   }

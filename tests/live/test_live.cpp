@@ -486,7 +486,7 @@ TEST_CASE("live from camera frames through the H.264 encoder, the recording's vi
   c.csv = dir + "/est.csv";
   c.status = "off";
   c.record_dir = dir + "/rec";
-  c.pipeline.fixed_height_m = 1.0;
+  c.pipeline.estimator.fixed_height_m = 1.0;
   std::string opened;
   c.camera_factory = [&](const std::string& dev, const CameraModel<double>& m, double, const std::string& video) {
     opened = dev;
@@ -520,7 +520,7 @@ TEST_CASE("live from camera frames through the H.264 encoder, the recording's vi
   runtime::ReplayOptions ro;
   ro.source = "h264";
   ro.source_factory = ffmpeg::h264_replay_source();
-  ro.fixed_height_m = 1.0;
+  ro.estimator.fixed_height_m = 1.0;
   std::FILE* f = std::fopen((dir + "/replayed.csv").c_str(), "wb");
   runtime::write_estimate_header(f);
   runtime::replay(dir + "/rec", ro, [&](const EgoMotionEstimate& e) { runtime::write_estimate_row(f, e); });

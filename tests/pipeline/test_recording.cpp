@@ -328,7 +328,7 @@ TEST_CASE("A missing gyro.csv runs uncompensated with a warning, a missing range
   std::remove((d2 + "/range.csv").c_str());
   CHECK_THROWS_WITH(run(d2), Contains("range.csv") && Contains("--height"));
   runtime::ReplayOptions opt;
-  opt.fixed_height_m = 1.0;
+  opt.estimator.fixed_height_m = 1.0;  // the one place a fixed height is set
   est.clear();
   CHECK(run(d2, opt, &est).valid == 30);
   CHECK((est[0].flags & flag_fixed_height) != 0);

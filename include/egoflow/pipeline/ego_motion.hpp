@@ -74,7 +74,7 @@ enum EstimateFlags : std::uint16_t {
   flag_frame_gap = 1u << 2,           ///< interval longer than 1.5 nominal frame periods
   flag_fixed_height = 1u << 3,        ///< height from the options, not the range sensor
   flag_bridged = 1u << 4,             ///< no vision this frame: yaw from gyro, velocity held
-  flag_range_held = 1u << 5,          ///< last range reading older than 2 range periods (held)
+  flag_range_held = 1u << 5,          ///< last range reading older than 0.25 s (held)
   flag_dequantised = 1u << 6,         ///< rounded vectors fitted as their intervals (DequantiseOptions)
   flag_ground_tilt = 1u << 7,         ///< yaw and translation from the fit with the ground's tilt (TiltedGroundOptions)
   flag_plain_fit = 1u << 8,   ///< the interval/tilt fit was not supported by the data: plain least squares (PlainFitGuardOptions)

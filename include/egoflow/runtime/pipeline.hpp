@@ -22,8 +22,8 @@ struct FieldInspection {
 
 struct PipelineOptions {
   bool single_precision = false;  ///< run the core in float (as on the Pi) instead of double
-  double fixed_height_m = 0.0;    ///< > 0: no range source needed
-  /// Estimator options; the camera is the one given to run_pipeline.
+  /// Estimator options; the camera is the one given to run_pipeline. `estimator.fixed_height_m`
+  /// > 0 needs no range source.
   EgoMotionOptions estimator;
   /// Called after every frame pair with its field and inlier flags (costs a copy; empty: none).
   std::function<void(const FieldInspection&)> inspect;
