@@ -13,3 +13,9 @@ if(TARGET egoflow)
                      ${EGOFLOW_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/check_stream.cjs)
   endforeach()
 endif()
+# VISION_SPEED_ESTIMATE against a turning autopilot (test_mavlink's [ned] case writes the stream),
+# decoded and checked by node-mavlink.
+add_test(NAME mavlink_node_ned
+         COMMAND sh -c "mkdir -p \"$2\" && EGOFLOW_NED_OUT=\"$2\" \"$0\" \"[ned]\" >/dev/null && NODE_PATH=\"$1\" \"$3\" \"$4\" \"$2\""
+                 $<TARGET_FILE:test_mavlink> ${EGOFLOW_NODE_MODULES} ${CMAKE_CURRENT_BINARY_DIR}/ned ${EGOFLOW_NODE}
+                 ${CMAKE_CURRENT_SOURCE_DIR}/check_ned.cjs)

@@ -28,7 +28,6 @@ const T = (A) => [0, 1, 2].map((i) => [0, 1, 2].map((j) => A[j][i]));
 const mm = (A, B) => A.map((r) => [0, 1, 2].map((j) => r[0] * B[0][j] + r[1] * B[1][j] + r[2] * B[2][j]));
 const Rx = (a) => [[1, 0, 0], [0, Math.cos(a), -Math.sin(a)], [0, Math.sin(a), Math.cos(a)]];
 const Ry = (a) => [[Math.cos(a), 0, Math.sin(a)], [0, 1, 0], [-Math.sin(a), 0, Math.cos(a)]];
-const Rz = (a) => [[Math.cos(a), -Math.sin(a), 0], [Math.sin(a), Math.cos(a), 0], [0, 0, 1]];
 const body_R_camera = [[0, -1, 0], [1, 0, 0], [0, 0, 1]];  // image up = forward, image right = right
 
 const by = {};
@@ -51,7 +50,9 @@ Readable.from([fs.readFileSync(stream)]).pipe(splitter).pipe(new MavLinkPacketPa
     if (splitter.unknownPackages) fail(`${splitter.unknownPackages} unknown packets`);
     if (seqJumps) fail(`${seqJumps} sequence jumps`);
     const px4 = profile !== 'ardupilot', ardu = profile !== 'px4';
-    const want = { 106: px4 ? n : 0, 331: px4 ? n : 0, 100: ardu ? n : 0, 103: ardu ? n : 0, 132: n };
+    // No autopilot on a file link, so no autopilot yaw: VISION_SPEED_ESTIMATE (true NED) is withheld
+    // (check_ned.cjs checks it against a turning autopilot).
+    const want = { 106: px4 ? n : 0, 331: px4 ? n : 0, 100: ardu ? n : 0, 103: 0, 132: n };
     for (const id in want) if ((by[id] || []).length !== want[id]) fail(`message ${id}: ${(by[id] || []).length} sent, ${want[id]} expected`);
     const beats = (by[0] || []).length, span = rows[n - 1].t - rows[0].t;
     if (Math.abs(beats - (Math.floor(span) + 1)) > 1) fail(`${beats} heartbeats over ${span.toFixed(1)} s`);
@@ -83,7 +84,7 @@ Readable.from([fs.readFileSync(stream)]).pipe(splitter).pipe(new MavLinkPacketPa
         } else if (f.quality !== 0 || o.quality !== 0) fail(`row ${k}: invalid but quality ${f.quality}/${o.quality}`);
       }
       if (ardu) {
-        const f = by[100][k], s = by[103][k];
+        const f = by[100][k];
         if (f.quality !== quality) fail(`row ${k}: OPTICAL_FLOW quality ${f.quality} vs ${quality}`);
         near(f.groundDistance, d, 2e-4, `row ${k} ground distance`);
         if (r.valid) {
@@ -94,11 +95,6 @@ Readable.from([fs.readFileSync(stream)]).pipe(splitter).pipe(new MavLinkPacketPa
             near(f.flowRateX, g.integratedX / dt, 1e-4, `row ${k} flow_rate_x`);
             near(f.flowRateY, g.integratedY / dt, 1e-4, `row ${k} flow_rate_y`);
           }
-          const dtk = k > 0 ? r.t - rows[k - 1].t : 1 / 30;
-          const ned = mul(mm(Rz(r.yaw - 0.5 * r.yr * dtk), body_R_camera), vl);
-          near(s.x, ned[0], tv + 1e-5, `row ${k} NED x`);
-          near(s.y, ned[1], tv + 1e-5, `row ${k} NED y`);
-          near(s.z, ned[2], tv + 1e-5, `row ${k} NED z`);
         }
       }
       const ds = by[132][k];

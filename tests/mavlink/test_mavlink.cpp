@@ -6,10 +6,12 @@
 
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <iterator>
 #include <vector>
 
+#include "egoflow/clock.hpp"
 #include "egoflow/mavlink/connection.hpp"
 #include "egoflow/mavlink/protocol.hpp"
 #include "egoflow/mavlink/sink.hpp"
@@ -320,4 +322,110 @@ TEST_CASE("the autopilot's SCALED_IMU and ATTITUDE_QUATERNION in the camera's ax
   CHECK(std::abs(att[0].roll_rad) < 1e-6);
   CHECK(std::abs(att[0].pitch_rad) == Approx(0.1).margin(1e-6));
   ::close(autopilot.fd);
+}
+
+namespace {
+// The autopilot's end of a link in memory: what it says is queued for egoflow to read; what
+// egoflow sends is kept (the stream node-mavlink decodes), and a TIMESYNC request is answered with
+// the autopilot's clock equal to the sensor's.
+class FakeAutopilot final : public Link {
+ public:
+  struct Wire {
+    std::vector<std::uint8_t> to_egoflow, from_egoflow;
+    std::uint8_t seq = 0;
+    Parser parser;
+    void say(std::uint32_t id, const Payload& p) {
+      std::uint8_t f[kMaxFrame];
+      const std::size_t n = encode_v2(f, seq++, 1, 1, id, p);
+      to_egoflow.insert(to_egoflow.end(), f, f + n);
+    }
+  };
+  explicit FakeAutopilot(std::shared_ptr<Wire> w) : w_(std::move(w)) {}
+  bool send(const std::uint8_t* p, std::size_t n) override {
+    w_->from_egoflow.insert(w_->from_egoflow.end(), p, p + n);
+    w_->parser.feed(p, n, [&](const Packet& pk) {
+      if (pk.msgid == msg::timesync && pk.payload.get<std::int64_t>(0) == 0) {
+        const std::int64_t ts1 = pk.payload.get<std::int64_t>(8);
+        w_->say(msg::timesync, pack_timesync(ts1, ts1));
+      }
+    });
+    return true;
+  }
+  std::size_t receive(std::uint8_t* p, std::size_t n) override {
+    const std::size_t k = std::min(n, w_->to_egoflow.size());
+    std::copy(w_->to_egoflow.begin(), w_->to_egoflow.begin() + std::ptrdiff_t(k), p);
+    w_->to_egoflow.erase(w_->to_egoflow.begin(), w_->to_egoflow.begin() + std::ptrdiff_t(k));
+    return k;
+  }
+
+ private:
+  std::shared_ptr<FakeAutopilot::Wire> w_;
+};
+}  // namespace
+
+TEST_CASE("VISION_SPEED_ESTIMATE is true NED, turned by the autopilot's yaw, and withheld without one", "[mavlink][ned]") {
+  // The autopilot turns at 0.8 rad/s through ±π (ATTITUDE at 50 Hz, with a 1.5-s hole); egoflow flies
+  // a constant level velocity in its camera axes. The stream goes to EGOFLOW_NED_OUT for
+  // check_ned.cjs (node-mavlink) when set.
+  auto wire = std::make_shared<FakeAutopilot::Wire>();
+  ConnectionOptions co;
+  co.clock_origin_s = monotonic_s();
+  auto conn = std::make_shared<Connection>(std::make_unique<FakeAutopilot>(wire), co);
+  SinkOptions so;
+  so.profile = Profile::ardupilot;
+  auto sink = mavlink_sink(conn, so);
+  wire->say(msg::heartbeat, [] {
+    Payload p = pack_heartbeat();
+    p.put<std::uint8_t>(4, 2);  // MAV_TYPE_QUADROTOR
+    p.put<std::uint8_t>(5, 3);  // MAV_AUTOPILOT_ARDUPILOTMEGA
+    return p;
+  }());
+  for (int i = 0; i < 3; ++i) conn->poll();  // heartbeat, our TIMESYNC request, its answer
+  REQUIRE(conn->health().synced);
+  const auto yaw_at = [](double t) { return std::remainder(-2.5 + 0.8 * t, 2 * M_PI); };
+  const auto hole = [](int i) { return i > 200 && i < 275; };  // ATTITUDE i is at i/50 s: none in (4.0, 5.5)
+  int next_attitude = 25;                                      // nothing before 0.5 s: the first estimates have no yaw
+  std::string expected = "t_s,vx_mps,vy_mps,vz_mps,yaw_mid_rad,sent\n";
+  std::size_t sent = 0, withheld = 0;
+  for (int k = 1; k <= 240; ++k) {
+    const double t = k / 30.0, dt = 1 / 30.0;
+    for (; next_attitude / 50.0 <= t; ++next_attitude) {
+      if (hole(next_attitude)) continue;
+      Payload a;
+      a.size = payload_length(msg::attitude);
+      a.put<std::uint32_t>(0, std::uint32_t(next_attitude * 20));
+      a.put<float>(12, float(yaw_at(next_attitude / 50.0)));
+      wire->say(msg::attitude, a);
+    }
+    EgoMotionEstimate e;
+    e.t_s = t;
+    e.dt_s = dt;
+    e.valid = true;
+    e.quality = 200;
+    e.height_m = 1.0;
+    e.velocity_mps = Eigen::Vector2d(0.5, -0.2);  // image right, image down
+    e.vz_mps = 0.05;
+    e.yaw_rad = 1.234;  // egoflow's own heading: must not matter
+    sink->write(e);
+    const double mid = t - 0.5 * dt;
+    // Sent when ATTITUDE brackets the middle, or the last came at most 0.2 s before it.
+    const bool expect = mid >= 0.5 && !(mid > 4.0 + 0.2 && mid < 5.5);
+    sent += expect;
+    withheld += !expect;
+    char row[160];
+    std::snprintf(row, sizeof row, "%.6f,%.6f,%.6f,%.6f,%.9f,%d\n", t, 0.5, -0.2, 0.05, yaw_at(mid), int(expect));
+    expected += row;
+  }
+  int vse = 0;
+  Parser p;
+  p.feed(wire->from_egoflow.data(), wire->from_egoflow.size(),
+         [&](const Packet& pk) { vse += pk.msgid == msg::vision_speed_estimate; });
+  CHECK(std::size_t(vse) == sent);
+  CHECK(conn->health().ned_withheld == withheld);
+  CHECK_THAT(describe(conn->health(), conn->now_s()), Catch::Matchers::Contains("VISION_SPEED_ESTIMATE withheld"));
+  if (const char* out = std::getenv("EGOFLOW_NED_OUT")) {
+    std::ofstream(std::string(out) + "/ned.mav", std::ios::binary)
+        .write(reinterpret_cast<const char*>(wire->from_egoflow.data()), std::streamsize(wire->from_egoflow.size()));
+    std::ofstream(std::string(out) + "/ned_expected.csv") << expected;
+  }
 }

@@ -9,6 +9,7 @@
 // A message's own time is mapped through the TIMESYNC offset once one exchange has completed;
 // before that, samples are stamped on arrival.
 #include <Eigen/Core>
+#include <array>
 #include <atomic>
 #include <functional>
 #include <limits>
@@ -41,6 +42,8 @@ struct LinkHealth {
   std::size_t wrong_orientation = 0;  ///< DISTANCE_SENSOR messages not facing down
   double imu_temperature_c = std::numeric_limits<double>::quiet_NaN();  ///< the last HIGHRES_IMU / SCALED_IMU one
   std::size_t send_errors = 0;
+  std::size_t yaw_samples = 0;   ///< the autopilot's yaw (ATTITUDE, ATTITUDE_QUATERNION) heard
+  std::size_t ned_withheld = 0;  ///< VISION_SPEED_ESTIMATEs not sent: no autopilot yaw at their time
   ParseStats parse;
 };
 /// "ok", or what is wrong, in words; then the parser's counts when anything bad was met.
@@ -67,6 +70,11 @@ class Connection {
   void on_range(std::function<void(const RangeSample&)> f);
 
   LinkHealth health() const;
+  /// The autopilot's yaw (rad from north, its ATTITUDE or ATTITUDE_QUATERNION) at sensor time t:
+  /// interpolated between its samples, or extrapolated from the last two by at most 0.2 s; false
+  /// when there is none that close.
+  bool autopilot_yaw(double t_s, double& yaw_rad) const;
+  void note_ned_withheld();
   /// The sensor clock now.
   double now_s() const;
 
@@ -82,6 +90,12 @@ class Connection {
   LinkHealth health_;
   double last_request_s_ = -1e9;
   int gyro_kind_ = -1;  // the first gyro-carrying message seen wins
+  struct YawSample {
+    double t_s, yaw_rad;
+  };
+  std::array<YawSample, 64> yaw_{};  // a ring, oldest first from yaw_head_
+  std::size_t yaw_head_ = 0, yaw_count_ = 0;
+  void add_yaw(double t_s, double yaw_rad);  // with m_ held
   std::function<void(const GyroSample&)> gyro_;
   std::function<void(const AttitudeSample&)> attitude_;
   std::function<void(const RangeSample&)> range_;

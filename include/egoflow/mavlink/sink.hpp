@@ -48,15 +48,21 @@ struct FlowReport {
   float distance_m = 0;                      ///< along the optical axis (the range: height / cos tilt)
   Eigen::Vector3f velocity_body_mps = Eigen::Vector3f::Zero();
   Eigen::Matrix3f velocity_cov_body = Eigen::Matrix3f::Zero();
-  Eigen::Vector3f velocity_ned_mps = Eigen::Vector3f::Zero();  ///< rotated by the attitude used (heading 0 at start)
-  Eigen::Matrix3f velocity_cov_ned = Eigen::Matrix3f::Zero();
+  /// True NED: the level velocity turned by the autopilot's own yaw (north = 0); NaN without it.
+  Eigen::Vector3f velocity_ned_mps = Eigen::Vector3f::Constant(std::numeric_limits<float>::quiet_NaN());
+  Eigen::Matrix3f velocity_cov_ned = Eigen::Matrix3f::Constant(std::numeric_limits<float>::quiet_NaN());
+  bool has_ned = false;  ///< an autopilot yaw was given
   float yaw_rate_rps = 0;
   std::uint8_t quality = 0;      ///< 0–255, 0 when invalid
   std::uint8_t quality_pct = 0;  ///< 0–100
   bool valid = false;
   float temperature_c = std::numeric_limits<float>::quiet_NaN();  ///< the gyro's, NaN: unknown (sent as 0)
 };
-FlowReport make_report(const EgoMotionEstimate& e, const Eigen::Matrix3d& camera_R_body);
+/// `autopilot_yaw_rad`: the vehicle's yaw from north at the interval's middle, as the autopilot
+/// has it (ATTITUDE); null: no NED velocity (egoflow's own heading starts at 0 wherever the vehicle
+/// faces and drifts, so it is no north).
+FlowReport make_report(const EgoMotionEstimate& e, const Eigen::Matrix3d& camera_R_body,
+                       const double* autopilot_yaw_rad = nullptr);
 
 /// Payloads of each message (full length; framing truncates).
 Payload pack_optical_flow_rad(const FlowReport& r, std::uint8_t sensor_id);

@@ -34,6 +34,9 @@ std::string describe(const LinkHealth& h, double now_s) {
          std::to_string(p.unknown) + " unknown messages, " + std::to_string(p.skipped_bytes) + " stray bytes, " +
          std::to_string(h.wrong_orientation) + " non-downward ranges";
   if (h.offset_jumps) s += "; " + std::to_string(h.offset_jumps) + " clock jumps";
+  if (h.ned_withheld)
+    s += "; VISION_SPEED_ESTIMATE withheld " + std::to_string(h.ned_withheld) +
+         " times: no autopilot yaw (ATTITUDE) at the estimate's time";
   return s;
 }
 
@@ -104,6 +107,55 @@ void Connection::on_range(std::function<void(const RangeSample&)> f) {
   range_ = std::move(f);
 }
 
+void Connection::add_yaw(double t, double yaw) {
+  if (!std::isfinite(t) || !std::isfinite(yaw)) return;
+  if (yaw_count_ && t <= yaw_[(yaw_head_ + yaw_count_ - 1) % yaw_.size()].t_s) return;  // out of order: the newer stands
+  if (yaw_count_ == yaw_.size()) {
+    yaw_head_ = (yaw_head_ + 1) % yaw_.size();
+    --yaw_count_;
+  }
+  yaw_[(yaw_head_ + yaw_count_) % yaw_.size()] = {t, yaw};
+  ++yaw_count_;
+  ++health_.yaw_samples;
+}
+
+bool Connection::autopilot_yaw(double t, double& yaw) const {
+  std::lock_guard<std::mutex> l(m_);
+  if (yaw_count_ == 0) return false;
+  const auto at = [&](std::size_t i) { return yaw_[(yaw_head_ + i) % yaw_.size()]; };
+  const auto wrap = [](double a) { return std::remainder(a, 2 * M_PI); };
+  // Linear in the shorter way round between a and b, at t (beyond b only by the extrapolation limit).
+  const auto between = [&](const YawSample& a, const YawSample& b) {
+    if (b.t_s - a.t_s > 1.0) return false;  // a hole in the stream: how it turned there is not known
+    yaw = wrap(a.yaw_rad + wrap(b.yaw_rad - a.yaw_rad) * (t - a.t_s) / (b.t_s - a.t_s));
+    return true;
+  };
+  constexpr double kExtrapolate_s = 0.2;
+  const YawSample last = at(yaw_count_ - 1);
+  if (t >= last.t_s) {
+    if (t - last.t_s > kExtrapolate_s) return false;
+    if (yaw_count_ == 1) {
+      yaw = last.yaw_rad;
+      return true;
+    }
+    const YawSample prev = at(yaw_count_ - 2);
+    if (last.t_s - prev.t_s > 1.0) {  // too far apart to say how fast it turns
+      yaw = last.yaw_rad;
+      return true;
+    }
+    return between(prev, last);
+  }
+  if (t < at(0).t_s) return false;  // older than anything kept
+  for (std::size_t i = yaw_count_ - 1; i > 0; --i)
+    if (at(i - 1).t_s <= t) return between(at(i - 1), at(i));
+  return false;
+}
+
+void Connection::note_ned_withheld() {
+  std::lock_guard<std::mutex> l(m_);
+  ++health_.ned_withheld;
+}
+
 LinkHealth Connection::health() const {
   std::lock_guard<std::mutex> l(m_);
   return health_;
@@ -162,9 +214,10 @@ void Connection::handle(const Packet& p, double arrival) {
         const std::int16_t cdeg = d.get<std::int16_t>(22);
         if (cdeg != 0) health_.imu_temperature_c = 0.01 * cdeg;
       }
-      if (p.msgid == msg::attitude && attitude_) {
+      if (p.msgid == msg::attitude) {
         const double t = local_time(d.get<std::uint32_t>(0) * 1e-3, arrival);
-        attitude_(camera_attitude(t, d.get<float>(4), d.get<float>(8), C));
+        add_yaw(t, d.get<float>(12));
+        if (attitude_) attitude_(camera_attitude(t, d.get<float>(4), d.get<float>(8), C));
       }
       if (!gyro_) return;
       if (gyro_kind_ < 0) gyro_kind_ = int(p.msgid);
@@ -185,11 +238,13 @@ void Connection::handle(const Packet& p, double arrival) {
       return;
     }
     case msg::attitude_quaternion: {
-      if (!attitude_) return;
       const Eigen::Quaterniond q(d.get<float>(4), d.get<float>(8), d.get<float>(12), d.get<float>(16));
-      const Eigen::Matrix3d R = q.normalized().toRotationMatrix();
+      const Eigen::Matrix3d R = q.normalized().toRotationMatrix();  // body FRD → NED
+      const double t = local_time(d.get<std::uint32_t>(0) * 1e-3, arrival);
+      add_yaw(t, std::atan2(R(1, 0), R(0, 0)));
+      if (!attitude_) return;
       const double roll = std::atan2(R(2, 1), R(2, 2)), pitch = std::asin(std::clamp(-R(2, 0), -1.0, 1.0));
-      attitude_(camera_attitude(local_time(d.get<std::uint32_t>(0) * 1e-3, arrival), roll, pitch, C));
+      attitude_(camera_attitude(t, roll, pitch, C));
       return;
     }
     case msg::distance_sensor: {

@@ -34,7 +34,7 @@ Profile parse_profile(const std::string& s) {
   throw SourceError("mavlink profile '" + s + "': expected px4, ardupilot or all");
 }
 
-FlowReport make_report(const EgoMotionEstimate& e, const Eigen::Matrix3d& camera_R_body) {
+FlowReport make_report(const EgoMotionEstimate& e, const Eigen::Matrix3d& camera_R_body, const double* autopilot_yaw_rad) {
   FlowReport r;
   r.valid = e.valid;
   r.time_usec = std::uint64_t(std::llround(std::max(0.0, e.t_s) * 1e6));
@@ -51,11 +51,14 @@ FlowReport make_report(const EgoMotionEstimate& e, const Eigen::Matrix3d& camera
   const Eigen::Matrix3d M = body_R_camera * level_R_camera.transpose();
   r.velocity_body_mps = v_body.cast<float>();
   r.velocity_cov_body = (M * cov_level * M.transpose()).cast<float>();
-  // NED: the level body axes turned by the heading (ours, 0 at the start; both yaw about down).
-  const double psi_mid = e.yaw_rad - 0.5 * e.yaw_rate_rps * e.dt_s;
-  const Eigen::Matrix3d N = rot_z(psi_mid) * body_R_camera;
-  r.velocity_ned_mps = (N * v_level).cast<float>();
-  r.velocity_cov_ned = (N * cov_level * N.transpose()).cast<float>();
+  // NED: the level body axes (the camera's level axes through the mounting's yaw) turned by the
+  // autopilot's yaw, the one its EKF navigates in; both yaw about down.
+  if (autopilot_yaw_rad) {
+    const Eigen::Matrix3d N = rot_z(*autopilot_yaw_rad) * body_R_camera;
+    r.velocity_ned_mps = (N * v_level).cast<float>();
+    r.velocity_cov_ned = (N * cov_level * N.transpose()).cast<float>();
+    r.has_ned = true;
+  }
   r.yaw_rate_rps = float(e.yaw_rate_rps);
   const double cos_tilt = std::cos(e.roll_rad) * std::cos(e.pitch_rad);
   const double d = e.height_m / std::max(0.1, cos_tilt);
@@ -359,7 +362,11 @@ class MavlinkSink final : public runtime::Sink {
       last_heartbeat_s_ = e.t_s;
       heartbeat_sent_ = true;
     }
-    FlowReport r = make_report(e, opt_.camera_R_body);
+    // ArduPilot's EKF takes VISION_SPEED_ESTIMATE as NED, unrotated: north needs the autopilot's yaw
+    // at the interval's middle. Without one the message is withheld (and counted), never guessed.
+    double yaw = 0;
+    const bool have_yaw = conn_->autopilot_yaw(e.t_s - 0.5 * e.dt_s, yaw);
+    FlowReport r = make_report(e, opt_.camera_R_body, have_yaw ? &yaw : nullptr);
     // On the autopilot's clock once a TIMESYNC exchange has given the offset (else the sensor's).
     const LinkHealth h = conn_->health();
     if (h.synced) r.time_usec = std::uint64_t(std::max<std::int64_t>(0, std::llround((e.t_s + h.offset_s) * 1e6)));
@@ -374,7 +381,12 @@ class MavlinkSink final : public runtime::Sink {
                                                       opt_.range_max_m, good ? 100 : 1, opt_.sensor_id));
     }
     if (px4) send(msg::odometry, pack_odometry(r, 0));
-    if (ardu) send(msg::vision_speed_estimate, pack_vision_speed_estimate(r, 0));
+    if (ardu) {
+      if (r.has_ned)
+        send(msg::vision_speed_estimate, pack_vision_speed_estimate(r, 0));
+      else
+        conn_->note_ned_withheld();
+    }
   }
   std::size_t errors() const override { return errors_; }
 
