@@ -4,12 +4,15 @@
 
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <string>
 
 #include "commands.hpp"
 #include "egoflow/runtime/recording_sources.hpp"
 #include "egoflow/runtime/sink.hpp"
 #ifdef EGOFLOW_TOOL_MAVLINK
+#include "egoflow/clock.hpp"
+#include "egoflow/mavlink/connection.hpp"
 #include "egoflow/mavlink/sink.hpp"
 #endif
 #include "modules.hpp"
@@ -165,13 +168,19 @@ void add_replay(CLI::App& app) {
     std::string csv = a->output;
     if (csv.empty() && !a->plot.empty()) csv = a->plot + ".csv";
     if (!csv.empty()) sinks.add(runtime::open_sink("csv:" + csv, false));
+#ifdef EGOFLOW_TOOL_MAVLINK
+    std::shared_ptr<mavlink::Connection> link;  // kept to report what the link said and withheld
+#endif
     if (!a->mavlink.empty()) {
 #ifdef EGOFLOW_TOOL_MAVLINK
       mavlink::SinkOptions mo;
       mo.profile = mavlink::parse_profile(a->mavlink_profile);
       mo.range_min_m = a->range_min;
       mo.range_max_m = a->range_max;
-      sinks.add(mavlink::mavlink_sink(mavlink::open_link(a->mavlink), mo));
+      mavlink::ConnectionOptions co;
+      co.clock_origin_s = monotonic_s();
+      link = std::make_shared<mavlink::Connection>(mavlink::open_link(a->mavlink), co);
+      sinks.add(mavlink::mavlink_sink(link, mo));
 #else
       throw runtime::SourceError("--mavlink: this build has no mavlink component");
 #endif
@@ -196,6 +205,13 @@ void add_replay(CLI::App& app) {
                 summary.valid, a->source.c_str());
     sinks.close();
     if (sinks.errors()) std::fprintf(stderr, "egoflow: warning: %zu estimates could not be delivered\n", sinks.errors());
+#ifdef EGOFLOW_TOOL_MAVLINK
+    if (link && link->health().ned_withheld)
+      std::fprintf(stderr,
+                   "egoflow: warning: mavlink: VISION_SPEED_ESTIMATE withheld %zu times: no autopilot yaw (ATTITUDE) on the link "
+                   "to turn it into NED\n",
+                   link->health().ned_withheld);
+#endif
     const std::string truth = a->dir + "/truth.csv";
     if (recorded::file_exists(truth)) print_score(base_name(a->dir), tool::score(recorded::read_truth(truth), rows));
     if (!a->plot.empty()) {
