@@ -46,6 +46,17 @@ function(egoflow_expect_exit name)
 endfunction()
 egoflow_expect_exit(cli_missing_dir_exits_2 EXIT 2 EXPECT "/nonexistent/recording"
                     COMMAND ${EGOFLOW_TEST_TOOL} replay /nonexistent/recording)
+# A recording cut as a power loss cuts it (vectors.bin 1,880 bytes into a frame, gyro.csv mid-line)
+# replays with one warning; the same cut inside the recording is an error.
+set(_cut ${CMAKE_CURRENT_BINARY_DIR}/cut)
+add_test(NAME cli_cut_recording_make
+         COMMAND sh -c "rm -rf \"$1\" && cp -r \"$0\" \"$1\" && truncate -s -1840 \"$1/vectors.bin\" && truncate -s -20 \"$1/gyro.csv\""
+                 ${_sample} ${_cut})
+set_tests_properties(cli_cut_recording_make PROPERTIES FIXTURES_SETUP cli_cut)
+egoflow_expect_exit(cli_cut_recording_replays EXIT 0
+                    EXPECT "warning: recording cut: .*/cut: replaying 599 frames, the last whole one at 19\\.933 s.*vectors\\.bin: byte offset 2224560: truncated frame: 1880 bytes left.*gyro\\.csv: byte offset [0-9]+: the last line is cut.*599 frames, 598 pairs, 598 valid"
+                    COMMAND ${EGOFLOW_TEST_TOOL} replay ${_cut} -q -o ${CMAKE_CURRENT_BINARY_DIR}/cut_est.csv)
+set_tests_properties(cli_cut_recording_replays PROPERTIES FIXTURES_REQUIRED cli_cut)
 if(TARGET egoflow_ffmpeg)
   # measured 0.0048 m/s, 0.052 deg/s, 0.19 %
   egoflow_check_row(cli_replay_h264 ROW sample PAIRS 599 MAX_MEAN 0.0063 MAX_YAW 0.070 MAX_POS_PCT 0.38
@@ -109,6 +120,9 @@ if(TARGET egoflow_live)
   add_test(NAME cli_sigterm_closes_recording COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/sigterm.sh ${EGOFLOW_TEST_TOOL} ${_sample}
                                                      ${CMAKE_CURRENT_BINARY_DIR}/sigterm)
   set_tests_properties(cli_sigterm_closes_recording PROPERTIES PASS_REGULAR_EXPRESSION "recording replays: [0-9]+ frames")
+  # A directory that holds a recording is not recorded over.
+  egoflow_expect_exit(cli_record_refuses_a_recording EXIT 2 EXPECT "holds a recording already \\(600 frames\\): record into a new directory"
+                      COMMAND ${EGOFLOW_TEST_TOOL} record ${_sample} -c ${_live_cfg})
   add_test(NAME cli_sensors_gyro_file COMMAND egoflow sensors --gyro file:${_sample}/gyro.csv --count 3)
   set_tests_properties(cli_sensors_gyro_file PROPERTIES PASS_REGULAR_EXPRESSION "t_s,wx_rps,wy_rps,wz_rps\n-0\\.500000,")
   add_test(NAME cli_sensors_range_file COMMAND egoflow sensors --range file:${_sample}/range.csv -n 2)
