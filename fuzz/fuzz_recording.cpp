@@ -83,10 +83,24 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       case 0:
         (void)egoflow::recorded::read_camera_yaml(f.path);
         break;
-      case 1:
+      case 1: {
+        egoflow::recorded::Cut cut;  // the cut-tolerant reading first: its own errors only
+        try {
+          (void)egoflow::recorded::read_frames_pts(f.path, &cut);
+        } catch (const egoflow::recorded::FormatError&) {
+        }
         (void)egoflow::recorded::read_frames_pts(f.path);
         break;
+      }
       case 2: {
+        egoflow::recorded::Cut cut;
+        try {
+          egoflow::recorded::CsvReader r(f.path, egoflow::recorded::gyro_header(), &cut);
+          std::vector<double> v;
+          while (r.next(v)) {
+          }
+        } catch (const egoflow::recorded::FormatError&) {
+        }
         egoflow::recorded::CsvReader r(f.path, egoflow::recorded::gyro_header());
         std::vector<double> v;
         while (r.next(v)) {
@@ -134,7 +148,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       case 4: {
         // Arbitrary vector records through the reader, the inline view and the robust fit.
         const egoflow::InlineVectorLayout layout{96, 64, 16};
-        egoflow::recorded::InlineVectorReader r(f.path, layout);
+        egoflow::recorded::Cut cut;  // a partial last frame is a cut here, not an error
+        egoflow::recorded::InlineVectorReader r(f.path, layout, (data[0] / 9) % 2 ? &cut : nullptr);
         egoflow::FieldFitWorkspace<float> ws(layout.blocks());
         while (const std::uint8_t* frame = r.next()) {
           const egoflow::InlineVectorFieldView<float> view(frame, layout, 0.0);
