@@ -4,8 +4,8 @@
 // so the difference is what the live program adds per frame. Single precision, as on the Pi.
 #include <benchmark/benchmark.h>
 #include <fcntl.h>
-#include <unistd.h>
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <chrono>
@@ -204,7 +204,13 @@ void BM_record_frame_paced(benchmark::State& state) {
   if (w) w->close();
   if (pts) std::fclose(pts), std::fclose(vec);
 }
-BENCHMARK(BM_record_frame_paced)->Arg(0)->Arg(1)->ArgName("writer")->UseManualTime()->Unit(benchmark::kMicrosecond)->Iterations(3000);
+BENCHMARK(BM_record_frame_paced)
+    ->Arg(0)
+    ->Arg(1)
+    ->ArgName("writer")
+    ->UseManualTime()
+    ->Unit(benchmark::kMicrosecond)
+    ->Iterations(3000);
 }  // namespace
 
 int main(int argc, char** argv) {

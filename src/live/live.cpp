@@ -239,7 +239,8 @@ class RecordingTee final : public runtime::MotionSource {
 // The estimate's line on a terminal, twice a second.
 class StatusLine final : public runtime::Sink {
  public:
-  StatusLine(const runtime::GyroStream* gyro, const runtime::RangeStream* range) : gyro_(gyro), range_(range) {}
+  StatusLine(const runtime::GyroStream* gyro, const runtime::RangeStream* range, const recorded::RecordingWriter* rec)
+      : gyro_(gyro), range_(range), rec_(rec) {}
   void write(const EgoMotionEstimate& e) override {
     ++frames_;
     valid_ += e.valid;
@@ -255,9 +256,11 @@ class StatusLine final : public runtime::Sink {
       const runtime::StreamHealth h = range_->health();
       std::snprintf(r, sizeof r, "%s %.3f m", h.status.c_str(), h.last_value);
     }
-    std::fprintf(stderr, "\r%7.1f s  %zu frames  valid %5.1f %%  gyro %s  range %s  v %+.2f %+.2f m/s  yaw %+6.1f deg/s   ",
+    // A recording that stopped (a full disk) says so on every line, not once among the warnings.
+    const char* rec = !rec_ ? "" : rec_->failure().empty() ? "  rec ok" : "  rec STOPPED";
+    std::fprintf(stderr, "\r%7.1f s  %zu frames  valid %5.1f %%  gyro %s  range %s  v %+.2f %+.2f m/s  yaw %+6.1f deg/s%s   ",
                  e.t_s, frames_, 100.0 * double(valid_) / double(frames_), g, r, e.velocity_mps.x(), e.velocity_mps.y(),
-                 e.yaw_rate_rps * 180 / kPi);
+                 e.yaw_rate_rps * 180 / kPi, rec);
   }
   void close() override {
     if (frames_) std::fprintf(stderr, "\n");
@@ -266,6 +269,7 @@ class StatusLine final : public runtime::Sink {
  private:
   const runtime::GyroStream* gyro_;
   const runtime::RangeStream* range_;
+  const recorded::RecordingWriter* rec_;
   std::size_t frames_ = 0, valid_ = 0;
   double last_ = 0;
 };
@@ -486,7 +490,7 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
 #endif
   if (on_estimate) sinks.add(std::make_unique<CallbackSink>(on_estimate));
   if (cfg.status == "on" || (cfg.status == "auto" && isatty(STDERR_FILENO)))
-    sinks.add(std::make_unique<StatusLine>(gyro.get(), range.get()));
+    sinks.add(std::make_unique<StatusLine>(gyro.get(), range.get(), rec.get()));
 
   runtime::PipelineSources src;
   src.expected_frames = times.size();
