@@ -6,6 +6,7 @@
 #include <signal.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
+#include <time.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -41,6 +42,12 @@ std::string live_config(const std::string& dir) {
   return path;
 }
 
+double wall_s() {
+  timespec ts{};
+  clock_gettime(CLOCK_REALTIME, &ts);  // the clock of the files' mtimes
+  return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
+}
+
 pid_t spawn_live(const std::string& config, const std::string& record_dir, const std::string& log) {
   const pid_t pid = fork();
   if (pid == 0) {
@@ -65,46 +72,59 @@ TEST_CASE("egoflow live --record SIGKILLed at 10 moments: every cut recording re
   const std::vector<double> sample_t = recorded::read_frames_pts(kSample + "/frames.pts");
   const std::string base = testing::make_temp_dir("power_cut");
   const std::string config = live_config(base);
-  // Seeded moments: three in the first second, seven over the rest of the first 12 s.
+  // Seeded moments: three in the first second, seven over the rest of the first 12 s, mixed
+  // over the two waves.
   std::mt19937 rng(28);
   std::vector<double> kill_after_s;
-  for (int i = 0; i < 3; ++i) kill_after_s.push_back(std::uniform_real_distribution<double>(0.2, 1.0)(rng));
-  for (int i = 0; i < 7; ++i) kill_after_s.push_back(std::uniform_real_distribution<double>(1.0, 12.0)(rng));
+  for (int i = 0; i < 10; ++i)
+    kill_after_s.push_back(i % 4 == 0 ? std::uniform_real_distribution<double>(0.2, 1.0)(rng)
+                                      : std::uniform_real_distribution<double>(1.0, 12.0)(rng));
   struct Run {
     pid_t pid;
-    double started_s, killed_s = 0;
+    double started_s, killed_s = 0, killed_wall_s = 0;
     std::string dir;
   };
+  // Two waves of five at once (paced, each needs little CPU; ten at once starve a sanitizer build).
   std::vector<Run> runs;
-  for (std::size_t i = 0; i < kill_after_s.size(); ++i) {
-    const std::string dir = base + "/rec" + std::to_string(i);
-    runs.push_back({spawn_live(config, dir, base + "/log" + std::to_string(i)), monotonic_s(), 0, dir});
-    REQUIRE(runs.back().pid > 0);
-  }
-  std::vector<std::size_t> order(runs.size());
-  for (std::size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
-    return runs[a].started_s + kill_after_s[a] < runs[b].started_s + kill_after_s[b];
-  });
-  for (std::size_t i : order) {
-    const double at = runs[i].started_s + kill_after_s[i];
-    while (monotonic_s() < at) std::this_thread::sleep_for(std::chrono::milliseconds(2));
-    REQUIRE(kill(runs[i].pid, SIGKILL) == 0);
-    runs[i].killed_s = monotonic_s();
+  for (std::size_t wave = 0; wave < 2; ++wave) {
+    const std::size_t first = runs.size();
+    for (std::size_t i = first; i < first + kill_after_s.size() / 2; ++i) {
+      const std::string dir = base + "/rec" + std::to_string(i);
+      runs.push_back({spawn_live(config, dir, base + "/log" + std::to_string(i)), monotonic_s(), 0, 0, dir});
+      REQUIRE(runs.back().pid > 0);
+    }
+    std::vector<std::size_t> order;
+    for (std::size_t i = first; i < runs.size(); ++i) order.push_back(i);
+    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+      return runs[a].started_s + kill_after_s[a] < runs[b].started_s + kill_after_s[b];
+    });
+    for (std::size_t i : order) {
+      const double at = runs[i].started_s + kill_after_s[i];
+      while (monotonic_s() < at) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      REQUIRE(kill(runs[i].pid, SIGKILL) == 0);
+      runs[i].killed_s = monotonic_s();
+      runs[i].killed_wall_s = wall_s();
+    }
+    for (std::size_t i = first; i < runs.size(); ++i) {
+      int status = 0;
+      REQUIRE(waitpid(runs[i].pid, &status, 0) == runs[i].pid);
+      CHECK(WIFSIGNALED(status));  // killed, not ended on its own
+    }
   }
   for (const Run& r : runs) {
-    int status = 0;
-    REQUIRE(waitpid(r.pid, &status, 0) == r.pid);
-    CHECK(WIFSIGNALED(status));  // killed, not ended on its own
-  }
-  for (const Run& r : runs) {
-    // The process's clock starts after the fork: a frame t − t0 into the run was captured no later
-    // than fork + (t − t0). Those captured over a second before the kill must be in the recording.
-    const double ran_s = r.killed_s - r.started_s;
+    // The run's clock starts as it opens the recording, camera.yaml first: a frame t − t0 into the
+    // run was captured at camera.yaml's time + (t − t0) or before. Those captured over a second
+    // before the kill must be in the recording. (From the fork instead, a sanitizer build's slow
+    // start would count against the writer.)
+    struct stat st {};
+    const bool began = ::stat((r.dir + "/camera.yaml").c_str(), &st) == 0;
+    const double ran_s =
+        began ? r.killed_wall_s - (double(st.st_mtim.tv_sec) + 1e-9 * double(st.st_mtim.tv_nsec)) : r.killed_s - r.started_s;
     const std::size_t must = std::size_t(
         std::count_if(sample_t.begin(), sample_t.end(), [&](double t) { return t - sample_t.front() < ran_s - 1.0; }));
     INFO(r.dir << ": killed after " << ran_s << " s, must hold " << must << " frames");
-    if (must == 0 && !recorded::file_exists(r.dir + "/camera.yaml")) continue;  // killed before it began recording
+    if (!began && ran_s < 2.0) continue;  // killed before it began recording
+    REQUIRE(began);
     runtime::RunSummary sum;
     std::size_t estimates = 0;
     REQUIRE_NOTHROW(sum = runtime::replay(r.dir, {}, [&](const EgoMotionEstimate& e) { estimates += e.valid; }));
