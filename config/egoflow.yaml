@@ -18,7 +18,7 @@ gyro:
   rate_hz: 200                            # 100, 200, 400, 800
   bandwidth_hz: 70                        # the nearest cut-off the rate offers
   full_scale_dps: 245                     # 245, 500, 2000
-  calibrate_s: 2                          # bias at start: keep the vehicle still
+  calibrate_s: 2                          # bias at start: keep the vehicle still (then the prior, recorded)
   # gyro axes -> camera axes (x right, y down, z along the optical axis): board mounted with
   # its x along the image's x and its z towards the ground
   camera_R_gyro: [1, 0, 0, 0, 1, 0, 0, 0, 1]

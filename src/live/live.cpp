@@ -337,8 +337,14 @@ runtime::SourceRegistry device_registry(const DeviceSettings& dev) {
     const i2c::L3gd20hOptions go = gyro_options(rest, dev.gyro, ctx.clock_origin_s);
     auto part = std::make_shared<i2c::L3gd20h>(go, dev.i2c_device ? dev.i2c_device : i2c::system_device());
     if (part->open() != i2c::GyroStatus::ok) throw std::runtime_error("gyro: " + part->message());
-    if (dev.gyro.calibrate_s > 0 && !part->calibrate_bias(dev.gyro.calibrate_s))
-      throw std::runtime_error("gyro: " + part->message());
+    if (dev.gyro.calibrate_s > 0) {
+      if (!part->calibrate_bias(dev.gyro.calibrate_s)) throw std::runtime_error("gyro: " + part->message());
+      // The readings are corrected by the mean: the prior is 0, known to the mean's standard error
+      // (never below 0.005 °/s: one LSB at 245 dps is 8.75 mdps, and the die warms).
+      if (dev.calibrated)
+        *dev.calibrated =
+            GyroCalibration{Eigen::Vector3d::Zero(), std::max(part->bias_sigma_rps().maxCoeff(), 0.005 * kPi / 180)};
+    }
     if (dev.verbose)
       std::fprintf(stderr, "L3GD20%s at 0x%02X on %s: %.0f Hz, %.1f Hz low-pass, %d dps, die %.0f C\n",
                    part->config().who_am_i == 0xD7 ? "H" : "", part->config().address, go.bus.c_str(), part->config().odr_hz,
@@ -403,6 +409,8 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
   dev.gyro_temperature_c = std::make_shared<std::atomic<double>>(std::numeric_limits<double>::quiet_NaN());
   dev.camera_factory = cfg.camera_factory;
   dev.fps = cam.fps;
+  dev.i2c_device = cfg.i2c_device;
+  dev.calibrated = std::make_shared<GyroCalibration>();
   runtime::PipelineOptions popt = cfg.pipeline;
   [[maybe_unused]] const bool from_autopilot =
       cfg.gyro.source == "mavlink" || cfg.attitude == "mavlink" || cfg.range == "mavlink";
@@ -472,6 +480,11 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
                                             [r](const AttitudeSample& s) { r->attitude(s.t_s, s.roll_rad, s.pitch_rad); })
                                       : nullptr);
   pthread_sigmask(SIG_SETMASK, &old_mask, nullptr);
+  // A gyro calibrated at the start is the bias filters' prior (it replaces a configured one: the
+  // readings are corrected now). The recording keeps the prior, so its replay is this run.
+  if (dev.calibrated->known()) popt.estimator.gyro_calibration = *dev.calibrated;
+  if (rec && popt.estimator.gyro_calibration.known())
+    rec->gyro_calibration(popt.estimator.gyro_calibration.bias_rps, popt.estimator.gyro_calibration.bias_sigma_rps);
 
   // Outputs.
   // The config's values name a sink by its URI's rest (output.csv: a path or stdout; output.udp: host:port).

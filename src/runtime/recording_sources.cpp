@@ -245,7 +245,14 @@ RunSummary replay(const std::string& dir, const ReplayOptions& opt, const Estima
   else
     warnings.push_back("no attitude source: tilt from the gyro relative to a level start (flag attitude_from_gyro)");
   if (!ix.cut.empty()) warnings.insert(warnings.begin(), ix.warning());
-  RunSummary s = run_pipeline(cam, std::move(src), opt, on_estimate, progress);
+  // The live run's gyro calibration, unless one is given: the replay is that run.
+  ReplayOptions o = opt;
+  const std::string cal = dir + "/gyro_calibration.csv";
+  if (!o.estimator.gyro_calibration.known() && file_exists(cal)) {
+    const recorded::RecordedGyroCalibration c = recorded::read_gyro_calibration(cal);
+    o.estimator.gyro_calibration = GyroCalibration{c.bias_rps, c.bias_sigma_rps};
+  }
+  RunSummary s = run_pipeline(cam, std::move(src), o, on_estimate, progress);
   s.warnings.insert(s.warnings.begin(), warnings.begin(), warnings.end());
   return s;
 }

@@ -225,6 +225,9 @@ TEST_CASE("die temperature and bias calibration", "[i2c][l3gd20h]") {
     REQUIRE(g.calibrate_bias(2.0));
     const double se = 0.1 / std::sqrt(2.0 * 194) * 5 + 8.75e-3;  // 5σ of the mean, plus one LSB
     CHECK((g.bias_rps() / kDeg - dev->bias_dps).cwiseAbs().maxCoeff() < se);
+    // What it is known to: the noise over the root of the samples (0.1 °/s over √388), each axis.
+    const double sem = 0.1 / std::sqrt(2.0 * 194);
+    for (int i = 0; i < 3; ++i) CHECK(g.bias_sigma_rps()[i] / kDeg == Approx(sem).epsilon(0.3));
     const auto r = run(g, *dev, 2.0, 0.02);
     Eigen::Vector3d mean = Eigen::Vector3d::Zero();
     for (const auto& x : r) mean += x.rate_rps / double(r.size());

@@ -18,6 +18,7 @@
 #include <thread>
 #include <utility>
 
+#include "egoflow/clock.hpp"
 #include "egoflow/live/live.hpp"
 #include "egoflow/runtime/estimate_csv.hpp"
 #include "scoring.hpp"
@@ -101,6 +102,24 @@ TEST_CASE("live with file stand-ins equals replay, and its recording replays to 
   CHECK(recorded::read_frames_pts(out + "/rec/frames.pts").size() == 91);
   CHECK(slurp(out + "/rec/vectors.bin") == slurp(rec + "/vectors.bin"));
   CHECK(replay_csv(out + "/rec") == live_rows);
+}
+
+TEST_CASE("live's gyro calibration goes into its recording, and the recording's replay uses it", "[live][calibration]") {
+  const std::string rec = recording("live_cal_src", 3.0);
+  const std::string out = testing::make_temp_dir("live_cal");
+  live::LiveConfig c = stand_ins(rec, out + "/est.csv");
+  c.record_dir = out + "/rec";
+  // A calibration that is wrong for this gyro (it has no bias): the estimates show whether it is used.
+  c.pipeline.estimator.gyro_calibration = GyroCalibration{Eigen::Vector3d(0.002, -0.003, 0.004), 0.0005};
+  std::atomic<bool> stop{false};
+  live::run(c, stop);
+  const recorded::RecordedGyroCalibration cal = recorded::read_gyro_calibration(out + "/rec/gyro_calibration.csv");
+  CHECK(cal.bias_rps.isApprox(Eigen::Vector3d(0.002, -0.003, 0.004)));
+  CHECK(cal.bias_sigma_rps == Approx(0.0005));
+  const std::string live_rows = slurp(out + "/est.csv");
+  CHECK(replay_csv(out + "/rec") == live_rows);  // the replay is the live run
+  std::remove((out + "/rec/gyro_calibration.csv").c_str());
+  CHECK(replay_csv(out + "/rec") != live_rows);  // without the file it is not
 }
 
 TEST_CASE("live from raspivid -x / -pts FIFOs", "[live][pi]") {
@@ -529,5 +548,28 @@ TEST_CASE("live from camera frames through the H.264 encoder, the recording's vi
   // The motion is what was rendered: 0.0087 rad per frame at 30 fps.
   const auto est = tool::read_estimates(dir + "/est.csv");
   CHECK(est.back().yaw_rate_rps == Approx(0.0087 * 30).epsilon(0.01));
+}
+
+TEST_CASE("An L3GD20H calibrated at the start: the prior is 0 to the mean's standard error, and the recording keeps it",
+          "[live][i2c][calibration]") {
+  const std::string rec = recording("live_i2c_cal_src", 1.0);
+  const std::string out = testing::make_temp_dir("live_i2c_cal");
+  live::LiveConfig c = stand_ins(rec, out + "/est.csv");
+  auto dev = std::make_shared<VanishingGyro>();
+  dev->part->bias_dps = Eigen::Vector3d(0.8, -0.5, 0.3);
+  dev->part->noise_dps = 0.1;
+  dev->part->t = monotonic_s();  // its virtual clock from now, so its samples reach the frames' times
+  c.realtime = true;             // and the pipeline's waits for it are bounded
+  c.i2c_device = dev;
+  c.gyro.source = "i2c:/dev/i2c-1:0x6b";
+  c.gyro.calibrate_s = 1.0;
+  c.record_dir = out + "/rec";
+  std::atomic<bool> stop{false};
+  const live::LiveSummary s = live::run(c, stop);
+  CHECK(s.gyro_samples > 0);
+  const recorded::RecordedGyroCalibration cal = recorded::read_gyro_calibration(out + "/rec/gyro_calibration.csv");
+  CHECK(cal.bias_rps.isZero());  // the driver subtracts the mean from every reading
+  // The standard error of 1 s of 194 Hz samples with 0.1 °/s noise (0.0072 °/s), above the 0.005 floor.
+  CHECK(cal.bias_sigma_rps * 180 / M_PI == Approx(0.1 / std::sqrt(194.0)).epsilon(0.35));
 }
 #endif

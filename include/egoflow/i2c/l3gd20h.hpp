@@ -93,6 +93,9 @@ class L3gd20h {
   bool calibrate_bias(double seconds, double max_noise_dps = 0.5);
   void set_bias_rps(const Eigen::Vector3d& b) noexcept { bias_rps_ = b; }
   const Eigen::Vector3d& bias_rps() const noexcept { return bias_rps_; }
+  /// The last calibration's standard error of the mean per axis (rad/s; 0 before one): what the
+  /// bias is known to, the prior the estimator's bias filters start from.
+  const Eigen::Vector3d& bias_sigma_rps() const noexcept { return bias_sigma_rps_; }
 
   const L3gd20hConfig& config() const noexcept { return cfg_; }
   /// The output rate the sample clock has measured (Hz).
@@ -118,6 +121,7 @@ class L3gd20h {
   double last_open_attempt_s_ = -1e300;
   std::string message_;
   Eigen::Vector3d bias_rps_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d bias_sigma_rps_ = Eigen::Vector3d::Zero();
   // Sample clock: the last reads' (sample index, read time) and the measured period.
   static constexpr std::size_t kClockReads = 128;
   std::int64_t clock_index_[kClockReads] = {};

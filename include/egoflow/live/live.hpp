@@ -68,6 +68,7 @@ struct LiveConfig {
   std::function<std::unique_ptr<runtime::MotionSource>(const std::string&, const CameraModel<double>&, double,
                                                        const std::string&)>
       camera_factory;
+  std::shared_ptr<i2c::Device> i2c_device;  ///< test seam: the i2c-dev calls of an i2c: gyro (default: the system's)
 };
 
 /// Reads egoflow.yaml: sections `camera`, `motion`, `gyro`, `range`, `attitude`, `output`,
@@ -86,6 +87,9 @@ struct DeviceSettings {
   double fps = 30;                               ///< the camera's: a link gyro must give twice this
   /// Where an i2c: gyro leaves its die temperature (°C, read once a second); null: not read.
   std::shared_ptr<std::atomic<double>> gyro_temperature_c;
+  /// Where a gyro calibrated at the start (gyro.calibrate_s) leaves what it learnt: its readings
+  /// are corrected from then on, so the bias left is 0 ± the calibration's standard error.
+  std::shared_ptr<GyroCalibration> calibrated;
 };
 
 /// The registry of every source this build has: raspivid:, camera: (with a camera factory),

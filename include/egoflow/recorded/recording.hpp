@@ -100,6 +100,19 @@ inline const std::vector<std::string>& truth_header() {
   return h;
 }
 
+/// `gyro_calibration.csv`: what the gyro reads at rest and how well that is known, the bias
+/// filters' prior (a live run's start calibration or its configured one).
+inline const std::vector<std::string>& gyro_calibration_header() {
+  static const std::vector<std::string> h{"bias_x_rps", "bias_y_rps", "bias_z_rps", "bias_sigma_rps"};
+  return h;
+}
+struct RecordedGyroCalibration {
+  Eigen::Vector3d bias_rps = Eigen::Vector3d::Zero();
+  double bias_sigma_rps = 0;
+};
+/// One row; a σ that is not positive, or more or fewer rows, is an error naming the file.
+RecordedGyroCalibration read_gyro_calibration(const std::string& path);
+
 struct TruthRow {
   double t_s, x_m, y_m, height_m, roll_rad, pitch_rad, yaw_rad;
 };
@@ -164,6 +177,8 @@ class RecordingWriter {
   void gyro(double t_s, double wx, double wy, double wz);
   void range(double t_s, double range_m);
   void attitude(double t_s, double roll_rad, double pitch_rad);
+  /// The gyro calibration the run uses (gyro_calibration.csv), written and synced at once.
+  void gyro_calibration(const Eigen::Vector3d& bias_rps, double bias_sigma_rps);
   /// Writes what is pending, syncs and closes every file (also done by the destructor). Throws
   /// FormatError naming the file and the error if a write failed.
   void close();

@@ -383,6 +383,7 @@ bool L3gd20h::calibrate_bias(double seconds, double max_noise_dps) {
     return false;
   }
   bias_rps_ = mean;
+  bias_sigma_rps_ = sd * (M_PI / 180.0) / std::sqrt(double(n));
   return true;
 }
 

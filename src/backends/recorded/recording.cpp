@@ -431,6 +431,17 @@ bool CsvReader::next(std::vector<double>& values) {
   return false;
 }
 
+RecordedGyroCalibration read_gyro_calibration(const std::string& path) {
+  // Not a time series: the first column is a bias, which may be negative (CsvReader checks times).
+  const NamedCsv c = read_csv_by_name(path, gyro_calibration_header());
+  if (c.rows.size() != 1)
+    throw FormatError(path + ": expected one row of " + std::to_string(gyro_calibration_header().size()) + " numbers, found " +
+                      std::to_string(c.rows.size()) + " rows");
+  const auto& v = c.rows[0];
+  if (!(v[3] > 0)) throw FormatError(path + ":" + std::to_string(c.lines[0]) + ": bias_sigma_rps: expected a positive number");
+  return {Eigen::Vector3d(v[0], v[1], v[2]), v[3]};
+}
+
 std::vector<TruthRow> read_truth(const std::string& path) {
   CsvReader r(path, truth_header());
   std::vector<double> v;
@@ -694,6 +705,20 @@ void RecordingWriter::attitude(double t, double roll, double pitch) {
     if (w.opt.sync) sync_path(w.dir, true);
   }
   append_row(w.attitude.pending, "%.6f,%.7f,%.7f\n", t, roll, pitch);
+}
+
+void RecordingWriter::gyro_calibration(const Eigen::Vector3d& b, double sigma) {
+  const std::string path = dir_ + "/gyro_calibration.csv";
+  Impl::Stream named;  // for the failure's message
+  named.path = path;
+  std::FILE* f = std::fopen(path.c_str(), "wb");
+  if (!f) return impl_->fail(named, errno);
+  std::fprintf(f, "bias_x_rps,bias_y_rps,bias_z_rps,bias_sigma_rps\n%.9g,%.9g,%.9g,%.9g\n", b.x(), b.y(), b.z(), sigma);
+  if (std::fclose(f) != 0) return impl_->fail(named, errno ? errno : EIO);
+  if (impl_->opt.sync) {
+    sync_path(path, false);
+    sync_path(dir_, true);
+  }
 }
 
 std::size_t RecordingWriter::frames() const noexcept { return impl_->frames; }
