@@ -253,6 +253,14 @@ py::dict read_recording(const std::string& path) {
   d["range"] = csv("range.csv", recorded::range_header());
   d["attitude"] = csv("attitude.csv", recorded::attitude_header());
   d["truth"] = csv("truth.csv", recorded::truth_header());
+  d["gyro_calibration"] = py::none();
+  if (recorded::file_exists(path + "/gyro_calibration.csv")) {
+    const recorded::RecordedGyroCalibration g = recorded::read_gyro_calibration(path + "/gyro_calibration.csv");
+    py::dict gd;
+    gd["bias_rps"] = py::make_tuple(g.bias_rps.x(), g.bias_rps.y(), g.bias_rps.z());
+    gd["bias_sigma_rps"] = g.bias_sigma_rps;
+    d["gyro_calibration"] = gd;
+  }
   warn_cut(ix.warning());
   return d;
 }
@@ -704,5 +712,7 @@ PYBIND11_MODULE(egoflow, m) {
 #endif
 
   m.def("read_recording", &read_recording, py::arg("path"),
-        "A recording directory as arrays: camera, frame_t_s, gyro, range, attitude, truth (None when absent).");
+        "A recording directory as arrays: camera, frame_t_s, gyro, range, attitude, truth, gyro_calibration\n"
+        "(None when absent). A recording cut at its end is read as far as its files agree, with a\n"
+        "RecordingCutWarning.");
 }

@@ -108,6 +108,7 @@ def test_read_recording():
     assert set(r["gyro"]) == {"t_s", "wx_rps", "wy_rps", "wz_rps"}
     assert np.all(np.diff(r["gyro"]["t_s"]) > 0)
     assert r["truth"] is not None and len(r["truth"]["t_s"]) == 600
+    assert r["gyro_calibration"] is None
 
 
 def test_the_gil_is_released_during_a_replay():
