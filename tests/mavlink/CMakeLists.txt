@@ -14,8 +14,15 @@ if(TARGET egoflow)
   endforeach()
 endif()
 # VISION_SPEED_ESTIMATE against a turning autopilot (test_mavlink's [ned] case writes the stream),
-# decoded and checked by node-mavlink.
+# decoded and checked by node-mavlink. In a cross build the test program runs under the emulator.
+set(_test_mavlink $<TARGET_FILE:test_mavlink>)
+if(CMAKE_CROSSCOMPILING AND CMAKE_CROSSCOMPILING_EMULATOR)
+  list(JOIN CMAKE_CROSSCOMPILING_EMULATOR "\" \"" _emu)
+  set(_test_mavlink ${CMAKE_CURRENT_BINARY_DIR}/test_mavlink-emulated)
+  file(GENERATE OUTPUT ${_test_mavlink} CONTENT "#!/bin/sh\nexec \"${_emu}\" \"$<TARGET_FILE:test_mavlink>\" \"$@\"\n"
+       FILE_PERMISSIONS OWNER_READ OWNER_WRITE OWNER_EXECUTE GROUP_READ GROUP_EXECUTE WORLD_READ WORLD_EXECUTE)
+endif()
 add_test(NAME mavlink_node_ned
          COMMAND sh -c "mkdir -p \"$2\" && EGOFLOW_NED_OUT=\"$2\" \"$0\" \"[ned]\" >/dev/null && NODE_PATH=\"$1\" \"$3\" \"$4\" \"$2\""
-                 $<TARGET_FILE:test_mavlink> ${EGOFLOW_NODE_MODULES} ${CMAKE_CURRENT_BINARY_DIR}/ned ${EGOFLOW_NODE}
+                 ${_test_mavlink} ${EGOFLOW_NODE_MODULES} ${CMAKE_CURRENT_BINARY_DIR}/ned ${EGOFLOW_NODE}
                  ${CMAKE_CURRENT_SOURCE_DIR}/check_ned.cjs)
