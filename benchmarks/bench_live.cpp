@@ -108,101 +108,85 @@ BENCHMARK(BM_live_paced)->Arg(0)->Arg(3)->ArgName("outputs")->Iterations(1)->Use
 // (480×480: 3,720 bytes) handed to egoflow's RecordingWriter (appended to memory; its thread writes
 // whole records every 0.25 s and fdatasyncs), against the peers in the same process: stdio
 // (fwrite + the fflush twice a second the writer did before) and write + fdatasync on the frame
-// path itself (what syncing there would cost). Arg: 0 egoflow, 1 stdio, 2 write + fdatasync.
-void BM_record_frame(benchmark::State& state) {
-  char tmpl[] = "/tmp/egoflow_bench_record_XXXXXX";
-  const std::string dir = mkdtemp(tmpl);
-  egoflow::CameraModel<double> cam;
-  cam.width_px = cam.height_px = 480;
-  cam.fx = cam.fy = 400;
-  cam.cx = cam.cy = 240;
-  cam.fps = 30;
-  const std::size_t bytes = egoflow::InlineVectorLayout{480, 480, 16}.bytes_per_frame();
-  const std::vector<std::uint8_t> records(bytes, 0x21);
-  std::unique_ptr<egoflow::recorded::RecordingWriter> w;
-  std::FILE *pts = nullptr, *vec = nullptr;
-  int fd_pts = -1, fd_vec = -1;
-  if (state.range(0) == 0) w = std::make_unique<egoflow::recorded::RecordingWriter>(dir + "/rec", cam);
-  if (state.range(0) == 1) {
-    pts = std::fopen((dir + "/frames.pts").c_str(), "wb");
-    vec = std::fopen((dir + "/vectors.bin").c_str(), "wb");
+// path itself (what syncing there would cost).
+enum class FrameWriter { egoflow = 0, stdio = 1, write_fdatasync = 2 };
+
+// One of the three writers over a fresh directory, one frame at a time.
+class RecordFrames {
+ public:
+  explicit RecordFrames(FrameWriter kind) : kind_(kind), records_(bytes(), 0x21) {
+    char tmpl[] = "/tmp/egoflow_bench_record_XXXXXX";
+    const std::string dir = mkdtemp(tmpl);
+    if (kind == FrameWriter::egoflow) {
+      egoflow::CameraModel<double> cam;
+      cam.width_px = cam.height_px = 480;
+      cam.fx = cam.fy = 400;
+      cam.cx = cam.cy = 240;
+      cam.fps = 30;
+      w_ = std::make_unique<egoflow::recorded::RecordingWriter>(dir + "/rec", cam);
+    } else if (kind == FrameWriter::stdio) {
+      pts_ = std::fopen((dir + "/frames.pts").c_str(), "wb");
+      vec_ = std::fopen((dir + "/vectors.bin").c_str(), "wb");
+    } else {
+      fd_pts_ = ::open((dir + "/frames.pts").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      fd_vec_ = ::open((dir + "/vectors.bin").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    }
   }
-  if (state.range(0) == 2) {
-    fd_pts = ::open((dir + "/frames.pts").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    fd_vec = ::open((dir + "/vectors.bin").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  ~RecordFrames() {
+    if (w_) w_->close();
+    if (pts_) std::fclose(pts_), std::fclose(vec_);
+    if (fd_pts_ >= 0) ::close(fd_pts_), ::close(fd_vec_);
   }
-  double t = 0;
-  std::size_t k = 0;
-  for (auto _ : state) {
-    t += 1.0 / 30;
-    if (w) {
-      w->frame(t, records.data());
-    } else if (pts) {
-      std::fprintf(pts, "%.3f\n", t * 1e3);
-      std::fwrite(records.data(), 1, bytes, vec);
-      if (++k % 15 == 0) {
-        std::fflush(pts);
-        std::fflush(vec);
+  static std::size_t bytes() { return egoflow::InlineVectorLayout{480, 480, 16}.bytes_per_frame(); }
+  void frame() {
+    t_ += 1.0 / 30;
+    if (kind_ == FrameWriter::egoflow) {
+      w_->frame(t_, records_.data());
+    } else if (kind_ == FrameWriter::stdio) {
+      std::fprintf(pts_, "%.3f\n", t_ * 1e3);
+      std::fwrite(records_.data(), 1, records_.size(), vec_);
+      if (++k_ % 15 == 0) {
+        std::fflush(pts_);
+        std::fflush(vec_);
       }
     } else {
       char line[32];
-      const int n = std::snprintf(line, sizeof line, "%.3f\n", t * 1e3);
-      benchmark::DoNotOptimize(::write(fd_vec, records.data(), bytes));
-      benchmark::DoNotOptimize(::write(fd_pts, line, std::size_t(n)));
-      ::fdatasync(fd_vec);
-      ::fdatasync(fd_pts);
+      const int n = std::snprintf(line, sizeof line, "%.3f\n", t_ * 1e3);
+      benchmark::DoNotOptimize(::write(fd_vec_, records_.data(), records_.size()));
+      benchmark::DoNotOptimize(::write(fd_pts_, line, std::size_t(n)));
+      ::fdatasync(fd_vec_);
+      ::fdatasync(fd_pts_);
     }
   }
-  if (w) w->close();
-  if (pts) std::fclose(pts), std::fclose(vec);
-  if (fd_pts >= 0) ::close(fd_pts), ::close(fd_vec);
-  state.SetBytesProcessed(std::int64_t(state.iterations()) * std::int64_t(bytes));
+
+ private:
+  FrameWriter kind_;
+  std::vector<std::uint8_t> records_;
+  std::unique_ptr<egoflow::recorded::RecordingWriter> w_;
+  std::FILE *pts_ = nullptr, *vec_ = nullptr;
+  int fd_pts_ = -1, fd_vec_ = -1;
+  double t_ = 0;
+  std::size_t k_ = 0;
+};
+
+// Flat out. Arg: 0 egoflow, 1 stdio, 2 write + fdatasync.
+void BM_record_frame(benchmark::State& state) {
+  RecordFrames rec(FrameWriter(state.range(0)));
+  for (auto _ : state) rec.frame();
+  state.SetBytesProcessed(std::int64_t(state.iterations()) * std::int64_t(RecordFrames::bytes()));
 }
 BENCHMARK(BM_record_frame)->Arg(0)->Arg(1)->Arg(2)->ArgName("writer")->Unit(benchmark::kMicrosecond)->MinTime(1.0);
 
-// The same at 1 kHz (33 times a camera's rate, so the writer's thread keeps up as it does live):
-// only the frame call is timed. Arg: 0 egoflow, 1 stdio.
+// At 1 kHz (33 times a camera's rate, so the writer's thread keeps up as it does live): only the
+// frame call is timed. Arg: 0 egoflow, 1 stdio.
 void BM_record_frame_paced(benchmark::State& state) {
-  char tmpl[] = "/tmp/egoflow_bench_record_XXXXXX";
-  const std::string dir = mkdtemp(tmpl);
-  egoflow::CameraModel<double> cam;
-  cam.width_px = cam.height_px = 480;
-  cam.fx = cam.fy = 400;
-  cam.cx = cam.cy = 240;
-  cam.fps = 30;
-  const std::size_t bytes = egoflow::InlineVectorLayout{480, 480, 16}.bytes_per_frame();
-  const std::vector<std::uint8_t> records(bytes, 0x21);
-  std::unique_ptr<egoflow::recorded::RecordingWriter> w;
-  std::FILE *pts = nullptr, *vec = nullptr;
-  if (state.range(0) == 0) {
-    w = std::make_unique<egoflow::recorded::RecordingWriter>(dir + "/rec", cam);
-  } else {
-    pts = std::fopen((dir + "/frames.pts").c_str(), "wb");
-    vec = std::fopen((dir + "/vectors.bin").c_str(), "wb");
-  }
-  double t = 0;
-  std::size_t k = 0;
+  RecordFrames rec(FrameWriter(state.range(0)));
   auto next = std::chrono::steady_clock::now();
   for (auto _ : state) {
     next += std::chrono::milliseconds(1);
     std::this_thread::sleep_until(next);
-    t += 1.0 / 30;
-    const double s = seconds_of([&] {
-      if (w) {
-        w->frame(t, records.data());
-      } else {
-        std::fprintf(pts, "%.3f\n", t * 1e3);
-        std::fwrite(records.data(), 1, bytes, vec);
-        if (++k % 15 == 0) {
-          std::fflush(pts);
-          std::fflush(vec);
-        }
-      }
-    });
-    state.SetIterationTime(s);
+    state.SetIterationTime(seconds_of([&] { rec.frame(); }));
   }
-  if (w) w->close();
-  if (pts) std::fclose(pts), std::fclose(vec);
 }
 BENCHMARK(BM_record_frame_paced)
     ->Arg(0)

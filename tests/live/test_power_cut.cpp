@@ -48,6 +48,20 @@ double wall_s() {
   return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
 }
 
+// The sample's files as the devices, in process (live_config() is the same for the tool).
+live::LiveConfig sample_stand_ins(const std::string& record_dir) {
+  live::LiveConfig c;
+  c.camera_path = kSample + "/camera.yaml";
+  c.motion = "recording:" + kSample;
+  c.gyro.source = "file:" + kSample + "/gyro.csv";
+  c.range = "file:" + kSample + "/range.csv";
+  c.attitude = "file:" + kSample + "/attitude.csv";
+  c.csv = "none";
+  c.status = "off";
+  c.record_dir = record_dir;
+  return c;
+}
+
 pid_t spawn_live(const std::string& config, const std::string& record_dir, const std::string& log) {
   const pid_t pid = fork();
   if (pid == 0) {
@@ -197,15 +211,7 @@ TEST_CASE("A full disk under egoflow live: the estimates keep flowing, the summa
   REQUIRE(::mkdir(dir.c_str(), 0755) == 0);
   for (const char* f : {"vectors.bin", "gyro.csv", "range.csv", "attitude.csv"})
     REQUIRE(::symlink("/dev/full", (dir + "/" + f).c_str()) == 0);
-  live::LiveConfig c;
-  c.camera_path = kSample + "/camera.yaml";
-  c.motion = "recording:" + kSample;
-  c.gyro.source = "file:" + kSample + "/gyro.csv";
-  c.range = "file:" + kSample + "/range.csv";
-  c.attitude = "file:" + kSample + "/attitude.csv";
-  c.csv = "none";
-  c.status = "off";
-  c.record_dir = dir;
+  const live::LiveConfig c = sample_stand_ins(dir);
   std::atomic<bool> stop{false};
   std::size_t seen = 0;
   live::LiveSummary s;
@@ -217,13 +223,7 @@ TEST_CASE("A full disk under egoflow live: the estimates keep flowing, the summa
 }
 
 TEST_CASE("egoflow live refuses to record into a directory that holds a recording", "[live][cut]") {
-  live::LiveConfig c;
-  c.camera_path = kSample + "/camera.yaml";
-  c.motion = "recording:" + kSample;
-  c.range = "file:" + kSample + "/range.csv";
-  c.csv = "none";
-  c.status = "off";
-  c.record_dir = testing::make_temp_dir("refuse");
+  const live::LiveConfig c = sample_stand_ins(testing::make_temp_dir("refuse"));
   std::ofstream(c.record_dir + "/frames.pts") << "# timecode format v2\n0.000\n33.333\n33";
   std::atomic<bool> stop{false};
   CHECK_THROWS_WITH(live::run(c, stop), Contains(c.record_dir + ": holds a recording already (2 frames, cut at its end)") &&

@@ -48,6 +48,12 @@ std::string read_file(const std::string& path) {
   return std::string(std::istreambuf_iterator<char>(f), {});
 }
 
+// Drops a file's last `bytes`, as a cut does.
+void cut_tail(const std::string& path, std::size_t bytes) {
+  const std::string s = read_file(path);
+  write_file(path, s.substr(0, s.size() - bytes));
+}
+
 // Replaces line n (1-based) of a text file.
 void replace_line(const std::string& path, int n, const std::string& line) {
   std::string s = read_file(path), out;
@@ -175,10 +181,7 @@ TEST_CASE("A recording cut at its end replays as far as its files agree, with on
   };
   const std::vector<Case> cases = {
       {"vectors.bin ends inside a frame",
-       [](const std::string& d) {
-         std::string v = read_file(d + "/vectors.bin");
-         write_file(d + "/vectors.bin", v.substr(0, v.size() - 7));
-       },
+       [](const std::string& d) { cut_tail(d + "/vectors.bin", 7); },
        30,
        {"vectors.bin: byte offset", "truncated frame", "frames.pts: lists 1 frame more than vectors.bin holds"}},
       {"frames.pts lists a frame more",
@@ -195,10 +198,7 @@ TEST_CASE("A recording cut at its end replays as far as its files agree, with on
        29,
        {"frames.pts:31: the last line is cut ('9')", "vectors.bin: holds 2 frames more than frames.pts lists"}},
       {"gyro.csv ends mid-line",
-       [](const std::string& d) {
-         const std::string g = read_file(d + "/gyro.csv");
-         write_file(d + "/gyro.csv", g.substr(0, g.size() - 12));
-       },
+       [](const std::string& d) { cut_tail(d + "/gyro.csv", 12); },
        31,
        {"gyro.csv: byte offset", "the last line is cut"}},
       {"range.csv ends in NUL bytes (blocks allocated, never written)",
@@ -245,8 +245,7 @@ TEST_CASE("Damage before the end of a recording is still an error", "[recording]
   }
   SECTION("the strict readers, given no Cut, refuse a cut file as before") {
     const std::string dir = fresh("strict");
-    std::string v = read_file(dir + "/vectors.bin");
-    write_file(dir + "/vectors.bin", v.substr(0, v.size() - 7));
+    cut_tail(dir + "/vectors.bin", 7);
     CHECK_THROWS_WITH(recorded::InlineVectorReader(dir + "/vectors.bin", InlineVectorLayout{480, 480, 16}),
                       Contains("truncated frame"));
   }

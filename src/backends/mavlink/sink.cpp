@@ -364,14 +364,14 @@ class MavlinkSink final : public runtime::Sink {
     }
     // ArduPilot's EKF takes VISION_SPEED_ESTIMATE as NED, unrotated: north needs the autopilot's yaw
     // at the interval's middle. Without one the message is withheld (and counted), never guessed.
+    const bool px4 = opt_.profile != Profile::ardupilot, ardu = opt_.profile != Profile::px4;
     double yaw = 0;
-    const bool have_yaw = conn_->autopilot_yaw(e.t_s - 0.5 * e.dt_s, yaw);
+    const bool have_yaw = ardu && conn_->autopilot_yaw(e.t_s - 0.5 * e.dt_s, yaw);
     FlowReport r = make_report(e, opt_.camera_R_body, have_yaw ? &yaw : nullptr);
     // On the autopilot's clock once a TIMESYNC exchange has given the offset (else the sensor's).
     const LinkHealth h = conn_->health();
     if (h.synced) r.time_usec = std::uint64_t(std::max<std::int64_t>(0, std::llround((e.t_s + h.offset_s) * 1e6)));
     r.temperature_c = float(opt_.temperature_c ? opt_.temperature_c() : h.imu_temperature_c);
-    const bool px4 = opt_.profile != Profile::ardupilot, ardu = opt_.profile != Profile::px4;
     if (px4) send(msg::optical_flow_rad, pack_optical_flow_rad(r, opt_.sensor_id));
     if (ardu) send(msg::optical_flow, pack_optical_flow(r, opt_.sensor_id));
     if (opt_.send_distance && e.height_m > 0) {
