@@ -31,7 +31,7 @@ struct CountingLink final : mavlink::Link {
     *bytes += n;
     return true;
   }
-  std::size_t receive(std::uint8_t*, std::size_t) override { return 0; }
+  std::size_t receive(std::uint8_t*, std::size_t, mavlink::Address&) override { return 0; }
 };
 
 void BM_MavlinkSink(benchmark::State& state) {

@@ -17,7 +17,7 @@ class OnceLink final : public egoflow::mavlink::Link {
  public:
   OnceLink(const std::uint8_t* d, std::size_t n) : d_(d), n_(n) {}
   bool send(const std::uint8_t*, std::size_t) override { return true; }
-  std::size_t receive(std::uint8_t* p, std::size_t n) override {
+  std::size_t receive(std::uint8_t* p, std::size_t n, egoflow::mavlink::Address&) override {
     const std::size_t k = std::min(n, n_ - pos_);
     std::memcpy(p, d_ + pos_, k);
     pos_ += k;

@@ -82,7 +82,10 @@ const std::map<std::string, std::vector<std::string>>& known_keys() {
         "bias_sigma_dps"}},
       {"range", {"source", "min_m", "max_m"}},
       {"attitude", {"source"}},
-      {"output", {"csv", "udp", "status", "mavlink", "mavlink_profile"}},
+      {"output",
+       {"csv", "udp", "status", "mavlink", "mavlink_profile", "mavlink_signing_key", "mavlink_signing_link_id",
+        "mavlink_signing_timestamp_file"}},
+      {"mavlink", {"autopilot_system_id", "autopilot_component_id"}},
       {"record", {"dir"}},
       {"estimator",
        {"model", "fixed_height_m", "float", "dequantise", "ground_tilt", "slope_sigma_deg", "vector_sigma_px",
@@ -196,6 +199,21 @@ LiveConfig read_config(const std::string& path) {
   if (c.mavlink_profile != "px4" && c.mavlink_profile != "ardupilot" && c.mavlink_profile != "all")
     throw r.error(r.at("output.mavlink_profile"),
                   "mavlink_profile: expected px4, ardupilot or all, found '" + c.mavlink_profile + "'");
+  c.mavlink_signing_key = r.str("output.mavlink_signing_key", "");
+  if (c.mavlink_signing_key == "none") c.mavlink_signing_key.clear();
+  c.mavlink_signing_timestamp_file = r.str("output.mavlink_signing_timestamp_file", "");
+  // A MAVLink id: a whole number in [lo, 255].
+  auto id = [&](const std::string& key, int lo, int fallback) {
+    if (!r.has(key)) return fallback;
+    const double v = r.num(key, 0);
+    if (!(v >= lo && v <= 255 && v == std::floor(v)))
+      throw r.error(r.at(key), key.substr(key.find('.') + 1) + ": expected a whole number from " + std::to_string(lo) +
+                                   " to 255, found '" + r.str(key, "") + "'");
+    return int(v);
+  };
+  c.mavlink_signing_link_id = id("output.mavlink_signing_link_id", 0, 0);
+  c.autopilot_system_id = id("mavlink.autopilot_system_id", 1, -1);
+  c.autopilot_component_id = id("mavlink.autopilot_component_id", 1, 1);
   if (c.status != "auto" && c.status != "on" && c.status != "off")
     throw r.error(r.at("output.status"), "status: expected auto, on or off, found '" + c.status + "'");
   c.record_dir = r.str("record.dir", "");

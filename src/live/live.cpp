@@ -239,8 +239,9 @@ class RecordingTee final : public runtime::MotionSource {
 // The estimate's line on a terminal, twice a second.
 class StatusLine final : public runtime::Sink {
  public:
-  StatusLine(const runtime::GyroStream* gyro, const runtime::RangeStream* range, const recorded::RecordingWriter* rec)
-      : gyro_(gyro), range_(range), rec_(rec) {}
+  StatusLine(const runtime::GyroStream* gyro, const runtime::RangeStream* range, const recorded::RecordingWriter* rec,
+             std::function<std::string()> link)
+      : gyro_(gyro), range_(range), rec_(rec), link_(std::move(link)) {}
   void write(const EgoMotionEstimate& e) override {
     ++frames_;
     valid_ += e.valid;
@@ -258,9 +259,10 @@ class StatusLine final : public runtime::Sink {
     }
     // A recording that stopped (a full disk) says so on every line, not once among the warnings.
     const char* rec = !rec_ ? "" : rec_->failure().empty() ? "  rec ok" : "  rec STOPPED";
-    std::fprintf(stderr, "\r%7.1f s  %zu frames  valid %5.1f %%  gyro %s  range %s  v %+.2f %+.2f m/s  yaw %+6.1f deg/s%s   ",
+    const std::string link = link_ ? "  mavlink " + link_() : "";
+    std::fprintf(stderr, "\r%7.1f s  %zu frames  valid %5.1f %%  gyro %s  range %s  v %+.2f %+.2f m/s  yaw %+6.1f deg/s%s%s   ",
                  e.t_s, frames_, 100.0 * double(valid_) / double(frames_), g, r, e.velocity_mps.x(), e.velocity_mps.y(),
-                 e.yaw_rate_rps * 180 / kPi, rec);
+                 e.yaw_rate_rps * 180 / kPi, rec, link.c_str());
   }
   void close() override {
     if (frames_) std::fprintf(stderr, "\n");
@@ -270,6 +272,7 @@ class StatusLine final : public runtime::Sink {
   const runtime::GyroStream* gyro_;
   const runtime::RangeStream* range_;
   const recorded::RecordingWriter* rec_;
+  std::function<std::string()> link_;  // what the MAVLink link dropped, in short (empty: no link)
   std::size_t frames_ = 0, valid_ = 0;
   double last_ = 0;
 };
@@ -429,6 +432,17 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
     mavlink::ConnectionOptions co;
     co.camera_R_body = mo.camera_R_body;
     co.clock_origin_s = ctx.clock_origin_s;
+    co.autopilot_system_id = cfg.autopilot_system_id;
+    co.autopilot_component_id = cfg.autopilot_component_id;
+    co.signing_link_id = std::uint8_t(cfg.mavlink_signing_link_id);
+    if (!cfg.mavlink_signing_key.empty())
+      mavlink::set_signing_key_file(co, cfg.mavlink_signing_key, cfg.mavlink_signing_timestamp_file);
+    else if (mavlink::listens_on_all_interfaces(cfg.mavlink))
+      std::fprintf(stderr,
+                   "egoflow live: warning: mavlink %s listens on every interface without a signing key: anyone on those "
+                   "networks can be the autopilot (bind it to the autopilot link's address, or set "
+                   "output.mavlink_signing_key; docs/mavlink.md)\n",
+                   cfg.mavlink.c_str());
     link = std::make_shared<mavlink::Connection>(mavlink::open_link(cfg.mavlink), co);
     if (from_autopilot) link->start_reader();
     dev.mavlink = link;
@@ -502,8 +516,13 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
   if (link) sinks.add(mavlink::mavlink_sink(link, mo));
 #endif
   if (on_estimate) sinks.add(std::make_unique<CallbackSink>(on_estimate));
-  if (cfg.status == "on" || (cfg.status == "auto" && isatty(STDERR_FILENO)))
-    sinks.add(std::make_unique<StatusLine>(gyro.get(), range.get(), rec.get()));
+  if (cfg.status == "on" || (cfg.status == "auto" && isatty(STDERR_FILENO))) {
+    std::function<std::string()> link_status;
+#ifdef EGOFLOW_LIVE_HAVE_MAVLINK
+    if (link) link_status = [link] { return mavlink::short_status(link->health()); };
+#endif
+    sinks.add(std::make_unique<StatusLine>(gyro.get(), range.get(), rec.get(), std::move(link_status)));
+  }
 
   runtime::PipelineSources src;
   src.expected_frames = times.size();

@@ -65,6 +65,7 @@ void report(const live::LiveSummary& s, const std::string& record_dir) {
 void add_live(CLI::App& app) {
   struct Args {
     std::string config, record, csv, udp, status, mavlink, mavlink_profile;
+    MavlinkTrustArgs trust;
   };
   auto a = std::make_shared<Args>();
   auto* cmd = app.add_subcommand("live", "Run the sensor: motion source + gyro + range through the pipeline at frame rate");
@@ -80,6 +81,7 @@ void add_live(CLI::App& app) {
   cmd->add_option("--mavlink-profile", a->mavlink_profile,
                   "Messages for px4, ardupilot or all (overrides output.mavlink_profile)")
       ->check(CLI::IsMember({"px4", "ardupilot", "all"}));
+  add_mavlink_trust_options(cmd, a->trust);
   cmd->callback([a]() {
     live::LiveConfig cfg = live::read_config(a->config);
     if (!a->record.empty()) cfg.record_dir = a->record;
@@ -87,6 +89,10 @@ void add_live(CLI::App& app) {
     if (!a->udp.empty()) cfg.udp = a->udp;
     if (!a->mavlink.empty()) cfg.mavlink = a->mavlink;
     if (!a->mavlink_profile.empty()) cfg.mavlink_profile = a->mavlink_profile;
+    if (!a->trust.signing_key.empty()) cfg.mavlink_signing_key = a->trust.signing_key;
+    if (a->trust.signing_link_id >= 0) cfg.mavlink_signing_link_id = a->trust.signing_link_id;
+    if (a->trust.autopilot_system_id > 0) cfg.autopilot_system_id = a->trust.autopilot_system_id;
+    if (a->trust.autopilot_component_id > 0) cfg.autopilot_component_id = a->trust.autopilot_component_id;
     if (!a->status.empty()) cfg.status = a->status;
     add_camera_factory(cfg);
     install_signal_handlers();

@@ -60,6 +60,7 @@ void add_replay(CLI::App& app) {
     double gyro_bias_sigma_dps = 0, gyro_time_offset_ms = 0, vision_scale_sigma = YawFusionOptions{}.vision_scale_sigma;
     double vision_coupling_sigma_s = YawFusionOptions{}.vision_coupling_sigma_s;
     bool no_heading_correction = false;
+    MavlinkTrustArgs trust;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("dir", a->dir, "Recording directory")->required();
@@ -107,6 +108,7 @@ void add_replay(CLI::App& app) {
   cmd->add_option("--mavlink-profile", a->mavlink_profile, "MAVLink messages for px4, ardupilot or all")
       ->check(CLI::IsMember({"px4", "ardupilot", "all"}))
       ->capture_default_str();
+  add_mavlink_trust_options(cmd, a->trust);
   cmd->add_option(
          "--gyro-bias-dps", a->gyro_bias_dps,
          "A known gyro calibration: what the gyro reads at rest, X,Y,Z deg/s in its own axes (needs --gyro-bias-sigma-dps)")
@@ -179,6 +181,10 @@ void add_replay(CLI::App& app) {
       mo.range_max_m = a->range_max;
       mavlink::ConnectionOptions co;
       co.clock_origin_s = monotonic_s();
+      if (a->trust.autopilot_system_id > 0) co.autopilot_system_id = a->trust.autopilot_system_id;
+      if (a->trust.autopilot_component_id > 0) co.autopilot_component_id = a->trust.autopilot_component_id;
+      if (a->trust.signing_link_id >= 0) co.signing_link_id = std::uint8_t(a->trust.signing_link_id);
+      if (!a->trust.signing_key.empty()) mavlink::set_signing_key_file(co, a->trust.signing_key);
       link = std::make_shared<mavlink::Connection>(mavlink::open_link(a->mavlink), co);
       sinks.add(mavlink::mavlink_sink(link, mo));
 #else
@@ -211,6 +217,8 @@ void add_replay(CLI::App& app) {
                    "egoflow: warning: mavlink: VISION_SPEED_ESTIMATE withheld %zu times: no autopilot yaw (ATTITUDE) on the link "
                    "to turn it into NED\n",
                    link->health().ned_withheld);
+    if (link && (link->health().signing || link->health().autopilot_sysid >= 0))
+      std::fprintf(stderr, "egoflow: mavlink %s\n", mavlink::describe(link->health(), link->now_s()).c_str());
 #endif
     const std::string truth = a->dir + "/truth.csv";
     if (recorded::file_exists(truth)) print_score(base_name(a->dir), tool::score(recorded::read_truth(truth), rows));
@@ -221,6 +229,34 @@ void add_replay(CLI::App& app) {
       std::printf("plot written to %s\n", a->plot.c_str());
     }
   });
+}
+
+void add_mavlink_trust_options(CLI::App* cmd, MavlinkTrustArgs& a) {
+  cmd->add_option("--mavlink-signing-key", a.signing_key,
+                  "Sign every MAVLink packet and take only signed ones: a file (mode 600) holding a passphrase or hex: "
+                  "and 64 hex digits (docs/mavlink.md)");
+  cmd->add_option("--mavlink-signing-link-id", a.signing_link_id, "The link id egoflow signs with (default 0)")
+      ->check(CLI::Range(0, 255));
+  cmd->add_option_function<std::string>(
+         "--mavlink-autopilot",
+         [&a](const std::string& v) {
+           const auto c = v.find(':');
+           try {
+             std::size_t used = 0;
+             a.autopilot_system_id = std::stoi(v.substr(0, c), &used);
+             if (used != (c == std::string::npos ? v.size() : c)) throw std::invalid_argument(v);
+             a.autopilot_component_id = c == std::string::npos ? 1 : std::stoi(v.substr(c + 1), &used);
+             if (c != std::string::npos && used != v.size() - c - 1) throw std::invalid_argument(v);
+           } catch (const std::logic_error&) {
+             throw CLI::ValidationError("--mavlink-autopilot", "expected SYSID or SYSID:COMPID, found '" + v + "'");
+           }
+           if (a.autopilot_system_id < 1 || a.autopilot_system_id > 255 || a.autopilot_component_id < 1 ||
+               a.autopilot_component_id > 255)
+             throw CLI::ValidationError("--mavlink-autopilot", "expected ids from 1 to 255, found '" + v + "'");
+         },
+         "Take the autopilot's messages from this system (and component, default 1) only (default: the first "
+         "autopilot HEARTBEAT's)")
+      ->type_name("SYSID[:COMPID]");
 }
 
 void add_score(CLI::App& app) {

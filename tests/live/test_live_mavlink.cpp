@@ -90,7 +90,7 @@ struct FakeAutopilot {
       const double t_ap = t + clock_offset_s;
       if (t > stop_after_s) break;
       if (t - last_beat >= 1.0) {
-        send(msg::heartbeat, pack_heartbeat());
+        send(msg::heartbeat, pack_heartbeat(2, 12));  // a quadrotor's PX4
         last_beat = t;
       }
       std::uint8_t buf[2048];

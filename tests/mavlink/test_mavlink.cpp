@@ -188,7 +188,7 @@ TEST_CASE("the sink takes the autopilot's system id and answers its TIMESYNC", "
     f.resize(encode_v2(f.data(), 0, 7, compid, id, p));
     ::sendto(ap, f.data(), f.size(), 0, reinterpret_cast<sockaddr*>(&s), sizeof s);
   };
-  say(msg::heartbeat, pack_heartbeat(), 1);
+  say(msg::heartbeat, pack_heartbeat(2, 12), 1);  // a quadrotor's PX4
   say(msg::timesync, pack_timesync(0, 555000), 1);
   Payload imu;  // the autopilot's IMU at 41.5 °C: the flow message carries its temperature
   imu.size = payload_length(msg::highres_imu);
@@ -298,9 +298,16 @@ TEST_CASE("the autopilot's SCALED_IMU and ATTITUDE_QUATERNION in the camera's ax
   imu.put<std::int16_t>(22, 2500);
   say(msg::scaled_imu, imu);
   settle();
-  CHECK(gyro.size() == 1);  // taken before any HEARTBEAT (on its arrival time), and the link says so
-  CHECK(describe(conn.health(), conn.now_s()) == "no heartbeat");
-  say(msg::heartbeat, pack_heartbeat());
+  CHECK(gyro.empty());  // nothing is taken before the autopilot's HEARTBEAT, and the link says so
+  CHECK(conn.health().before_heartbeat == 1);
+  CHECK_THAT(describe(conn.health(), conn.now_s()), Catch::StartsWith("no heartbeat; ignored 1 before"));
+  say(msg::heartbeat, pack_heartbeat());  // a ground station's (MAV_AUTOPILOT_INVALID): not the autopilot
+  say(msg::scaled_imu, imu);
+  settle();
+  CHECK(gyro.empty());
+  CHECK(conn.health().autopilot_sysid == -1);
+  say(msg::heartbeat, pack_heartbeat(2, 12));
+  say(msg::scaled_imu, imu);
   say(msg::scaled_imu, imu, 9);  // another system on the link (a second vehicle, a ground station)
   // ATTITUDE_QUATERNION: roll 0.1 rad about the vehicle's forward axis.
   Payload q;
@@ -312,6 +319,7 @@ TEST_CASE("the autopilot's SCALED_IMU and ATTITUDE_QUATERNION in the camera's ax
   settle();
   REQUIRE(gyro.size() == 1);  // the other system's sample was not the autopilot's
   CHECK(conn.health().autopilot_sysid == 1);
+  CHECK(conn.health().other_systems == 1);
   // Camera axes = camera_R_body · body: x_cam = y_body, y_cam = −x_body, z_cam = z_body.
   CHECK(gyro[0].rate_rps.x() == Approx(-0.050));
   CHECK(gyro[0].rate_rps.y() == Approx(-0.100));
@@ -351,7 +359,7 @@ class FakeAutopilot final : public Link {
     });
     return true;
   }
-  std::size_t receive(std::uint8_t* p, std::size_t n) override {
+  std::size_t receive(std::uint8_t* p, std::size_t n, Address&) override {
     const std::size_t k = std::min(n, w_->to_egoflow.size());
     std::copy(w_->to_egoflow.begin(), w_->to_egoflow.begin() + std::ptrdiff_t(k), p);
     w_->to_egoflow.erase(w_->to_egoflow.begin(), w_->to_egoflow.begin() + std::ptrdiff_t(k));

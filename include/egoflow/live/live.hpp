@@ -57,8 +57,16 @@ struct LiveConfig {
   std::string udp = "none";             ///< host:port
   std::string mavlink = "none";         ///< MAVLink link URI (docs/mavlink.md), or none
   std::string mavlink_profile = "all";  ///< px4, ardupilot or all
-  std::string status = "auto";          ///< auto (on a terminal), on, off
-  std::string record_dir;               ///< write a recording of the run here (empty: none)
+  /// MAVLink 2 signing (docs/mavlink.md): a key file (a passphrase, or hex: and 64 hex digits; mode
+  /// 600), "" for none; the link id egoflow signs with; where the signing timestamp is kept across
+  /// restarts ("": the key file's path + ".timestamp").
+  std::string mavlink_signing_key;
+  int mavlink_signing_link_id = 0;
+  std::string mavlink_signing_timestamp_file;
+  /// The autopilot: −1 the first autopilot HEARTBEAT's system id; its component (1: AUTOPILOT1).
+  int autopilot_system_id = -1, autopilot_component_id = 1;
+  std::string status = "auto";  ///< auto (on a terminal), on, off
+  std::string record_dir;       ///< write a recording of the run here (empty: none)
   /// Body FRD → camera axes for MAVLink (messages out, the autopilot's samples in); default: looking
   /// down, the image's up towards the vehicle's front (egoflow.yaml camera.camera_R_body).
   Eigen::Matrix3d camera_R_body = (Eigen::Matrix3d() << 0, 1, 0, -1, 0, 0, 0, 0, 1).finished();
@@ -72,7 +80,7 @@ struct LiveConfig {
 };
 
 /// Reads egoflow.yaml: sections `camera`, `motion`, `gyro`, `range`, `attitude`, `output`,
-/// `record`, `estimator` of `key: value` lines. Throws recorded::FormatError naming file:line
+/// `mavlink`, `record`, `estimator` of `key: value` lines. Throws recorded::FormatError naming file:line
 /// for a malformed line, an unknown section or key (listing the known ones), or a bad value.
 LiveConfig read_config(const std::string& path);
 

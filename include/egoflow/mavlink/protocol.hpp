@@ -57,6 +57,11 @@ static_assert(sizeof(float) == 4, "MAVLink floats are IEEE 754 single precision"
 /// Trailing zero bytes of the payload are dropped (at least one byte stays).
 std::size_t encode_v2(std::uint8_t* out, std::uint8_t seq, std::uint8_t sysid, std::uint8_t compid, std::uint32_t msgid,
                       const Payload& payload) noexcept;
+class Signer;
+/// The same, signed (signing.hpp): the signed flag in the header the CRC covers, then link id,
+/// timestamp and signature; returns the frame's length (13 bytes more).
+std::size_t encode_v2_signed(std::uint8_t* out, std::uint8_t seq, std::uint8_t sysid, std::uint8_t compid, std::uint32_t msgid,
+                             const Payload& payload, Signer& signer, std::uint8_t link_id, std::uint64_t timestamp) noexcept;
 
 /// One frame as parsed: the payload zero-extended to the message's full length.
 struct Packet {
@@ -65,6 +70,10 @@ struct Packet {
   std::uint32_t msgid = 0;
   Payload payload;
   std::size_t wire_length = 0;  ///< payload bytes on the wire (after truncation)
+  /// A MAVLink 2 signature: none; present but not checked (the parser has no key); good; bad.
+  enum class Signature { none, unchecked, good, bad } signature = Signature::none;
+  std::uint8_t link_id = 0;          ///< of a signed frame
+  std::uint64_t sign_timestamp = 0;  ///< of a signed frame: 10-µs units since 2015-01-01 UTC
 };
 
 /// What a parser met besides good frames.
@@ -73,7 +82,7 @@ struct ParseStats {
   std::uint64_t crc_errors = 0;     ///< a frame of a known message whose CRC did not match
   std::uint64_t unknown = 0;        ///< frames of messages this module does not know (CRC not checkable)
   std::uint64_t v1_frames = 0;      ///< MAVLink 1 frames (magic 0xFE): counted and skipped
-  std::uint64_t signed_frames = 0;  ///< MAVLink 2 frames with a signature (accepted; not verified)
+  std::uint64_t signed_frames = 0;  ///< MAVLink 2 frames with a signature (checked when the parser has a key)
   std::uint64_t skipped_bytes = 0;  ///< bytes outside any frame (garbage, resync)
   std::uint64_t bad_length = 0;     ///< a known message longer than its definition
 };
@@ -106,6 +115,9 @@ class Parser {
     }
   }
   const ParseStats& stats() const noexcept { return stats_; }
+  /// Checks every signed frame's signature with `signer` from now on (null: not checked); the
+  /// result is in Packet::signature. The signer must outlive the parser's use of it.
+  void verify_with(Signer* signer) noexcept { signer_ = signer; }
   /// Bytes held of an incomplete frame (at the end of a file: a truncated frame).
   std::size_t pending() const noexcept { return len_; }
 
@@ -117,6 +129,7 @@ class Parser {
   Packet packet_;
   bool have_ = false;
   ParseStats stats_;
+  Signer* signer_ = nullptr;
 };
 
 }  // namespace egoflow::mavlink

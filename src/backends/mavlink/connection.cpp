@@ -1,16 +1,68 @@
 #include "egoflow/mavlink/connection.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <cstring>
+#include <fstream>
 
 #include "egoflow/clock.hpp"
 #include "egoflow/pipeline/rotation.hpp"
+#include "egoflow/runtime/source.hpp"
 
 namespace egoflow::mavlink {
 
 namespace {
-constexpr std::uint8_t kAutopilotComponent = 1;  // MAV_COMP_ID_AUTOPILOT1
-constexpr std::uint8_t kDownward = 25;           // MAV_SENSOR_ROTATION_PITCH_270
+constexpr std::uint8_t kDownward = 25;  // MAV_SENSOR_ROTATION_PITCH_270
+constexpr std::uint64_t kMinute = 60 * kSigningTicksPerS;
+constexpr std::uint64_t kLease = 10 * kSigningTicksPerS;  // how far ahead the kept timestamp is written
+
+// A HEARTBEAT from a flight controller: MAV_AUTOPILOT not INVALID (8, what every other component
+// sends), and a vehicle type, not a ground station, companion, gimbal, camera or other peripheral.
+bool autopilot_heartbeat(const Payload& d) {
+  const std::uint8_t type = d.get<std::uint8_t>(4), autopilot = d.get<std::uint8_t>(5);
+  if (autopilot == 8) return false;
+  switch (type) {
+    case 6:   // GCS
+    case 18:  // ONBOARD_CONTROLLER
+    case 26:  // GIMBAL
+    case 27:  // ADSB
+    case 30:  // CAMERA
+    case 31:  // CHARGING_STATION
+    case 32:  // FLARM
+    case 33:  // SERVO
+    case 34:  // ODID
+    case 36:  // BATTERY
+    case 37:  // PARACHUTE
+    case 38:  // LOG
+    case 39:  // OSD
+    case 40:  // IMU
+    case 41:  // GPS
+    case 42:  // WINCH
+      return false;
+    default:
+      return true;
+  }
+}
+
+// The kept signing timestamp: one decimal number; 0 when there is no file yet.
+std::uint64_t read_kept_timestamp(const std::string& path) {
+  if (path.empty()) return 0;
+  std::ifstream f(path);
+  if (!f) return 0;
+  std::string line;
+  std::getline(f, line);
+  char* end = nullptr;
+  errno = 0;
+  const unsigned long long v = std::strtoull(line.c_str(), &end, 10);
+  if (line.empty() || errno || *end != '\0')
+    throw runtime::SourceError(path + ":1: expected the last MAVLink signing timestamp (a decimal number), found '" + line +
+                               "' (delete the file to start from the wall clock)");
+  return v;
+}
 
 // The autopilot's roll and pitch (NED, body FRD) as the estimator's: the camera's attitude
 // camera→world = Ry(pitch)·Rx(roll) on the camera-world axes, through the mount.
@@ -19,6 +71,21 @@ AttitudeSample camera_attitude(double t, double roll, double pitch, const Eigen:
   return AttitudeSample{t, std::atan2(R(2, 1), R(2, 2)), std::asin(std::clamp(-R(2, 0), -1.0, 1.0))};
 }
 }  // namespace
+
+void set_signing_key_file(ConnectionOptions& o, const std::string& key_file, const std::string& timestamp_file) {
+  o.signing_key = read_signing_key(key_file);
+  o.signing_timestamp_path = timestamp_file.empty() ? key_file + ".timestamp" : timestamp_file;
+}
+
+std::string short_status(const LinkHealth& h) {
+  std::string s = h.autopilot_sysid < 0 ? "no heartbeat" : h.signing ? "signed" : "ok";
+  if (h.unsigned_packets || h.bad_signatures || h.replayed || h.too_far_ahead || h.other_address)
+    s += " dropped " + std::to_string(h.unsigned_packets) + " unsigned " + std::to_string(h.bad_signatures) + " bad-signature " +
+         std::to_string(h.replayed) + " replayed " + std::to_string(h.too_far_ahead) + " ahead " +
+         std::to_string(h.other_address) + " other-address";
+  if (h.impostor_heartbeats) s += " IMPOSTOR";
+  return s;
+}
 
 std::string describe(const LinkHealth& h, double now_s) {
   std::string s;
@@ -37,10 +104,55 @@ std::string describe(const LinkHealth& h, double now_s) {
   if (h.ned_withheld)
     s += "; VISION_SPEED_ESTIMATE withheld " + std::to_string(h.ned_withheld) +
          " times: no autopilot yaw (ATTITUDE) at the estimate's time";
+  if (h.unsigned_packets || h.bad_signatures || h.replayed || h.too_far_ahead)
+    s += "; dropped " + std::to_string(h.unsigned_packets) + " unsigned, " + std::to_string(h.bad_signatures) +
+         " bad signatures, " + std::to_string(h.replayed) + " replayed, " + std::to_string(h.too_far_ahead) + " too far ahead";
+  if (h.before_heartbeat || h.other_systems || h.other_address)
+    s += "; ignored " + std::to_string(h.before_heartbeat) + " before the autopilot's HEARTBEAT, " +
+         std::to_string(h.other_systems) + " from other systems, " + std::to_string(h.other_address) + " from another address";
+  if (h.impostor_heartbeats)
+    s += "; " + std::to_string(h.impostor_heartbeats) + " HEARTBEATs as the autopilot (system " +
+         std::to_string(h.autopilot_sysid) + ") from " + h.impostor_address + ", not " + h.autopilot_address + ": not followed";
+  if (!h.timestamp_warning.empty()) s += "; " + h.timestamp_warning;
   return s;
 }
 
-Connection::Connection(std::unique_ptr<Link> link, const ConnectionOptions& opt) : link_(std::move(link)), opt_(opt) {}
+Connection::Connection(std::unique_ptr<Link> link, const ConnectionOptions& opt) : link_(std::move(link)), opt_(opt) {
+  if (opt_.signing_key) {
+    signer_ = std::make_unique<Signer>(*opt_.signing_key);
+    parser_.verify_with(signer_.get());
+    health_.signing = true;
+    // Never at or below what was signed before a restart: the kept lease, or the wall clock if later.
+    timestamp_ = std::max(signing_clock_now(), read_kept_timestamp(opt_.signing_timestamp_path));
+    if (opt_.signing_timestamp_path.empty())
+      health_.timestamp_warning = "the signing timestamp is not kept: after a restart only the wall clock orders the packets";
+    keep_timestamp();
+  }
+}
+
+std::uint64_t Connection::next_timestamp() {
+  timestamp_ = std::max(timestamp_ + 1, signing_clock_now());
+  if (timestamp_ >= timestamp_lease_) keep_timestamp();
+  return timestamp_;
+}
+
+// Writes timestamp_ + kLease (whole, synced, renamed into place): a restart starts above anything
+// signed until then. Once per 10 s of signing.
+void Connection::keep_timestamp() {
+  timestamp_lease_ = timestamp_ + kLease;
+  const std::string& path = opt_.signing_timestamp_path;
+  if (path.empty()) return;
+  const std::string tmp = path + ".tmp";
+  const std::string text = std::to_string(timestamp_lease_) + "\n";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+  bool ok = fd >= 0 && ::write(fd, text.data(), text.size()) == ssize_t(text.size()) && ::fdatasync(fd) == 0;
+  const int err = errno;
+  if (fd >= 0) ::close(fd);
+  ok = ok && std::rename(tmp.c_str(), path.c_str()) == 0;
+  if (!ok && health_.timestamp_warning.empty())
+    health_.timestamp_warning = "cannot keep the signing timestamp in " + path + " (" + std::strerror(err ? err : errno) +
+                                "): after a restart only the wall clock orders the packets";
+}
 
 Connection::~Connection() {
   stop_ = true;
@@ -62,10 +174,12 @@ double Connection::now_s() const { return monotonic_s() - opt_.clock_origin_s; }
 void Connection::poll() {
   std::uint8_t buf[2048];
   for (int i = 0; i < 64; ++i) {
-    const std::size_t n = link_->receive(buf, sizeof buf);
+    Address from;
+    const std::size_t n = link_->receive(buf, sizeof buf, from);
     if (n == 0) break;
     const double arrival = now_s();
     std::lock_guard<std::mutex> l(m_);
+    from_ = from;
     parser_.feed(buf, n, [&](const Packet& p) { handle(p, arrival); });
     health_.parse = parser_.stats();
   }
@@ -88,7 +202,9 @@ bool Connection::send(std::uint32_t msgid, const Payload& p) {
 bool Connection::send_locked(std::uint32_t msgid, const Payload& p) {
   std::uint8_t frame[kMaxFrame];
   const int sys = opt_.system_id >= 0 ? opt_.system_id : health_.autopilot_sysid >= 0 ? health_.autopilot_sysid : 1;
-  const std::size_t n = encode_v2(frame, seq_++, std::uint8_t(sys), opt_.component_id, msgid, p);
+  const std::size_t n = signer_ ? encode_v2_signed(frame, seq_++, std::uint8_t(sys), opt_.component_id, msgid, p, *signer_,
+                                                   opt_.signing_link_id, next_timestamp())
+                                : encode_v2(frame, seq_++, std::uint8_t(sys), opt_.component_id, msgid, p);
   const bool ok = link_->send(frame, n);
   health_.send_errors += !ok;
   return ok;
@@ -165,17 +281,73 @@ double Connection::local_time(double remote_s, double arrival_s) const {
   return health_.synced ? remote_s - health_.offset_s : arrival_s;
 }
 
+// With m_ held. A good signature, newer than its stream's last and at most a minute ahead of the
+// local timestamp (the wall clock, or the newest sent or taken); a new stream at most a minute
+// behind it (mavlink.io's rules). The stream's and the local timestamp move to it.
+bool Connection::accept_signature(const Packet& p) {
+  if (p.signature == Packet::Signature::bad) return ++health_.bad_signatures, false;
+  if (p.signature != Packet::Signature::good) return ++health_.unsigned_packets, false;
+  const std::uint64_t ts = p.sign_timestamp, now = std::max(timestamp_, signing_clock_now());
+  if (ts > now + kMinute) return ++health_.too_far_ahead, false;
+  Stream* s = nullptr;
+  for (std::size_t i = 0; i < stream_count_; ++i)
+    if (streams_[i].sysid == p.sysid && streams_[i].compid == p.compid && streams_[i].link_id == p.link_id) s = &streams_[i];
+  if (s && ts <= s->last) return ++health_.replayed, false;
+  if (!s) {
+    if (ts + kMinute < now) return ++health_.replayed, false;
+    if (stream_count_ < streams_.size()) {
+      s = &streams_[stream_count_++];
+    } else {  // the least recently heard stream gives way
+      s = &streams_[0];
+      for (Stream& x : streams_)
+        if (x.used < s->used) s = &x;
+    }
+    *s = Stream{p.sysid, p.compid, p.link_id, 0, 0};
+  }
+  s->last = ts;
+  s->used = ++stream_clock_;
+  timestamp_ = std::max(timestamp_, ts);
+  return true;
+}
+
+// With m_ held: whether a packet may be used. HEARTBEATs pass (handle() decides who the autopilot
+// is); anything else only from the autopilot's system and component, from its address.
+bool Connection::accept(const Packet& p) {
+  if (signer_ && !accept_signature(p)) return false;
+  if (p.msgid == msg::heartbeat) return true;
+  if (health_.autopilot_sysid < 0) return ++health_.before_heartbeat, false;
+  if (p.sysid != health_.autopilot_sysid || p.compid != health_.autopilot_compid) return ++health_.other_systems, false;
+  if (from_ != autopilot_) return ++health_.other_address, false;
+  return true;
+}
+
 // Called with m_ held.
 void Connection::handle(const Packet& p, double arrival) {
+  if (!accept(p)) return;
   const Payload& d = p.payload;
-  const bool from_autopilot = health_.autopilot_sysid < 0 || p.sysid == health_.autopilot_sysid;
   switch (p.msgid) {
-    case msg::heartbeat:
-      if (p.compid == kAutopilotComponent) {
-        health_.autopilot_sysid = p.sysid;
-        health_.last_heartbeat_s = arrival;
+    case msg::heartbeat: {
+      if (!autopilot_heartbeat(d)) return;  // a ground station, a companion: heard, not followed
+      const bool ids =
+          p.compid == opt_.autopilot_component_id && (opt_.autopilot_system_id < 0 || p.sysid == opt_.autopilot_system_id);
+      if (!ids || (health_.autopilot_sysid >= 0 && p.sysid != health_.autopilot_sysid)) {
+        ++health_.other_systems;  // another vehicle's autopilot, or one not configured
+        return;
       }
+      if (health_.autopilot_sysid < 0) {  // the autopilot: these ids, this address, from now on
+        health_.autopilot_sysid = p.sysid;
+        health_.autopilot_compid = p.compid;
+        autopilot_ = from_;
+        health_.autopilot_address = to_string(from_);
+        link_->send_only_to(from_);
+      } else if (from_ != autopilot_) {  // the autopilot's ids from elsewhere: reported, not followed
+        ++health_.impostor_heartbeats;
+        health_.impostor_address = to_string(from_);
+        return;
+      }
+      health_.last_heartbeat_s = arrival;
       return;
+    }
     case msg::timesync: {
       const std::int64_t tc1 = d.get<std::int64_t>(0), ts1 = d.get<std::int64_t>(8);
       if (tc1 == 0) {  // the autopilot asks our time: answer
@@ -200,7 +372,6 @@ void Connection::handle(const Packet& p, double arrival) {
     default:
       break;
   }
-  if (!from_autopilot) return;
   const Eigen::Matrix3d& C = opt_.camera_R_body;
   switch (p.msgid) {
     case msg::highres_imu:

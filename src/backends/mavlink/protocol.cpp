@@ -2,6 +2,8 @@
 
 #include <algorithm>
 
+#include "egoflow/mavlink/signing.hpp"
+
 namespace egoflow::mavlink {
 
 namespace {
@@ -36,14 +38,15 @@ std::size_t payload_length(std::uint32_t msgid) noexcept {
   return d ? d->length : 0;
 }
 
-std::size_t encode_v2(std::uint8_t* out, std::uint8_t seq, std::uint8_t sysid, std::uint8_t compid, std::uint32_t msgid,
-                      const Payload& payload) noexcept {
+namespace {
+std::size_t frame_v2(std::uint8_t* out, std::uint8_t seq, std::uint8_t sysid, std::uint8_t compid, std::uint32_t msgid,
+                     const Payload& payload, std::uint8_t incompat_flags) noexcept {
   std::size_t len = std::min(payload.size, kMaxPayload);
   while (len > 1 && payload.bytes[len - 1] == 0) --len;  // MAVLink 2 payload truncation
   out[0] = 0xFD;
   out[1] = std::uint8_t(len);
-  out[2] = 0;  // incompat flags: unsigned
-  out[3] = 0;  // compat flags
+  out[2] = incompat_flags;  // 0x01: signed
+  out[3] = 0;               // compat flags
   out[4] = seq;
   out[5] = sysid;
   out[6] = compid;
@@ -57,6 +60,17 @@ std::size_t encode_v2(std::uint8_t* out, std::uint8_t seq, std::uint8_t sysid, s
   out[10 + len] = std::uint8_t(crc & 0xFF);
   out[11 + len] = std::uint8_t(crc >> 8);
   return 12 + len;
+}
+}  // namespace
+
+std::size_t encode_v2(std::uint8_t* out, std::uint8_t seq, std::uint8_t sysid, std::uint8_t compid, std::uint32_t msgid,
+                      const Payload& payload) noexcept {
+  return frame_v2(out, seq, sysid, compid, msgid, payload, 0);
+}
+
+std::size_t encode_v2_signed(std::uint8_t* out, std::uint8_t seq, std::uint8_t sysid, std::uint8_t compid, std::uint32_t msgid,
+                             const Payload& payload, Signer& signer, std::uint8_t link_id, std::uint64_t timestamp) noexcept {
+  return signer.sign(out, frame_v2(out, seq, sysid, compid, msgid, payload, 0x01), link_id, timestamp);
 }
 
 std::size_t Parser::next(const std::uint8_t* p, std::size_t n) noexcept {
@@ -111,6 +125,14 @@ std::size_t Parser::next(const std::uint8_t* p, std::size_t n) noexcept {
   packet_.payload.size = full;
   packet_.wire_length = len;
   std::memcpy(packet_.payload.bytes.data(), p + header, len);
+  if (is_signed) {
+    const std::uint8_t* sig = p + header + len + 2;
+    packet_.link_id = sig[0];
+    for (int i = 5; i >= 0; --i) packet_.sign_timestamp = packet_.sign_timestamp << 8 | sig[1 + i];
+    packet_.signature = !signer_                    ? Packet::Signature::unchecked
+                        : signer_->verify(p, total) ? Packet::Signature::good
+                                                    : Packet::Signature::bad;
+  }
   stats_.signed_frames += is_signed;
   ++stats_.frames;
   have_ = true;

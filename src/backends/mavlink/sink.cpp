@@ -23,7 +23,7 @@ using runtime::SourceError;
 namespace {
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
 constexpr std::uint8_t kMavFrameBodyFrd = 12, kMavFrameLocalFrd = 20, kMavEstimatorTypeVio = 3;
-constexpr std::uint8_t kMavTypeOnboardController = 18, kMavAutopilotInvalid = 8, kMavStateActive = 4;
+constexpr std::uint8_t kMavStateActive = 4;
 constexpr std::uint8_t kMavDistanceSensorUltrasound = 1, kMavSensorRotationPitch270 = 25;
 }  // namespace
 
@@ -185,12 +185,12 @@ Payload pack_vision_speed_estimate(const FlowReport& r, std::uint8_t reset_count
   return p;
 }
 
-Payload pack_heartbeat() {
+Payload pack_heartbeat(std::uint8_t mav_type, std::uint8_t autopilot) {
   Payload p;
   p.size = payload_length(msg::heartbeat);
   p.put<std::uint32_t>(0, 0);
-  p.put<std::uint8_t>(4, kMavTypeOnboardController);
-  p.put<std::uint8_t>(5, kMavAutopilotInvalid);
+  p.put<std::uint8_t>(4, mav_type);
+  p.put<std::uint8_t>(5, autopilot);
   p.put<std::uint8_t>(6, 0);
   p.put<std::uint8_t>(7, kMavStateActive);
   p.put<std::uint8_t>(8, 3);  // MAVLink version
@@ -247,21 +247,30 @@ class UdpLink final : public Link {
     if (peer_len_ == 0) return false;  // udpin: nobody has spoken yet
     return ::sendto(fd_, p, n, MSG_DONTWAIT, reinterpret_cast<const sockaddr*>(&peer_), peer_len_) == ssize_t(n);
   }
-  std::size_t receive(std::uint8_t* p, std::size_t n) override {
+  std::size_t receive(std::uint8_t* p, std::size_t n, Address& from_address) override {
     sockaddr_storage from{};
     socklen_t len = sizeof from;
     const ssize_t got = ::recvfrom(fd_, p, n, MSG_DONTWAIT, reinterpret_cast<sockaddr*>(&from), &len);
     if (got <= 0) return 0;
-    if (listen_) {  // reply to whoever sent last (what MAVProxy and mavlink-router do)
+    from_address.size = std::uint8_t(std::min<std::size_t>(len, from_address.bytes.size()));
+    std::memcpy(from_address.bytes.data(), &from, from_address.size);
+    if (listen_ && !pinned_) {  // reply to whoever sent last (what MAVProxy and mavlink-router do)
       peer_ = from;
       peer_len_ = len;
     }
     return std::size_t(got);
   }
+  void send_only_to(const Address& to) override {
+    if (!listen_ || to.size == 0) return;
+    peer_ = sockaddr_storage{};
+    std::memcpy(&peer_, to.bytes.data(), to.size);
+    peer_len_ = to.size;
+    pinned_ = true;
+  }
 
  private:
   int fd_ = -1;
-  bool listen_;
+  bool listen_, pinned_ = false;
   sockaddr_storage peer_{};
   socklen_t peer_len_ = 0;
 };
@@ -301,7 +310,8 @@ class FdLink final : public Link {
     }
     return true;
   }
-  std::size_t receive(std::uint8_t* p, std::size_t n) override {
+  std::size_t receive(std::uint8_t* p, std::size_t n, Address& from) override {
+    from.size = 0;  // one peer
     if (!readable_) return 0;
     const ssize_t got = ::read(fd_, p, n);
     return got > 0 ? std::size_t(got) : 0;
@@ -313,6 +323,25 @@ class FdLink final : public Link {
 };
 
 }  // namespace
+
+std::string to_string(const Address& a) {
+  if (a.size == 0) return "";
+  sockaddr_storage ss{};
+  std::memcpy(&ss, a.bytes.data(), a.size);
+  char host[NI_MAXHOST], port[NI_MAXSERV];
+  if (getnameinfo(reinterpret_cast<const sockaddr*>(&ss), a.size, host, sizeof host, port, sizeof port,
+                  NI_NUMERICHOST | NI_NUMERICSERV) != 0)
+    return "an unprintable address";
+  return ss.ss_family == AF_INET6 ? "[" + std::string(host) + "]:" + port : std::string(host) + ":" + port;
+}
+
+bool listens_on_all_interfaces(const std::string& uri) {
+  const auto [scheme, rest] = runtime::split_uri(uri);
+  if (scheme != "udpin") return false;
+  const auto c = rest.rfind(':');
+  const std::string host = c == std::string::npos ? rest : rest.substr(0, c);
+  return host.empty() || host == "0.0.0.0" || host == "::" || host == "[::]" || host == "*";
+}
 
 std::unique_ptr<Link> open_link(const std::string& uri) {
   const auto [scheme, rest] = runtime::split_uri(uri);
