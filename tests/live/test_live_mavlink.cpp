@@ -3,6 +3,7 @@
 // plus junk; `egoflow live` takes them as its sensors while the recording plays as the camera.
 #include <netinet/in.h>
 #include <sys/socket.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -11,6 +12,8 @@
 #include <cmath>
 #include <fstream>
 #include <iterator>
+#include <memory>
+#include <optional>
 #include <thread>
 #include <utility>
 #include <vector>
@@ -18,6 +21,7 @@
 #include "egoflow/clock.hpp"
 #include "egoflow/live/live.hpp"
 #include "egoflow/mavlink/protocol.hpp"
+#include "egoflow/mavlink/signing.hpp"
 #include "egoflow/mavlink/sink.hpp"
 #include "egoflow/pipeline/rotation.hpp"
 #include "egoflow/runtime/estimate_csv.hpp"
@@ -55,6 +59,8 @@ struct FakeAutopilot {
   bool junk = true;
   double clock_offset_s = 0;            // the autopilot's clock = its run time + this
   int gyro_every = 1;                   // send every n-th gyro sample (a slow IMU stream)
+  std::optional<SigningKey> key;        // sign everything with it
+  bool attacks = false;                 // and, 10 times a second, forgeries (see run())
   std::uint8_t range_orientation = 25;  // MAV_SENSOR_ROTATION_PITCH_270: downward
   // What egoflow sent back: (the autopilot's clock on arrival, OPTICAL_FLOW_RAD time_usec) in s.
   std::vector<std::pair<double, double>> flow_stamps;
@@ -72,24 +78,44 @@ struct FakeAutopilot {
     to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
     to.sin_port = htons(std::uint16_t(egoflow_port));
     std::uint8_t seq = 0;
-    auto send = [&](std::uint32_t id, const Payload& p) {
-      std::uint8_t f[kMaxFrame];
-      const std::size_t n = encode_v2(f, seq++, 1, 1, id, p);
-      ::sendto(fd, f, n, 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+    std::unique_ptr<Signer> signer = key ? std::make_unique<Signer>(*key) : nullptr;
+    Signer forger(key_from_passphrase("not the key"));
+    std::uint64_t ts = signing_clock_now();
+    std::vector<std::uint8_t> last_attitude;  // the last genuine ATTITUDE frame, replayed by an attacker
+    // A frame as the autopilot (system 1, component 1) sends it: signed under `with` at `when` (or unsigned).
+    auto frame = [&](std::uint32_t id, const Payload& p, Signer* with, std::uint64_t when) {
+      std::vector<std::uint8_t> f(kMaxFrame);
+      f.resize(with ? encode_v2_signed(f.data(), seq++, 1, 1, id, p, *with, 0, when) : encode_v2(f.data(), seq++, 1, 1, id, p));
+      return f;
     };
+    auto send_frame = [&](int sock, const std::vector<std::uint8_t>& f) {
+      ::sendto(sock, f.data(), f.size(), 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+    };
+    auto send = [&](std::uint32_t id, const Payload& p) {
+      ts = std::max(ts + 1, signing_clock_now());
+      const std::vector<std::uint8_t> f = frame(id, p, signer.get(), ts);
+      if (id == msg::attitude) last_attitude = f;
+      send_frame(fd, f);
+    };
+    // An attacker elsewhere on the network (another address), with the autopilot's ids.
+    const int other_fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+    double last_attack = 0;
     const Eigen::Matrix3d C = SinkOptions{}.camera_R_body;  // body → camera
     const auto gyro = rows(dir + "/gyro.csv", recorded::gyro_header());
     const auto att = rows(dir + "/attitude.csv", recorded::attitude_header());
     const auto range = rows(dir + "/range.csv", recorded::range_header());
     std::size_t g = 0, a = 0, r = 0;
-    double last_beat = -0.95;  // the first at t = 0.05 s: after the live run has opened its socket
+    // HEARTBEAT at once and every 10 ms until egoflow answers (its socket may open a little after
+    // t = 0, and it takes nothing before one), then once a second.
+    double last_beat = -1.0;
+    bool heard = false;
     Parser parser;
     bool junk_sent = !junk;
     while (!stop) {
       const double t = monotonic_s() - origin;  // the autopilot's run time (its clock: + clock_offset_s)
       const double t_ap = t + clock_offset_s;
       if (t > stop_after_s) break;
-      if (t - last_beat >= 1.0) {
+      if (t - last_beat >= (heard ? 1.0 : 0.01)) {
         send(msg::heartbeat, pack_heartbeat(2, 12));  // a quadrotor's PX4
         last_beat = t;
       }
@@ -97,6 +123,7 @@ struct FakeAutopilot {
       const ssize_t n = ::recv(fd, buf, sizeof buf, MSG_DONTWAIT);
       if (n > 0)
         parser.feed(buf, std::size_t(n), [&](const Packet& p) {
+          heard = true;
           if (p.msgid == msg::timesync && p.payload.get<std::int64_t>(0) == 0) {
             send(msg::timesync, pack_timesync(std::int64_t(t_ap * 1e9), p.payload.get<std::int64_t>(8)));
             ++timesync_answers;
@@ -132,6 +159,27 @@ struct FakeAutopilot {
         p.put<std::uint8_t>(12, range_orientation);
         send(msg::distance_sensor, p);
       }
+      if (attacks && signer && t - last_attack >= 0.1) {
+        last_attack = t;
+        // A tilt of 0.3 rad and a 1-rad/s spin, were they believed, would wreck the velocity.
+        Payload tilt;
+        tilt.size = payload_length(msg::attitude);
+        tilt.put<std::uint32_t>(0, std::uint32_t(std::llround((t + clock_offset_s) * 1e3)));
+        tilt.put<float>(4, 0.3f);
+        Payload spin;
+        spin.size = payload_length(msg::highres_imu);
+        spin.put<std::uint64_t>(0, std::uint64_t(std::llround((t + clock_offset_s) * 1e6)));
+        spin.put<float>(28, 1.0f);
+        send_frame(fd, frame(msg::attitude, tilt, nullptr, 0));                                  // unsigned
+        send_frame(fd, frame(msg::highres_imu, spin, &forger, ts + 1));                          // a wrong key
+        if (!last_attitude.empty()) send_frame(fd, last_attitude);                               // replayed
+        send_frame(fd, frame(msg::attitude, tilt, signer.get(), ts + 120 * kSigningTicksPerS));  // 2 min ahead
+        // The autopilot's ids and key, from another address: its HEARTBEAT and a tilt.
+        ts = std::max(ts + 1, signing_clock_now());
+        send_frame(other_fd, frame(msg::heartbeat, pack_heartbeat(2, 12), signer.get(), ts));
+        ts = std::max(ts + 1, signing_clock_now());
+        send_frame(other_fd, frame(msg::attitude, tilt, signer.get(), ts));
+      }
       if (!junk_sent && t > 0.5) {  // garbage, a damaged frame, MAVLink 1, an unknown message
         const std::uint8_t garbage[] = {0x55, 0xAA, 0x00, 0xFD, 0x02};
         ::sendto(fd, garbage, sizeof garbage, 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
@@ -151,6 +199,7 @@ struct FakeAutopilot {
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
     ::close(fd);
+    ::close(other_fd);
   }
 };
 
@@ -159,10 +208,53 @@ std::vector<std::vector<double>> estimates(const std::string& csv) {
   return t.rows;
 }
 
+// The live run's estimates against the same recording replayed from its files (the range at
+// DISTANCE_SENSOR's resolution, whole cm), after the first second.
+struct Agreement {
+  double mean = 0, worst = 0, yaw = 0;
+  std::size_t n = 0, valid_live = 0;
+};
+Agreement agreement_with_files(const std::string& rec, const std::string& live_csv, const std::string& out) {
+  {
+    const auto rr = rows(rec + "/range.csv", recorded::range_header());
+    std::FILE* rf = std::fopen((rec + "/range.csv").c_str(), "wb");
+    std::fprintf(rf, "t_s,range_m\n");
+    for (const auto& v : rr) std::fprintf(rf, "%.6f,%.2f\n", v[0], v[1]);
+    std::fclose(rf);
+  }
+  const std::string ref = out + "/ref.csv";
+  std::FILE* f = std::fopen(ref.c_str(), "wb");
+  runtime::write_estimate_header(f);
+  const runtime::ReplayOptions opt;
+  runtime::replay(rec, opt, [&](const EgoMotionEstimate& e) { runtime::write_estimate_row(f, e); });
+  std::fclose(f);
+  const auto a = estimates(live_csv), b = estimates(ref);
+  Agreement g;
+  REQUIRE(a.size() == b.size());
+  double sum = 0;
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    // The fake autopilot sends nothing before its t = 0 while the files hold 0.5 s more: the
+    // attitude filter starts later and settles within ~0.8 s (measured); compare after 1 s.
+    if (a[k][0] < 1.0) continue;
+    g.valid_live += a[k][4] != 0;
+    if (a[k][4] == 0 || b[k][4] == 0) continue;
+    const double d = std::hypot(a[k][1] - b[k][1], a[k][2] - b[k][2]);
+    sum += d;
+    g.worst = std::max(g.worst, d);
+    g.yaw = std::max(g.yaw, std::abs(a[k][3] - b[k][3]));
+    ++g.n;
+  }
+  g.mean = g.n ? sum / double(g.n) : 0;
+  INFO("mean " << g.mean << " worst " << g.worst << " yaw " << g.yaw << " over " << g.n);
+  return g;
+}
+
 // `egoflow live` on the recording as a paced camera, the named sensors from the fake autopilot.
 live::LiveSummary run_against(FakeAutopilot& ap, const std::string& rec, const std::string& from_link,
-                              const std::string& profile = "all", const std::string& csv = "none") {
+                              const std::string& profile = "all", const std::string& csv = "none",
+                              const std::string& key_file = "") {
   live::LiveConfig c;
+  c.mavlink_signing_key = key_file;
   c.motion = "recording:" + rec;
   c.realtime = true;
   if (from_link.find("gyro") != std::string::npos) c.gyro.source = "mavlink";
@@ -199,44 +291,53 @@ TEST_CASE("the autopilot as gyro, attitude and range over MAVLink: the same esti
   CHECK_THAT(s.mavlink_status, Catch::Contains("1 MAVLink 1 frames") && Catch::Contains("1 unknown messages"));
   CHECK_THAT(s.mavlink_status, !Catch::Contains(" 0 CRC errors"));
 
-  // The same recording through its files, the range at DISTANCE_SENSOR's resolution (whole cm).
-  {
-    const auto rr = rows(rec + "/range.csv", recorded::range_header());
-    std::FILE* rf = std::fopen((rec + "/range.csv").c_str(), "wb");
-    std::fprintf(rf, "t_s,range_m\n");
-    for (const auto& v : rr) std::fprintf(rf, "%.6f,%.2f\n", v[0], v[1]);
-    std::fclose(rf);
-  }
-  const std::string ref = out + "/ref.csv";
-  std::FILE* f = std::fopen(ref.c_str(), "wb");
-  runtime::write_estimate_header(f);
-  const runtime::ReplayOptions opt;
-  runtime::replay(rec, opt, [&](const EgoMotionEstimate& e) { runtime::write_estimate_row(f, e); });
-  std::fclose(f);
-  const auto a = estimates(live_csv), b = estimates(ref);
-  REQUIRE(a.size() == b.size());
-  double sum = 0, worst = 0, yaw = 0;
-  std::size_t n = 0, valid_live = 0;
-  for (std::size_t k = 0; k < a.size(); ++k) {
-    // The fake autopilot sends nothing before its t = 0 while the files hold 0.5 s more: the
-    // attitude filter starts later and settles within ~0.8 s (measured); compare after 1 s.
-    if (a[k][0] < 1.0) continue;
-    valid_live += a[k][4] != 0;
-    if (a[k][4] == 0 || b[k][4] == 0) continue;
-    const double d = std::hypot(a[k][1] - b[k][1], a[k][2] - b[k][2]);
-    sum += d;
-    worst = std::max(worst, d);
-    yaw = std::max(yaw, std::abs(a[k][3] - b[k][3]));
-    ++n;
-  }
-  INFO("mean " << sum / double(n) << " worst " << worst << " yaw " << yaw << " over " << n);
-  CHECK(valid_live >= 58);
-  CHECK(n >= 58);
+  const Agreement g = agreement_with_files(rec, live_csv, out);
+  CHECK(g.valid_live >= 58);
+  CHECK(g.n >= 58);
   // What remains (measured 1.6 mm/s mean, 4.6 mm/s worst, bounds ~2× those): float rates and
   // angles, the attitude's millisecond stamps, the TIMESYNC offset's sub-millisecond error.
-  CHECK(sum / double(n) < 0.003);
-  CHECK(worst < 0.010);
-  CHECK(yaw < 0.002);
+  CHECK(g.mean < 0.003);
+  CHECK(g.worst < 0.010);
+  CHECK(g.yaw < 0.002);
+}
+
+TEST_CASE("a signed link under attack: forgeries dropped and counted, the estimates those of the files", "[live][mavlink]") {
+  // The autopilot signs; ten times a second an attacker sends a 0.3-rad tilt unsigned, a 1-rad/s spin
+  // under a wrong key, a replayed ATTITUDE, a tilt two minutes ahead, and from another address the
+  // autopilot's HEARTBEAT and a tilt under the right key.
+  const std::string rec = testing::make_temp_dir("live_mav_signed");
+  testing::write_recording(rec, kLinkFlight, 3.0);
+  const std::string out = testing::make_temp_dir("live_mav_signed_out");
+  const std::string key_file = out + "/mavlink.key";
+  std::ofstream(key_file) << "hex:" << std::string(64, 'a') << "\n";
+  ::chmod(key_file.c_str(), 0600);
+  FakeAutopilot ap(rec, testing::free_udp_port());
+  ap.key = read_signing_key(key_file);
+  ap.attacks = true;
+  ap.junk = false;
+  const std::string live_csv = out + "/est.csv";
+  const live::LiveSummary s = run_against(ap, rec, "gyro attitude range", "all", live_csv, key_file);
+  INFO("gyro " << s.gyro_status << ", link " << s.mavlink_status);
+  CHECK(s.gyro_samples > 500);
+  CHECK(ap.timesync_answers >= 2);  // egoflow's signed TIMESYNC requests, answered signed
+  // About 30 of each (3 s at 10 Hz): dropped and counted by reason.
+  const auto count = [&](const std::string& what) {
+    const auto at = s.mavlink_status.find(what);
+    if (at == std::string::npos) return 0L;
+    const auto start = s.mavlink_status.find_last_of(' ', at - 2);
+    return std::strtol(s.mavlink_status.c_str() + start + 1, nullptr, 10);
+  };
+  CHECK(count(" unsigned") >= 20);
+  CHECK(count(" bad signatures") >= 20);
+  CHECK(count(" replayed") >= 20);
+  CHECK(count(" too far ahead") >= 20);
+  CHECK(count(" from another address") >= 20);
+  CHECK_THAT(s.mavlink_status, Catch::Contains("HEARTBEATs as the autopilot (system 1) from 127.0.0.1:"));
+  const Agreement g = agreement_with_files(rec, live_csv, out);
+  CHECK(g.n >= 58);
+  CHECK(g.mean < 0.003);  // the bounds of the case without attacks
+  CHECK(g.worst < 0.010);
+  CHECK(g.yaw < 0.002);
 }
 
 TEST_CASE("an autopilot that goes silent: the run goes on and says so", "[live][mavlink]") {
