@@ -1,10 +1,13 @@
 // The MAVLink sink's cost per frame interval (every message of a profile framed and handed to a
 // link), against its peer in the same process: the estimate CSV row the live program also writes.
+// And MAVLink 2 signing's cost per message, against the same message framed or parsed unsigned.
 // Estimates are the bundled sample's, replayed once up front.
 #include <benchmark/benchmark.h>
 
 #include <vector>
 
+#include "egoflow/mavlink/connection.hpp"
+#include "egoflow/mavlink/signing.hpp"
 #include "egoflow/mavlink/sink.hpp"
 #include "egoflow/runtime/estimate_csv.hpp"
 #include "egoflow/runtime/recording_sources.hpp"
@@ -39,7 +42,9 @@ void BM_MavlinkSink(benchmark::State& state) {
   std::size_t bytes = 0;
   mavlink::SinkOptions opt;
   opt.profile = mavlink::Profile(state.range(0));
-  auto sink = mavlink::mavlink_sink(std::make_unique<CountingLink>(&bytes), opt);
+  mavlink::ConnectionOptions co;
+  if (state.range(1)) co.signing_key = mavlink::key_from_passphrase("bench");  // signed, timestamp not kept
+  auto sink = mavlink::mavlink_sink(std::make_shared<mavlink::Connection>(std::make_unique<CountingLink>(&bytes), co), opt);
   std::size_t k = 0;
   for (auto _ : state) {
     sink->write(est[k]);
@@ -50,9 +55,50 @@ void BM_MavlinkSink(benchmark::State& state) {
   state.counters["bytes_per_s_at_30fps"] = double(bytes) / double(state.iterations()) * 30.0;
 }
 BENCHMARK(BM_MavlinkSink)
-    ->Arg(int(mavlink::Profile::px4))
-    ->Arg(int(mavlink::Profile::ardupilot))
-    ->Arg(int(mavlink::Profile::all));
+    ->ArgNames({"profile", "signed"})
+    ->Args({int(mavlink::Profile::px4), 0})
+    ->Args({int(mavlink::Profile::ardupilot), 0})
+    ->Args({int(mavlink::Profile::all), 0})
+    ->Args({int(mavlink::Profile::px4), 1})
+    ->Args({int(mavlink::Profile::all), 1});
+
+// One message framed: unsigned (the peer), and signed (SHA-256 through libcrypto): the signing's
+// own cost per message is the difference. OPTICAL_FLOW_RAD, the px4 profile's largest per-frame message.
+void BM_Frame(benchmark::State& state) {
+  const bool sign = state.range(0) != 0;
+  mavlink::FlowReport r = mavlink::make_report(estimates()[10], mavlink::SinkOptions{}.camera_R_body);
+  const mavlink::Payload p = mavlink::pack_optical_flow_rad(r, 0);
+  mavlink::Signer signer(mavlink::key_from_passphrase("bench"));
+  std::uint8_t out[mavlink::kMaxFrame];
+  std::uint64_t ts = mavlink::signing_clock_now();
+  std::uint8_t seq = 0;
+  for (auto _ : state) {
+    const std::size_t n = sign ? mavlink::encode_v2_signed(out, seq++, 1, 191, mavlink::msg::optical_flow_rad, p, signer, 0, ++ts)
+                               : mavlink::encode_v2(out, seq++, 1, 191, mavlink::msg::optical_flow_rad, p);
+    benchmark::DoNotOptimize(n);
+    benchmark::DoNotOptimize(out);
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_Frame)->Arg(0)->Arg(1);
+
+// One message parsed: without a key (the peer), and with its signature checked.
+void BM_Parse(benchmark::State& state) {
+  const bool verify = state.range(0) != 0;
+  mavlink::FlowReport r = mavlink::make_report(estimates()[10], mavlink::SinkOptions{}.camera_R_body);
+  mavlink::Signer signer(mavlink::key_from_passphrase("bench"));
+  std::uint8_t frame[mavlink::kMaxFrame];
+  const std::size_t n = mavlink::encode_v2_signed(frame, 0, 1, 191, mavlink::msg::optical_flow_rad,
+                                                  mavlink::pack_optical_flow_rad(r, 0), signer, 0, 1);
+  mavlink::Parser parser;
+  if (verify) parser.verify_with(&signer);
+  std::size_t good = 0;
+  for (auto _ : state)
+    parser.feed(frame, n, [&](const mavlink::Packet& pk) { good += pk.signature != mavlink::Packet::Signature::bad; });
+  if (good != state.iterations()) state.SkipWithError("a frame did not parse");
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_Parse)->Arg(0)->Arg(1);
 
 void BM_CsvRow(benchmark::State& state) {
   const auto& est = estimates();
