@@ -62,7 +62,7 @@ BENCHMARK(BM_MavlinkSink)
     ->Args({int(mavlink::Profile::px4), 1})
     ->Args({int(mavlink::Profile::all), 1});
 
-// One message framed: unsigned (the peer), and signed (SHA-256 through libcrypto): the signing's
+// One message framed: unsigned (the peer), and signed (SHA-256, Nettle): the signing's
 // own cost per message is the difference. OPTICAL_FLOW_RAD, the px4 profile's largest per-frame message.
 void BM_Frame(benchmark::State& state) {
   const bool sign = state.range(0) != 0;
@@ -95,7 +95,7 @@ void BM_Parse(benchmark::State& state) {
   std::size_t good = 0;
   for (auto _ : state)
     parser.feed(frame, n, [&](const mavlink::Packet& pk) { good += pk.signature != mavlink::Packet::Signature::bad; });
-  if (good != state.iterations()) state.SkipWithError("a frame did not parse");
+  if (good != std::size_t(state.iterations())) state.SkipWithError("a frame did not parse");
   state.SetItemsProcessed(state.iterations());
 }
 BENCHMARK(BM_Parse)->Arg(0)->Arg(1);

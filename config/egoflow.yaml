@@ -39,10 +39,21 @@ attitude:
 output:
   csv: stdout                             # stdout, none or a file
   udp: none                               # e.g. 192.168.1.10:14600: one CSV line per frame
-  mavlink: none                           # serial:/dev/ttyAMA0:921600, udp:HOST:PORT, udpin:0.0.0.0:14550, file:PATH
+  mavlink: none                           # serial:/dev/ttyAMA0:921600, udp:HOST:PORT, file:PATH, or
+                                          # udpin:127.0.0.1:14550 (bind to the autopilot link's address,
+                                          # not 0.0.0.0: anyone on that network could be the autopilot)
   mavlink_profile: all                    # px4, ardupilot or all (docs/mavlink.md)
                                           # gyro/range/attitude source "mavlink": the autopilot's, on this link
+  mavlink_signing_key: none               # or a file (mode 600): a passphrase or hex:<64 digits>; sign
+                                          # everything, take only signed packets (docs/mavlink.md)
+  mavlink_signing_link_id: 0
+  mavlink_signing_timestamp_file: /var/lib/egoflow/mavlink.timestamp  # kept across restarts
   status: auto                            # a status line on a terminal
+
+mavlink:
+  # The autopilot: the first autopilot HEARTBEAT's system id unless set; its component (1: AUTOPILOT1).
+  # autopilot_system_id: 1
+  autopilot_component_id: 1
 
 record:
   dir: none                               # or a directory: the whole run as a recording

@@ -42,7 +42,7 @@ fi
 
 # Target side: the sysroot. The -dev packages egoflow builds against (the same list as install-deps.sh
 # minus the host-only tools), plus the C and C++ runtime.
-target_pkgs=(libc6-dev libstdc++-12-dev linux-libc-dev libeigen3-dev catch2 libcli11-dev libyaml-cpp-dev libssl-dev libopencv-dev libgpiod-dev
+target_pkgs=(libc6-dev libstdc++-12-dev linux-libc-dev libeigen3-dev catch2 libcli11-dev libyaml-cpp-dev nettle-dev libopencv-dev libgpiod-dev
              libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libx264-dev)
 sources=()
 for f in /etc/apt/sources.list /etc/apt/sources.list.d/*.list /etc/apt/sources.list.d/*.sources; do

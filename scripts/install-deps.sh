@@ -3,7 +3,7 @@
 # Nothing is downloaded at configure or build time; this script is the only install step.
 set -euo pipefail
 pkgs=(build-essential cmake pkg-config git
-      libeigen3-dev catch2 libcli11-dev libbenchmark-dev libyaml-cpp-dev libssl-dev
+      libeigen3-dev catch2 libcli11-dev libbenchmark-dev libyaml-cpp-dev nettle-dev
       libopencv-dev libgpiod-dev
       libavcodec-dev libavformat-dev libavutil-dev libswscale-dev libx264-dev
       linux-libc-dev python3-matplotlib clang libclang-rt-14-dev clang-format

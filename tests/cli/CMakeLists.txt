@@ -123,6 +123,15 @@ if(TARGET egoflow_live)
   # A directory that holds a recording is not recorded over.
   egoflow_expect_exit(cli_record_refuses_a_recording EXIT 2 EXPECT "holds a recording already \\(600 frames\\): record into a new directory"
                       COMMAND ${EGOFLOW_TEST_TOOL} record ${_sample} -c ${_live_cfg})
+  # MAVLink trust (issue 29): udpin on every interface without a key is warned about; a key file
+  # others may read is refused, naming it.
+  egoflow_expect_exit(cli_live_warns_udpin_everywhere EXIT 0
+                      EXPECT "warning: mavlink udpin:0.0.0.0:[0-9]+ listens on every interface without a signing key"
+                      COMMAND ${EGOFLOW_TEST_TOOL} live -c ${_live_cfg} --csv none --mavlink udpin:0.0.0.0:14951)
+  set(_open_key ${CMAKE_CURRENT_BINARY_DIR}/open.key)
+  egoflow_expect_exit(cli_signing_key_open_refused EXIT 2
+                      EXPECT "open.key: the MAVLink signing key is open to others than its owner \\(mode 644\\): expected mode 600"
+                      COMMAND sh -c "printf abc > ${_open_key} && chmod 644 ${_open_key} && exec \"$0\" replay ${_sample} -q -o /dev/null --mavlink file:/dev/null --mavlink-signing-key ${_open_key}" ${EGOFLOW_TEST_TOOL})
   add_test(NAME cli_sensors_gyro_file COMMAND egoflow sensors --gyro file:${_sample}/gyro.csv --count 3)
   set_tests_properties(cli_sensors_gyro_file PROPERTIES PASS_REGULAR_EXPRESSION "t_s,wx_rps,wy_rps,wz_rps\n-0\\.500000,")
   add_test(NAME cli_sensors_range_file COMMAND egoflow sensors --range file:${_sample}/range.csv -n 2)

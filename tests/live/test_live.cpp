@@ -316,6 +316,24 @@ TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][co
   check("gyro:\n  camera_R_gyro: [1, 0, 0, 0, 1, 0, 0, 0]\n", "expected 9 numbers");
   check("gyro:\n  camera_R_gyro: [2, 0, 0, 0, 1, 0, 0, 0, 1]\n", "rotation matrix");
   check("camera:\n  camera_R_body: [0, 1, 0, 1, 0, 0, 0, 0, 1]\n", "c.yaml:2: camera_R_body: expected a rotation matrix");
+  // Who may talk on the MAVLink link (issue 29).
+  CHECK(ex.mavlink_signing_key.empty());
+  CHECK(ex.mavlink_signing_timestamp_file == "/var/lib/egoflow/mavlink.timestamp");
+  CHECK(ex.autopilot_system_id == -1);
+  CHECK(ex.autopilot_component_id == 1);
+  check("output:\n  mavlink_signing_link_id: 256\n", "c.yaml:2: mavlink_signing_link_id: expected a whole number from 0 to 255");
+  check("mavlink:\n  autopilot_system_id: 0\n", "c.yaml:2: autopilot_system_id: expected a whole number from 1 to 255");
+  check("mavlink:\n  autopilot_component_id: 1.5\n", "autopilot_component_id: expected a whole number");
+  {
+    const std::string path = dir + "/sign.yaml";
+    std::ofstream(path) << "output:\n  mavlink_signing_key: /etc/egoflow/k\n  mavlink_signing_link_id: 4\nmavlink:\n  "
+                           "autopilot_system_id: 7\n  autopilot_component_id: 2\n";
+    const live::LiveConfig c = live::read_config(path);
+    CHECK(c.mavlink_signing_key == "/etc/egoflow/k");
+    CHECK(c.mavlink_signing_link_id == 4);
+    CHECK(c.autopilot_system_id == 7);
+    CHECK(c.autopilot_component_id == 2);
+  }
   {
     const std::string path = dir + "/mount.yaml";
     std::ofstream(path) << "camera:\n  camera_R_body: [1, 0, 0, 0, 1, 0, 0, 0, 1]\n";

@@ -2,14 +2,17 @@
 // MAVLink 2 message signing (mavlink.io, "Message Signing"): a signed frame carries the
 // incompatibility flag 0x01 and 13 more bytes — the link id, a 48-bit timestamp in 10-µs units
 // since 2015-01-01 00:00 UTC, and the first 48 bits of SHA-256(key + header + payload + CRC + link id
-// + timestamp). SHA-256 is OpenSSL's libcrypto (on every Debian and Raspberry Pi OS system), not
-// written here. What a receiver accepts (replay protection per stream) is the Connection's.
+// + timestamp). SHA-256 is GNU Nettle's (libnettle, GnuTLS's crypto library: on every Debian and
+// Raspberry Pi OS system, and a quarter of a megabyte where OpenSSL's libcrypto added 1.5 MB to the
+// tool's resident memory), not written here. What a receiver accepts (replay protection per
+// stream) is the Connection's.
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <string>
 
-struct evp_md_ctx_st;  // OpenSSL's EVP_MD_CTX, kept out of this header
+struct sha256_ctx;  // Nettle's, kept out of this header
 
 namespace egoflow::mavlink {
 
@@ -29,11 +32,11 @@ constexpr std::uint64_t kSigningTicksPerS = 100000;  ///< 10-µs units
 /// The wall clock (CLOCK_REALTIME) on the signing timescale.
 std::uint64_t signing_clock_now() noexcept;
 
-/// Signs and checks frames under one key. One digest context, reused: no allocation per frame.
-/// Not thread-safe (the Connection holds it under its lock).
+/// Signs and checks frames under one key: the digest's state after the key, copied for each frame
+/// (no allocation per frame). Not thread-safe (the Connection holds it under its lock).
 class Signer {
  public:
-  explicit Signer(const SigningKey& key);  ///< throws std::runtime_error if libcrypto has no SHA-256
+  explicit Signer(const SigningKey& key);
   ~Signer();
   Signer(const Signer&) = delete;
   Signer& operator=(const Signer&) = delete;
@@ -44,9 +47,8 @@ class Signer {
   bool verify(const std::uint8_t* frame, std::size_t n) noexcept;
 
  private:
-  bool digest48(const std::uint8_t* frame, std::size_t n_signed, std::uint8_t out[6]) noexcept;
-  SigningKey key_;
-  evp_md_ctx_st* ctx_ = nullptr;
+  void digest48(const std::uint8_t* frame, std::size_t n_signed, std::uint8_t out[6]) const noexcept;
+  std::unique_ptr<sha256_ctx> keyed_;  // SHA-256's state after the 32 key bytes
 };
 
 }  // namespace egoflow::mavlink

@@ -1,14 +1,13 @@
 #include "egoflow/mavlink/signing.hpp"
 
 #include <fcntl.h>
-#include <openssl/evp.h>
+#include <nettle/sha2.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
 #include <ctime>
-#include <stdexcept>
 
 #include "egoflow/runtime/source.hpp"
 
@@ -18,9 +17,10 @@ using runtime::SourceError;
 
 SigningKey key_from_passphrase(const std::string& passphrase) {
   SigningKey k;
-  unsigned int n = 0;
-  if (!EVP_Digest(passphrase.data(), passphrase.size(), k.bytes.data(), &n, EVP_sha256(), nullptr) || n != k.bytes.size())
-    throw std::runtime_error("libcrypto: SHA-256 failed");
+  sha256_ctx ctx;
+  sha256_init(&ctx);
+  sha256_update(&ctx, passphrase.size(), reinterpret_cast<const std::uint8_t*>(passphrase.data()));
+  sha256_digest(&ctx, k.bytes.size(), k.bytes.data());
   return k;
 }
 
@@ -71,22 +71,17 @@ std::uint64_t signing_clock_now() noexcept {
   return std::uint64_t(s) * kSigningTicksPerS + std::uint64_t(ts.tv_nsec / 10000);
 }
 
-Signer::Signer(const SigningKey& key) : key_(key), ctx_(EVP_MD_CTX_new()) {
-  if (!ctx_) throw std::runtime_error("libcrypto: no digest context");
+Signer::Signer(const SigningKey& key) : keyed_(std::make_unique<sha256_ctx>()) {
+  sha256_init(keyed_.get());
+  sha256_update(keyed_.get(), key.bytes.size(), key.bytes.data());
 }
 
-Signer::~Signer() { EVP_MD_CTX_free(ctx_); }
+Signer::~Signer() = default;
 
-bool Signer::digest48(const std::uint8_t* frame, std::size_t n_signed, std::uint8_t out[6]) noexcept {
-  unsigned char md[EVP_MAX_MD_SIZE];
-  unsigned int len = 0;
-  // The signed bytes: the whole frame but the 6 signature bytes themselves.
-  const bool ok = EVP_DigestInit_ex(ctx_, EVP_sha256(), nullptr) &&
-                  EVP_DigestUpdate(ctx_, key_.bytes.data(), key_.bytes.size()) && EVP_DigestUpdate(ctx_, frame, n_signed - 6) &&
-                  EVP_DigestFinal_ex(ctx_, md, &len) && len >= 6;
-  if (!ok) std::memset(md, 0, 6);
-  std::memcpy(out, md, 6);
-  return ok;
+void Signer::digest48(const std::uint8_t* frame, std::size_t n_signed, std::uint8_t out[6]) const noexcept {
+  sha256_ctx ctx = *keyed_;
+  sha256_update(&ctx, n_signed - 6, frame);  // the whole frame but the 6 signature bytes themselves
+  sha256_digest(&ctx, 6, out);               // Nettle truncates: the first 48 bits
 }
 
 std::size_t Signer::sign(std::uint8_t* frame, std::size_t n, std::uint8_t link_id, std::uint64_t timestamp) noexcept {
@@ -100,7 +95,7 @@ std::size_t Signer::sign(std::uint8_t* frame, std::size_t n, std::uint8_t link_i
 bool Signer::verify(const std::uint8_t* frame, std::size_t n) noexcept {
   if (n < kSignatureBlock + 12) return false;
   std::uint8_t want[6];
-  if (!digest48(frame, n, want)) return false;
+  digest48(frame, n, want);
   unsigned diff = 0;  // compared in constant time
   for (int i = 0; i < 6; ++i) diff |= unsigned(want[i] ^ frame[n - 6 + std::size_t(i)]);
   return diff == 0;
