@@ -106,7 +106,7 @@ cmake -S . -B "$build" -DCMAKE_TOOLCHAIN_FILE="cmake/toolchains/$toolchain.cmake
 exclude='^(core_strict_|format_check|cli_sim_replay$|test_live_mavlink:the autopilot as gyro, attitude and range over MAVLink: the same estimates|test_live:Latency frame to output|test_sim:a still camera with the Pi encoder)'
 if [ "$mode" = subset ]; then
   tests=(test_core test_ransac_scalar test_allocation test_pipeline test_pipeline_allocation test_recording test_runtime
-         test_block_matcher test_h264_vectors test_mavlink)
+         test_block_matcher test_h264_vectors test_mavlink test_signing)
   targets=("${tests[@]}" egoflow egoflow_h264_plugin)
   # One goal (CMake's top-level Makefile builds several goals one after the other).
   cmake "$build" -DEGOFLOW_BUILD_SUBSET="$(IFS=';'; echo "${targets[*]}")" >/dev/null
