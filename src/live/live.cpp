@@ -155,13 +155,20 @@ class LinkStream final : public runtime::SampleStream<Sample> {
     h.rate_hz =
         state_->n > 1 && state_->t_last > state_->t_first ? double(state_->n - 1) / (state_->t_last - state_->t_first) : 0;
     const double now = link_->now_s();
+    // Nothing heard while signed packets are dropped: say why (a key or clock mismatch).
+    const std::string dropped = state_->n == 0 && (lh.unsigned_packets || lh.bad_signatures || lh.too_far_ahead)
+                                    ? " (dropped " + std::to_string(lh.unsigned_packets) + " unsigned, " +
+                                          std::to_string(lh.bad_signatures) + " bad signatures, " +
+                                          std::to_string(lh.too_far_ahead) +
+                                          " too far ahead: the same signing key on both ends? the clocks right?)"
+                                    : "";
     if (lh.autopilot_sysid < 0)
-      h.status = "no heartbeat";
+      h.status = "no heartbeat" + dropped;
     else if (state_->n == 0 && std::is_same_v<Sample, RangeSample> && lh.wrong_orientation > 0)
       h.status = "wrong orientation (" + std::to_string(lh.wrong_orientation) +
                  " DISTANCE_SENSOR messages not facing down: the range finder's orientation must be 25, downward)";
     else if (state_->n == 0)
-      h.status = "no samples from the autopilot";
+      h.status = "no samples from the autopilot" + dropped;
     else if (now - state_->t_last > 0.5)
       h.status = "stale (last sample " + std::to_string(now - state_->t_last).substr(0, 4) + " s ago)";
     else if (state_->n > 20 && h.rate_hz < min_rate_hz_)

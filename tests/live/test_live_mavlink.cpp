@@ -340,6 +340,24 @@ TEST_CASE("a signed link under attack: forgeries dropped and counted, the estima
   CHECK(g.yaw < 0.002);
 }
 
+TEST_CASE("a key on egoflow's side only: nothing is taken, and the streams say why", "[live][mavlink]") {
+  const std::string rec = testing::make_temp_dir("live_mav_unsigned");
+  testing::write_recording(rec, kLinkFlight, 1.5);
+  const std::string out = testing::make_temp_dir("live_mav_unsigned_out");
+  const std::string key_file = out + "/mavlink.key";
+  std::ofstream(key_file) << "a passphrase the autopilot does not have\n";
+  ::chmod(key_file.c_str(), 0600);
+  FakeAutopilot ap(rec, testing::free_udp_port());  // unsigned
+  ap.junk = false;
+  const live::LiveSummary s = run_against(ap, rec, "gyro range", "all", "none", key_file);
+  INFO("gyro " << s.gyro_status << ", link " << s.mavlink_status);
+  CHECK_THAT(s.gyro_status, Catch::StartsWith("no heartbeat (dropped ") && Catch::Contains("the same signing key on both ends?"));
+  CHECK(s.gyro_samples == 0);
+  CHECK(s.pipeline.valid == 0);
+  CHECK_THAT(s.mavlink_status, Catch::StartsWith("no heartbeat") && Catch::Contains(" unsigned, 0 bad signatures"));
+  CHECK(ap.timesync_answers == 0);
+}
+
 TEST_CASE("an autopilot that goes silent: the run goes on and says so", "[live][mavlink]") {
   const std::string rec = testing::make_temp_dir("live_mav_silent");
   testing::write_recording(rec, kLinkFlight, 2.0);
