@@ -249,6 +249,14 @@ Agreement agreement_with_files(const std::string& rec, const std::string& live_c
   return g;
 }
 
+// A MAVLink signing key file as egoflow takes it (mode 600).
+std::string write_key_file(const std::string& dir, const std::string& text) {
+  const std::string path = dir + "/mavlink.key";
+  std::ofstream(path) << text;
+  ::chmod(path.c_str(), 0600);
+  return path;
+}
+
 // `egoflow live` on the recording as a paced camera, the named sensors from the fake autopilot.
 live::LiveSummary run_against(FakeAutopilot& ap, const std::string& rec, const std::string& from_link,
                               const std::string& profile = "all", const std::string& csv = "none",
@@ -308,9 +316,7 @@ TEST_CASE("a signed link under attack: forgeries dropped and counted, the estima
   const std::string rec = testing::make_temp_dir("live_mav_signed");
   testing::write_recording(rec, kLinkFlight, 3.0);
   const std::string out = testing::make_temp_dir("live_mav_signed_out");
-  const std::string key_file = out + "/mavlink.key";
-  std::ofstream(key_file) << "hex:" << std::string(64, 'a') << "\n";
-  ::chmod(key_file.c_str(), 0600);
+  const std::string key_file = write_key_file(out, "hex:" + std::string(64, 'a') + "\n");
   FakeAutopilot ap(rec, testing::free_udp_port());
   ap.key = read_signing_key(key_file);
   ap.attacks = true;
@@ -344,9 +350,7 @@ TEST_CASE("a key on egoflow's side only: nothing is taken, and the streams say w
   const std::string rec = testing::make_temp_dir("live_mav_unsigned");
   testing::write_recording(rec, kLinkFlight, 1.5);
   const std::string out = testing::make_temp_dir("live_mav_unsigned_out");
-  const std::string key_file = out + "/mavlink.key";
-  std::ofstream(key_file) << "a passphrase the autopilot does not have\n";
-  ::chmod(key_file.c_str(), 0600);
+  const std::string key_file = write_key_file(out, "a passphrase the autopilot does not have\n");
   FakeAutopilot ap(rec, testing::free_udp_port());  // unsigned
   ap.junk = false;
   const live::LiveSummary s = run_against(ap, rec, "gyro range", "all", "none", key_file);
