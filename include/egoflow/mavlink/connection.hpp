@@ -103,6 +103,13 @@ class Connection {
   void on_range(std::function<void(const RangeSample&)> f);
 
   LinkHealth health() const;
+  /// What the sink needs each frame, without copying the health's strings.
+  struct Clock {
+    bool synced = false;
+    double offset_s = 0;  ///< autopilot clock − sensor clock
+    double imu_temperature_c = std::numeric_limits<double>::quiet_NaN();
+  };
+  Clock clock() const;
   /// The autopilot's yaw (rad from north, its ATTITUDE or ATTITUDE_QUATERNION) at sensor time t:
   /// interpolated between its samples, or extrapolated from the last two by at most 0.2 s; false
   /// when there is none that close.

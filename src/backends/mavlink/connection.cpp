@@ -272,6 +272,11 @@ void Connection::note_ned_withheld() {
   ++health_.ned_withheld;
 }
 
+Connection::Clock Connection::clock() const {
+  std::lock_guard<std::mutex> l(m_);
+  return Clock{health_.synced, health_.offset_s, health_.imu_temperature_c};
+}
+
 LinkHealth Connection::health() const {
   std::lock_guard<std::mutex> l(m_);
   return health_;

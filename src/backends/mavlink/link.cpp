@@ -8,6 +8,7 @@
 
 #include <cerrno>
 #include <cstring>
+#include <mutex>
 
 #include "egoflow/runtime/registry.hpp"
 
@@ -52,8 +53,15 @@ class UdpLink final : public Link {
   }
   ~UdpLink() override { ::close(fd_); }
   bool send(const std::uint8_t* p, std::size_t n) override {
-    if (peer_len_ == 0) return false;  // udpin: nobody has spoken yet
-    return ::sendto(fd_, p, n, MSG_DONTWAIT, reinterpret_cast<const sockaddr*>(&peer_), peer_len_) == ssize_t(n);
+    sockaddr_storage to;
+    socklen_t to_len;
+    {
+      std::lock_guard<std::mutex> l(peer_m_);
+      to = peer_;
+      to_len = peer_len_;
+    }
+    if (to_len == 0) return false;  // udpin: nobody has spoken yet
+    return ::sendto(fd_, p, n, MSG_DONTWAIT, reinterpret_cast<const sockaddr*>(&to), to_len) == ssize_t(n);
   }
   std::size_t receive(std::uint8_t* p, std::size_t n, Address& from_address) override {
     sockaddr_storage from{};
@@ -62,6 +70,7 @@ class UdpLink final : public Link {
     if (got <= 0) return 0;
     from_address.size = std::uint8_t(std::min<std::size_t>(len, from_address.bytes.size()));
     std::memcpy(from_address.bytes.data(), &from, from_address.size);
+    std::lock_guard<std::mutex> l(peer_m_);
     if (listen_ && !pinned_) {  // reply to whoever sent last (what MAVProxy and mavlink-router do)
       peer_ = from;
       peer_len_ = len;
@@ -70,6 +79,7 @@ class UdpLink final : public Link {
   }
   void send_only_to(const Address& to) override {
     if (!listen_ || to.size == 0) return;
+    std::lock_guard<std::mutex> l(peer_m_);
     peer_ = sockaddr_storage{};
     std::memcpy(&peer_, to.bytes.data(), to.size);
     peer_len_ = to.size;
@@ -79,6 +89,7 @@ class UdpLink final : public Link {
  private:
   int fd_ = -1;
   bool listen_, pinned_ = false;
+  std::mutex peer_m_;  // the peer: receive() and send() run on the reader's and the sink's threads
   sockaddr_storage peer_{};
   socklen_t peer_len_ = 0;
 };

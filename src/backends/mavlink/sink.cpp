@@ -220,7 +220,7 @@ class MavlinkSink final : public runtime::Sink {
     const bool have_yaw = ardu && conn_->autopilot_yaw(e.t_s - 0.5 * e.dt_s, yaw);
     FlowReport r = make_report(e, opt_.camera_R_body, have_yaw ? &yaw : nullptr);
     // On the autopilot's clock once a TIMESYNC exchange has given the offset (else the sensor's).
-    const LinkHealth h = conn_->health();
+    const Connection::Clock h = conn_->clock();
     if (h.synced) r.time_usec = std::uint64_t(std::max<std::int64_t>(0, std::llround((e.t_s + h.offset_s) * 1e6)));
     r.temperature_c = float(opt_.temperature_c ? opt_.temperature_c() : h.imu_temperature_c);
     if (px4) send(msg::optical_flow_rad, pack_optical_flow_rad(r, opt_.sensor_id));
