@@ -31,7 +31,7 @@ if(TARGET egoflow)
   endif()
 endif()
 
-egoflow_test(test_core SOURCES test_geometry.cpp test_ransac.cpp test_tilted_ground.cpp test_encoder_noise.cpp test_interval_fit.cpp
+egoflow_test(test_core SOURCES test_geometry.cpp test_lie_groups.cpp test_ransac.cpp test_tilted_ground.cpp test_encoder_noise.cpp test_interval_fit.cpp
                       test_filters.cpp test_rectification.cpp)
 # The RANSAC tests again on the scalar fallback of the vector-extension loops.
 egoflow_test(test_ransac_scalar SOURCES test_ransac.cpp)
