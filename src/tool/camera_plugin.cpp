@@ -6,6 +6,7 @@
 #include "camera_module.hpp"
 #include "egoflow/ffmpeg/encoding_source.hpp"
 #include "egoflow/v4l2/capture.hpp"
+#include "modules.hpp"
 
 namespace egoflow::tool {
 
@@ -50,7 +51,7 @@ std::unique_ptr<runtime::MotionSource> open_camera(const std::string& device, co
 
 }  // namespace egoflow::tool
 
-extern "C" __attribute__((visibility("default"))) const void* egoflow_camera_module() {
+extern "C" __attribute__((visibility("default"))) const void* egoflow_camera_module_v2(const char* tool_version) {
   static const egoflow::tool::CameraModule m{&egoflow::tool::open_camera};
-  return &m;
+  return egoflow::tool::same_version(tool_version) ? &m : nullptr;
 }

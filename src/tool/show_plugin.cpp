@@ -14,6 +14,7 @@
 #include "egoflow/opencv/frame_source.hpp"
 #include "egoflow/runtime/recording_sources.hpp"
 #include "egoflow/solvers/procrustes.hpp"
+#include "modules.hpp"
 #include "show_module.hpp"
 
 namespace egoflow::tool {
@@ -159,7 +160,7 @@ std::size_t show(const ShowOptions& o) {
 
 }  // namespace egoflow::tool
 
-extern "C" __attribute__((visibility("default"))) const void* egoflow_show_module() {
+extern "C" __attribute__((visibility("default"))) const void* egoflow_show_module_v2(const char* tool_version) {
   static const egoflow::tool::ShowModule m{&egoflow::tool::show};
-  return &m;
+  return egoflow::tool::same_version(tool_version) ? &m : nullptr;
 }
