@@ -137,7 +137,7 @@ class RecordFrames {
     if (pts_) std::fclose(pts_), std::fclose(vec_);
     if (fd_pts_ >= 0) ::close(fd_pts_), ::close(fd_vec_);
   }
-  static std::size_t bytes() { return egoflow::InlineVectorLayout{480, 480, 16}.bytes_per_frame(); }
+  static std::size_t bytes() { return egoflow::InlineVectorLayout::h264(480, 480).bytes_per_frame(); }
   void frame() {
     t_ += 1.0 / 30;
     if (kind_ == FrameWriter::egoflow) {

@@ -20,7 +20,7 @@ int main(int argc, char** argv) {
   opt.vectors_path = "-";  // stdin; a FIFO's path works too
   try {
     const auto source = egoflow::pi::open_raspivid(opt, cam);  // frames stamped on arrival (no -pts)
-    const egoflow::InlineVectorLayout layout{cam.width_px, cam.height_px, 16};
+    const auto layout = egoflow::InlineVectorLayout::h264(cam.width_px, cam.height_px);
     egoflow::FieldFitWorkspace<float> ws(layout.blocks());
     egoflow::runtime::MotionFrame frame;
     std::size_t frames = 0, fitted = 0;

@@ -19,7 +19,7 @@ int main(int argc, char** argv) {
     egoflow::EgoMotionOptions opt;
     opt.camera = rec::read_camera_yaml(dir + "/camera.yaml");  // intrinsics, size, rate
     const std::vector<double> frame_t = rec::read_frames_pts(dir + "/frames.pts");
-    const egoflow::InlineVectorLayout layout{opt.camera.width_px, opt.camera.height_px, 16};
+    const auto layout = egoflow::InlineVectorLayout::h264(opt.camera.width_px, opt.camera.height_px);
     rec::InlineVectorReader vectors(dir + "/vectors.bin", layout);  // frame 0 has no vectors
     rec::CsvReader gyro(dir + "/gyro.csv", rec::gyro_header()), range(dir + "/range.csv", rec::range_header());
     egoflow::EgoMotionEstimator<float> est(opt);  // float, as on the Pi; allocates here only

@@ -367,7 +367,7 @@ class PyEstimator {
       for (int i = 0; i < 3; ++i)
         for (int j = 0; j < 3; ++j) o.camera_R_gyro(i, j) = R.at(i, j);
     }
-    o.max_vectors = std::max(o.max_vectors, 4 * layout_.blocks());  // partitions: up to four 8×8 per block
+    o.max_vectors = std::max(o.max_vectors, layout_.max_partition_vectors());
     if (single_precision)
       f_ = std::make_unique<EgoMotionEstimator<float>>(o);
     else
@@ -627,6 +627,7 @@ PYBIND11_MODULE(egoflow, m) {
       },
       py::arg("columns"), "A dict of arrays (replay()'s) as a pandas DataFrame (needs pandas: python3-pandas).");
   m.attr("raspivid_dtype") = raspivid_dtype();
+  m.attr("GYRO_LEAD_S") = runtime::kGyroLead_s;  // replay reads the gyro this far past each frame
 
   py::class_<CameraModel<double>>(m, "Camera", "A pinhole camera with OpenCV's distortion model (camera.yaml).")
       .def(py::init([](int w, int h, double fx, double fy, double cx, double cy, double fps) {

@@ -252,11 +252,11 @@ TEST_CASE("Minimal solvers reject coincident points and are exact", "[solvers]")
 }
 
 TEST_CASE("Raspivid inline layout: extra column skipped, little-endian SAD", "[field]") {
-  InlineVectorLayout layout{480, 480, 16};
+  InlineVectorLayout layout = InlineVectorLayout::h264(480, 480);
   REQUIRE(layout.mb_cols() == 30);
   REQUIRE(layout.stride_records() == 31);
   REQUIRE(layout.bytes_per_frame() == 31 * 30 * 4);
-  InlineVectorLayout odd{1640, 1232, 16};
+  InlineVectorLayout odd = InlineVectorLayout::h264(1640, 1232);
   CHECK(odd.mb_cols() == 103);  // ceil(1640/16)
   CHECK(odd.mb_rows() == 77);
   std::vector<std::uint8_t> buf(layout.bytes_per_frame(), 0);

@@ -3,8 +3,9 @@
     PYTHONPATH=build/python python3 examples/python/frame_by_frame.py data/sample
 
 Reads a recording (camera.yaml, frames.pts, vectors.bin in the Pi's raspivid -x layout, the sensor
-CSVs) and feeds egoflow.EgoMotionEstimator in time order: before each frame the gyro up to 20 ms
-past it (its samples must cover the interval), attitude and range up to the frame. That is what
+CSVs) and feeds egoflow.EgoMotionEstimator in time order: before each frame the gyro up to
+egoflow.GYRO_LEAD_S (20 ms) past it (its samples must cover the interval), attitude and range up to
+the frame. That is what
 egoflow.replay does in C++, so the estimates are the same."""
 import os
 import sys
@@ -29,7 +30,7 @@ def feed_like_replay(est, rec, fields, field_of=lambda f: f):
     gi = ai = ri = 0
     out = []
     for k, t in enumerate(rec["frame_t_s"][: len(fields) + 1]):
-        gj = np.searchsorted(g["t_s"], t + 0.02, side="right")
+        gj = np.searchsorted(g["t_s"], t + egoflow.GYRO_LEAD_S, side="right")
         est.add_gyro(g["t_s"][gi:gj], g["wx_rps"][gi:gj], g["wy_rps"][gi:gj], g["wz_rps"][gi:gj])
         aj = np.searchsorted(a["t_s"], t, side="right")
         est.add_attitude(a["t_s"][ai:aj], a["roll_rad"][ai:aj], a["pitch_rad"][ai:aj])

@@ -51,16 +51,13 @@ template <class S>
 RunSummary run(const CameraModel<double>& cam, PipelineSources& src, const PipelineOptions& opt,
                const EstimateCallback& on_estimate, const ProgressCallback& progress, const std::atomic<bool>* stop) {
   RunSummary summary;
-  const InlineVectorLayout layout{cam.width_px, cam.height_px, 16};
+  const InlineVectorLayout layout = InlineVectorLayout::h264(cam.width_px, cam.height_px);
   EgoMotionOptions eo = opt.estimator;
   eo.camera = cam;
-  eo.max_vectors = std::max(eo.max_vectors, 4 * layout.blocks());  // partitions: up to four 8×8 per block
+  eo.max_vectors = std::max(eo.max_vectors, layout.max_partition_vectors());
   SensorFeed feed(src);
   EgoMotionEstimator<S> est(eo);
   std::vector<MotionVector<S>> converted(opt.single_precision ? 0 : eo.max_vectors);
-  // The gyro is read slightly past the frame (its samples must cover the interval, as a live
-  // program waits a few ms for them); range and attitude strictly up to the frame time (causal).
-  const double gyro_lead_s = 0.02;
   MotionFrame frame;
   std::size_t k = 0;
   bool first = true;
@@ -81,7 +78,7 @@ RunSummary run(const CameraModel<double>& cam, PipelineSources& src, const Pipel
   };
   while (!(stop && *stop) && src.motion->next(frame)) {
     ++summary.frames;
-    feed.feed_until(est, frame.t_s + gyro_lead_s - eo.gyro_time_offset_s, frame.t_s);
+    feed.feed_until(est, frame.t_s + kGyroLead_s - eo.gyro_time_offset_s, frame.t_s);  // the gyro a little past
     EgoMotionEstimate e;
     if (first) {
       est.update_without_field(frame.t_s, Status::first_frame);

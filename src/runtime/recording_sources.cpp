@@ -44,7 +44,7 @@ class InlineVectorSource final : public MotionSource {
                      std::string warning = {})
       : times_(times),
         warning_(std::move(warning)),
-        reader_(dir + "/vectors.bin", InlineVectorLayout{cam.width_px, cam.height_px, 16}, indexed ? &cut_ : nullptr) {
+        reader_(dir + "/vectors.bin", InlineVectorLayout::h264(cam.width_px, cam.height_px), indexed ? &cut_ : nullptr) {
     if (reader_.frames() + 1 < times.size() || (!indexed && reader_.frames() + 1 != std::max<std::size_t>(1, times.size())))
       throw FormatError(dir + "/vectors.bin: holds " + std::to_string(reader_.frames()) +
                         " frames of vectors but frames.pts lists " + std::to_string(times.size()) +

@@ -340,7 +340,7 @@ SimSummary simulate(const SimOptions& opt, const std::function<void(std::size_t,
       rec.frame(t, pi.intra_records());
     } else if (k > 0) {
       rec.frame(t, pi.records(decoded, prev.data(), cur.data(), pose_prev, pose, errors, outliers));
-      blocks += std::size_t(InlineVectorLayout{cam.width_px, cam.height_px, 16}.blocks());
+      blocks += std::size_t(InlineVectorLayout::h264(cam.width_px, cam.height_px).blocks());
     } else {
       rec.frame(t, nullptr);  // the first frame has no vectors
     }

@@ -180,7 +180,7 @@ TEST_CASE("A disk that fills while recording: the recording stops with a warning
   };
   g_room = 1 << 30;
   recorded::RecordingWriter rec(dir, cam, wo);
-  const std::size_t frame_bytes = InlineVectorLayout{cam.width_px, cam.height_px, 16}.bytes_per_frame();
+  const std::size_t frame_bytes = InlineVectorLayout::h264(cam.width_px, cam.height_px).bytes_per_frame();
   const std::vector<std::uint8_t> records(frame_bytes, 0x11);
   // 100 frames, flushed; then the disk has room for half a frame more.
   for (int k = 0; k < 100; ++k) {

@@ -81,7 +81,7 @@ Flight fly(const Trajectory& traj, EgoMotionOptions opt, const FlightOptions& fl
       fs[i].displacement_px = f[i].displacement_px.cast<S>();
     }
     if (fl.inline_records) {
-      const InlineVectorLayout layout{480, 480, 16};
+      const InlineVectorLayout layout = InlineVectorLayout::h264(480, 480);
       std::vector<std::uint8_t> rec = inline_records(f, layout);
       if (std::find(fl.intra_frames.begin(), fl.intra_frames.end(), k) != fl.intra_frames.end())
         std::fill(rec.begin(), rec.end(), 0);

@@ -582,7 +582,7 @@ TEMPLATE_TEST_CASE("The Pi's I-frames (all vectors and SADs zero) are bridged, n
   for (const auto& e : f.est) valid += e.valid;
   CHECK(valid == 58);
   // An all-zero buffer is the signature; one block that matched is not.
-  const InlineVectorLayout layout{480, 480, 16};
+  const InlineVectorLayout layout = InlineVectorLayout::h264(480, 480);
   std::vector<std::uint8_t> rec(layout.bytes_per_frame(), 0);
   CHECK(InlineVectorFieldView<S>(rec.data(), layout, 0).intra_signature());
   rec[2] = 1;

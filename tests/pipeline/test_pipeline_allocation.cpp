@@ -39,7 +39,7 @@ TEMPLATE_TEST_CASE("EgoMotionEstimator::update allocates nothing per frame", "[a
   }
   // The same fields in the raspivid layout (whole-pixel records): the Pi-vector path, where the
   // rounded vectors are fitted as intervals together with the ground's tilt.
-  const InlineVectorLayout layout{480, 480, 16};
+  const InlineVectorLayout layout = InlineVectorLayout::h264(480, 480);
   std::vector<std::vector<std::uint8_t>> records;
   for (const auto& f : fields) records.push_back(inline_records(f, layout));
   // Three paths: the sub-pixel one with the tilt fit on every frame (its evidence test off), the

@@ -139,7 +139,7 @@ TEST_CASE("The inspection hook shows each pair's field and the fit's inliers", "
   const std::string dir = fresh("inspect", 1.0);
   // Corrupt a block region of frame 10's vectors: they must come back as outliers.
   std::string v = read_file(dir + "/vectors.bin");
-  const InlineVectorLayout layout{480, 480, 16};
+  const InlineVectorLayout layout = InlineVectorLayout::h264(480, 480);
   const std::size_t frame10 = 9 * layout.bytes_per_frame();  // block k belongs to frame k + 1
   for (int r = 0; r < 5; ++r)
     for (int c = 0; c < 5; ++c) {
@@ -246,7 +246,7 @@ TEST_CASE("Damage before the end of a recording is still an error", "[recording]
   SECTION("the strict readers, given no Cut, refuse a cut file as before") {
     const std::string dir = fresh("strict");
     cut_tail(dir + "/vectors.bin", 7);
-    CHECK_THROWS_WITH(recorded::InlineVectorReader(dir + "/vectors.bin", InlineVectorLayout{480, 480, 16}),
+    CHECK_THROWS_WITH(recorded::InlineVectorReader(dir + "/vectors.bin", InlineVectorLayout::h264(480, 480)),
                       Contains("truncated frame"));
   }
 }

@@ -119,7 +119,7 @@ TEST_CASE("a simulated flight replays through all three motion sources within it
     CHECK(truth.size() == s.frames);
     const CameraModel<double> cam = recorded::read_camera_yaml(dir + "/camera.yaml");
     CHECK(cam.k1 == Approx(-0.05));
-    const InlineVectorLayout layout{cam.width_px, cam.height_px, 16};
+    const InlineVectorLayout layout = InlineVectorLayout::h264(cam.width_px, cam.height_px);
     const std::string vec = slurp(dir + "/vectors.bin");
     REQUIRE(vec.size() == (s.frames - 1) * layout.bytes_per_frame());
     std::size_t odd = 0, big = 0;
@@ -278,7 +278,7 @@ TEST_CASE("the Pi encoder model: a still scene's vectors carry the Pi's statisti
   o.seed = 5;
   auto stats = [](const sim::SimOptions& opt, std::size_t& intra, double& off_share, double& zero_blocks) {
     const auto bytes = slurp(opt.out_dir + "/vectors.bin");
-    const InlineVectorLayout layout{320, 240, 16};
+    const InlineVectorLayout layout = InlineVectorLayout::h264(320, 240);
     REQUIRE(bytes.size() == 300 * layout.bytes_per_frame());
     std::size_t comps = 0, off = 0, blocks = 0, zero = 0;
     intra = 0;

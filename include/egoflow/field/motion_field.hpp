@@ -83,6 +83,12 @@ struct InlineVectorLayout {
   constexpr std::size_t blocks() const noexcept {
     return static_cast<std::size_t>(mb_cols()) * static_cast<std::size_t>(mb_rows());
   }
+  /// The most vectors a frame's field can hold once partitions are split: up to four 8×8 per block.
+  constexpr std::size_t max_partition_vectors() const noexcept { return 4 * blocks(); }
+  /// The layout of an H.264 frame of this size: 16-px macroblocks (the Pi's, every recording's).
+  static constexpr InlineVectorLayout h264(int width_px, int height_px) noexcept {
+    return InlineVectorLayout{width_px, height_px, 16};
+  }
 };
 
 /// View over one frame of raspivid `-x` records (bytes as written by the encoder, little-endian).

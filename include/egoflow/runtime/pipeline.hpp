@@ -20,6 +20,11 @@ struct FieldInspection {
   const std::vector<std::uint8_t>* inliers = nullptr;         ///< per vector: in the fit's consensus
 };
 
+/// How far past a frame the gyro is read before the frame's estimate: its samples must cover the
+/// interval, as a live program waits a few ms for them (range and attitude: strictly up to the
+/// frame, causal). Python's egoflow.GYRO_LEAD_S, for a program that feeds the estimator itself.
+constexpr double kGyroLead_s = 0.02;
+
 struct PipelineOptions {
   bool single_precision = false;  ///< run the core in float (as on the Pi) instead of double
   /// Estimator options; the camera is the one given to run_pipeline. `estimator.fixed_height_m`

@@ -131,7 +131,7 @@ RecordingIndex index_recording(const std::string& dir, bool with_vectors) {
   ix.frame_times_s = read_frames_pts(dir + "/frames.pts", &ix.cut);
   if (!with_vectors) return ix;
   const std::string vpath = dir + "/vectors.bin";
-  const InlineVectorReader vectors(vpath, InlineVectorLayout{ix.camera.width_px, ix.camera.height_px, 16}, &ix.cut);
+  const InlineVectorReader vectors(vpath, InlineVectorLayout::h264(ix.camera.width_px, ix.camera.height_px), &ix.cut);
   // Block k belongs to frame k+1: a whole recording has one block fewer than frames. The files of
   // a cut one end a flush apart; more than a few seconds is a different or damaged recording.
   const std::size_t v = vectors.frames(), p = ix.frame_times_s.size();
@@ -642,7 +642,7 @@ RecordingWriter::RecordingWriter(const std::string& dir, const CameraModel<doubl
   }
   write_camera_yaml(dir + "/camera.yaml", cam);
   if (opt.sync) sync_path(dir + "/camera.yaml", false);
-  w.bytes_per_frame = InlineVectorLayout{cam.width_px, cam.height_px, 16}.bytes_per_frame();
+  w.bytes_per_frame = InlineVectorLayout::h264(cam.width_px, cam.height_px).bytes_per_frame();
   w.create(w.pts, "frames.pts", "# timecode format v2\n");
   w.create(w.vectors, "vectors.bin", nullptr);
   w.create(w.gyro, "gyro.csv", "t_s,wx_rps,wy_rps,wz_rps\n");
