@@ -48,6 +48,11 @@ std::vector<MotionVector<S>> cast_field(const std::vector<MotionVector<double>>&
 
 }  // namespace
 
+// The estimators offer the closed-form information matrix and weight sum (the covariance's fast
+// path): a signature drifting from the trait's would silently fall back to the per-datum loop.
+static_assert(detail::has_inlier_information<SE2Estimator<float>>::value, "SE2Estimator: inlier_information");
+static_assert(detail::has_inlier_information<Sim2Estimator<double>>::value, "Sim2Estimator: inlier_information");
+
 TEMPLATE_TEST_CASE("SE2 fit: noise sweep 0-2 px and outliers 0-85 %", "[ransac]", float, double) {
   using S = TestType;
   const Sim2d truth(1.0, 0.035, Eigen::Vector2d(-6.3, 4.1));  // 2° yaw, a few px of translation

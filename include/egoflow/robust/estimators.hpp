@@ -277,13 +277,14 @@ struct SE2Estimator : detail::PointEstimatorBase<S, SE2<S>> {
   }
   /// Information matrix H = Σ wᵢ JᵢᵀJᵢ over the inliers of m and their weighted residual sum of
   /// squares, in closed form from the moments (J as in residual_jacobian).
-  void inlier_information(const Model& m, S tau2, Eigen::Matrix<double, dof, dof>& H, double& wrss,
+  void inlier_information(const Model& m, S tau2, Eigen::Matrix<double, dof, dof>& H, double& wrss, double& wsum,
                           std::size_t& count) const noexcept {
     double cost;
     const SimilarityMoments mo = this->inlier_moments(m, tau2, count, cost, true);
     const double c = double(m.unit_complex().real()), sn = double(m.unit_complex().imag());
     const double rpx = c * mo.px - sn * mo.py, rpy = sn * mo.px + c * mo.py;
     H << mo.w, 0, -rpy, 0, mo.w, rpx, -rpy, rpx, mo.pp;
+    wsum = mo.w;
     wrss = mo.weighted_rss(c, sn, double(m.translation().x()), double(m.translation().y()));
   }
   /// r = T(p) − q and ∂r/∂(tx, ty, θ).
@@ -315,13 +316,14 @@ struct Sim2Estimator : detail::PointEstimatorBase<S, Sim2<S>> {
   bool refit_inliers(const Model& m, S tau2, Model& out, std::size_t& count, double& cost) const noexcept {
     return sim2_from_moments(this->inlier_moments(m, tau2, count, cost), out);
   }
-  void inlier_information(const Model& m, S tau2, Eigen::Matrix<double, dof, dof>& H, double& wrss,
+  void inlier_information(const Model& m, S tau2, Eigen::Matrix<double, dof, dof>& H, double& wrss, double& wsum,
                           std::size_t& count) const noexcept {
     double cost;
     const SimilarityMoments mo = this->inlier_moments(m, tau2, count, cost, true);
     const double ar = double(m.complex().real()), ai = double(m.complex().imag());
     const double apx = ar * mo.px - ai * mo.py, apy = ai * mo.px + ar * mo.py, s2pp = (ar * ar + ai * ai) * mo.pp;
     H << mo.w, 0, -apy, apx, 0, mo.w, apx, apy, -apy, apx, s2pp, 0, apx, apy, 0, s2pp;
+    wsum = mo.w;
     wrss = mo.weighted_rss(ar, ai, double(m.translation().x()), double(m.translation().y()));
   }
   void residual_jacobian(const Model& m, std::size_t i, Vec2& r, Eigen::Matrix<S, 2, dof>& J) const noexcept {

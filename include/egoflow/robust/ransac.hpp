@@ -26,8 +26,9 @@
 //   void residual_jacobian(const Model&, std::size_t, Vec2& r, Eigen::Matrix<Scalar,2,dof>& J) const;
 //       per-datum residual and its Jacobian in the model's tangent order: gives the covariance.
 //   void inlier_information(const Model&, Scalar tau2, Eigen::Matrix<double,dof,dof>& H,
-//                           double& weighted_sq_residuals, std::size_t& count) const;
-//       H = Σ wᵢJᵢᵀJᵢ over the inliers in closed form (from moments), instead of residual_jacobian.
+//                           double& weighted_sq_residuals, double& weight_sum, std::size_t& count) const;
+//       H = Σ wᵢJᵢᵀJᵢ over the inliers in closed form (from moments), instead of residual_jacobian;
+//       Σ wᵢ apart (it is an entry of H only where a parameter's Jacobian is the unit vector).
 // With neither residual_jacobian nor inlier_information the covariance is unknown: the result's
 // covariance is NaN (never a zero that would read as "exact").
 //
@@ -187,7 +188,7 @@ template <class E>
 struct has_inlier_information<
     E, std::void_t<decltype(std::declval<const E&>().inlier_information(
            std::declval<const typename E::Model&>(), typename E::Scalar{}, std::declval<Eigen::Matrix<double, E::dof, E::dof>&>(),
-           std::declval<double&>(), std::declval<std::size_t&>()))>> : std::true_type {};
+           std::declval<double&>(), std::declval<double&>(), std::declval<std::size_t&>()))>> : std::true_type {};
 
 template <class, class = void>
 struct is_estimator : std::false_type {};
@@ -429,8 +430,7 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
   bool have_h = false;
   if constexpr (detail::has_inlier_information<Estimator>::value) {
     std::size_t count = 0;
-    est.inlier_information(best, static_cast<S>(tau2), H, wss, count);
-    wsum = H(0, 0);
+    est.inlier_information(best, static_cast<S>(tau2), H, wss, wsum, count);
     have_h = true;
   } else {
     for (std::size_t i = 0; i < n; ++i) {
