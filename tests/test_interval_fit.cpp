@@ -87,8 +87,9 @@ TEMPLATE_TEST_CASE("The interval fit recovers the motion that rounding hides fro
   std::vector<S> qx(r.dx), qy(r.dy);
   TiltedGroundFit fit;
   IntervalFit<S> interval(r.sx.size());
-  REQUIRE(interval.fit(c, r.jac.data(), Span<const std::uint8_t>(r.mask.data(), r.mask.size()), rounded, ls.motion, false, false,
-                       TiltPrior{}, settings(tn), qx.data(), qy.data(), fit));
+  REQUIRE(interval.fit(IntervalFitInput<S>{&c, r.jac.data(), Span<const std::uint8_t>(r.mask.data(), r.mask.size()), rounded,
+                                           ls.motion, false, false, TiltPrior{}},
+                       settings(tn), qx.data(), qy.data(), fit));
   // 4 σ of the Cramér–Rao bound of these rounded values (the tables' float precision adds ~1e-3 px).
   std::vector<double> sx(r.sx.begin(), r.sx.end()), sy(r.sy.begin(), r.sy.end());
   const double sd_tx = 1 / std::sqrt(information_tx(truth, sx, sy));
@@ -116,6 +117,7 @@ TEMPLATE_TEST_CASE("The interval fit refuses what it cannot fit and leaves outli
   GroundMotion truth;
   truth.tx = 0.5;
   auto r = make<S>(truth, 3);
+  const auto corr = r.corr();
   const TruncatedNormalMean tn(kQ, kSigma);
   std::vector<S> qx(r.dx), qy(r.dy);
   TiltedGroundFit fit;
@@ -124,19 +126,19 @@ TEMPLATE_TEST_CASE("The interval fit refuses what it cannot fit and leaves outli
   // Every tenth block an outlier: its value is not an interval of this model and stays as it came.
   for (std::size_t i = 0; i < r.mask.size(); i += 10) r.mask[i] = 0;
   AffineMoments rounded = affine_moments(r.corr(), r.mask.data());
-  REQUIRE(interval.fit(r.corr(), r.jac.data(), span(), rounded, GroundMotion{}, false, false, TiltPrior{}, settings(tn),
-                       qx.data(), qy.data(), fit));
+  REQUIRE(interval.fit(IntervalFitInput<S>{&corr, r.jac.data(), span(), rounded, GroundMotion{}, false, false, TiltPrior{}},
+                       settings(tn), qx.data(), qy.data(), fit));
   for (std::size_t i = 0; i < r.mask.size(); i += 10) CHECK(qx[i] == r.dx[i]);
   // No table, too few inliers, more data than capacity: refused, nothing written.
   IntervalFitSettings none = settings(tn);
   none.table = nullptr;
-  CHECK_FALSE(interval.fit(r.corr(), r.jac.data(), span(), rounded, GroundMotion{}, false, false, TiltPrior{}, none, qx.data(),
-                           qy.data(), fit));
+  CHECK_FALSE(interval.fit(IntervalFitInput<S>{&corr, r.jac.data(), span(), rounded, GroundMotion{}, false, false, TiltPrior{}},
+                           none, qx.data(), qy.data(), fit));
   std::fill(r.mask.begin() + 5, r.mask.end(), std::uint8_t{0});
   rounded = affine_moments(r.corr(), r.mask.data());
-  CHECK_FALSE(interval.fit(r.corr(), r.jac.data(), span(), rounded, GroundMotion{}, false, false, TiltPrior{}, settings(tn),
-                           qx.data(), qy.data(), fit));
+  CHECK_FALSE(interval.fit(IntervalFitInput<S>{&corr, r.jac.data(), span(), rounded, GroundMotion{}, false, false, TiltPrior{}},
+                           settings(tn), qx.data(), qy.data(), fit));
   IntervalFit<S> small(10);
-  CHECK_FALSE(small.fit(r.corr(), r.jac.data(), span(), rounded, GroundMotion{}, false, false, TiltPrior{}, settings(tn),
-                        qx.data(), qy.data(), fit));
+  CHECK_FALSE(small.fit(IntervalFitInput<S>{&corr, r.jac.data(), span(), rounded, GroundMotion{}, false, false, TiltPrior{}},
+                        settings(tn), qx.data(), qy.data(), fit));
 }

@@ -656,9 +656,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       set.tilt_iterations = opt_.ground_tilt.iterations;
       // dst becomes the interval means (the height-rate refit reads them; the rounded values
       // stay in rdst).
-      if (interval_fit_.fit(corr, rf_.jacobian.data(), inlier_mask, plain_moments, init, fit_scale, tilt, tilt_prior, set,
-                            rf_.dst_x.data(), rf_.dst_y.data(), fit))
-        e.flags |= flag_dequantised;
+      const IntervalFitInput<S> in{&corr, rf_.jacobian.data(), inlier_mask, plain_moments, init, fit_scale, tilt, tilt_prior};
+      if (interval_fit_.fit(in, set, rf_.dst_x.data(), rf_.dst_y.data(), fit)) e.flags |= flag_dequantised;
     } else if (tilt) {
       fit = fit_ground_motion(plain_moments, f, init, fit_scale, true, tilt_prior, opt_.ground_tilt.iterations);
     }

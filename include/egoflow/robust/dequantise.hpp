@@ -148,6 +148,21 @@ struct IntervalFitSettings {
   int tilt_iterations = 3;  ///< of the least-squares start with the tilt (TiltedGroundOptions)
 };
 
+/// The data of one interval fit. corr: the correspondences, dst rounded; jac: 4 per correspondence
+/// (row-major 2×2, d dst / d raw px); mask: the inliers; rounded: their moments (the tilted fit's
+/// least-squares start); init: the start without the tilt (RANSAC's).
+template <class S>
+struct IntervalFitInput {
+  const Correspondences<S>* corr = nullptr;
+  const S* jac = nullptr;
+  Span<const std::uint8_t> mask;
+  AffineMoments rounded;
+  GroundMotion init;
+  bool fit_scale = false;
+  bool fit_tilt = false;
+  TiltPrior tilt_prior;
+};
+
 /// The maximum-likelihood fit of GroundMotion to rounded values' intervals by Newton's method (see
 /// the top), in raw pixels through each correspondence's Jacobian J = d dst / d raw px (the
 /// rounding happened in the raw image, the fit runs in the level frame). The inliers are first
@@ -162,17 +177,64 @@ class IntervalFit {
   explicit IntervalFit(std::size_t capacity) : pack_(kPack * capacity), newton_(kNewton * capacity), index_(capacity) {}
   std::size_t capacity() const noexcept { return index_.size(); }
 
-  /// corr: the correspondences, dst rounded; jac: 4 per correspondence (row-major 2×2); mask: the
-  /// inliers; rounded: their moments (the tilted fit's least-squares start); init: the start
-  /// without the tilt (RANSAC's). On success `result` is the fit and dequantised_x/y[i] hold each
-  /// packed inlier's interval mean at the model the last step starts from (the height-rate refit
-  /// reads them; they may be corr's own dst arrays: each is read once, before it is written).
-  /// Inliers whose Jacobian is singular keep their rounded values. Fails for fewer than 6.
-  bool fit(const Correspondences<S>& corr, const S* jac, Span<const std::uint8_t> mask, const AffineMoments& rounded,
-           const GroundMotion& init, bool fit_scale, bool fit_tilt, const TiltPrior& tilt_prior, const IntervalFitSettings& set,
-           S* dequantised_x, S* dequantised_y, TiltedGroundFit& result) noexcept {
+  /// On success `result` is the fit and dequantised_x/y[i] hold each packed inlier's interval mean
+  /// at the model the last step starts from (the height-rate refit reads them; they may be corr's
+  /// own dst arrays: each is read once, before it is written). Inliers whose Jacobian is singular
+  /// keep their rounded values. Fails for fewer than 6.
+  bool fit(const IntervalFitInput<S>& in, const IntervalFitSettings& set, S* dequantised_x, S* dequantised_y,
+           TiltedGroundFit& result) noexcept {
     const TruncatedNormalMean* const tn = set.table;
-    if (!tn || !tn->ready() || mask.size() > capacity()) return false;
+    if (!in.corr || !tn || !tn->ready() || in.mask.size() > capacity()) return false;
+    const std::size_t k = pack_inliers(*in.corr, in.jac, in.mask);
+    if (k < 6) return false;
+    const double f = set.focal_px;
+    const double sigma2 = tn->sigma() * tn->sigma();
+    const double prior =
+        in.fit_tilt && in.tilt_prior.sigma_rad > 0 ? sigma2 / (in.tilt_prior.sigma_rad * in.tilt_prior.sigma_rad) : 0.0;
+    GroundMotion m = in.init;
+    // Start from the least-squares fit to the rounded values themselves: where no block is near a
+    // rounding step the likelihood is flat and Newton keeps its start, which must then not be
+    // one without the tilt (RANSAC's).
+    if (in.fit_tilt) {
+      const TiltedGroundFit ls =
+          fit_ground_motion(in.rounded, f, in.init, in.fit_scale, true, in.tilt_prior, set.tilt_iterations);
+      if (ls.ok) m = ls.motion;
+    }
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Identity();
+    const int iterations = std::max(1, set.iterations);
+    for (int it = 0; it < iterations; ++it) {
+      // The steps before the last use every other inlier: where the rounding steps fall is
+      // as clear in half of them, at half the cost.
+      const bool last = it + 1 == iterations;
+      const std::size_t stride = !last && k >= 64 ? 2 : 1;
+      const std::size_t cnt = newton_terms(m, k, stride, set, last ? dequantised_x : nullptr, dequantised_y);
+      const CurvatureMoments cm = sum_terms(cnt);
+      if (!ground_motion_newton_step(cm, f, in.fit_scale, in.fit_tilt, prior / double(stride), in.tilt_prior, m, H)) return false;
+    }
+    result = ground_motion_result(m, H, in.fit_scale, in.fit_tilt, sigma2, in.tilt_prior.direction);
+    return result.ok;
+  }
+
+ private:
+  // One packed inlier's floats, by name: src, rounded dst, J, J⁻¹, the weighted products of J⁻¹
+  // for the curvature J⁻ᵀ·diag(κ)·J⁻¹, and w·J⁻¹ for the gradient J⁻ᵀ·c.
+  // clang-format off
+  enum Slot : std::size_t {
+    src_x, src_y, dst_x, dst_y,
+    j00, j01, j10, j11,
+    inv00, inv01, inv10, inv11,
+    w_inv00_inv00, w_inv00_inv01, w_inv01_inv01, w_inv10_inv10, w_inv10_inv11, w_inv11_inv11,
+    w_inv00, w_inv01, w_inv10, w_inv11,
+    kPack
+  };
+  // clang-format on
+  // Per point of a Newton pass, structure of arrays: x, y, curvature m00, m01, m11, gradient g_x, g_y.
+  enum Term : std::size_t { t_x, t_y, t_m00, t_m01, t_m11, t_gx, t_gy, kNewton };
+
+  float* term(Term t) noexcept { return newton_.data() + std::size_t(t) * (newton_.size() / kNewton); }
+
+  // The inliers with an invertible Jacobian, packed contiguously; returns their number.
+  std::size_t pack_inliers(const Correspondences<S>& corr, const S* jac, Span<const std::uint8_t> mask) noexcept {
     std::size_t k = 0;
     for (std::size_t i = 0; i < mask.size(); ++i) {
       if (!mask[i]) continue;
@@ -185,116 +247,102 @@ class IntervalFit {
       const S inv_det = S(1) / det;
       const float i00 = float(j[3] * inv_det), i01 = float(-j[1] * inv_det), i10 = float(-j[2] * inv_det),
                   i11 = float(j[0] * inv_det);
-      q[0] = float(corr.src_x[i]), q[1] = float(corr.src_y[i]), q[2] = float(corr.dst_x[i]), q[3] = float(corr.dst_y[i]);
-      q[4] = float(j[0]), q[5] = float(j[1]), q[6] = float(j[2]), q[7] = float(j[3]);
-      q[8] = i00, q[9] = i01, q[10] = i10, q[11] = i11;
-      // Weighted products of J⁻¹ for the curvature J⁻ᵀ·diag(κ)·J⁻¹ and the gradient J⁻ᵀ·c.
-      q[12] = w * i00 * i00, q[13] = w * i00 * i01, q[14] = w * i01 * i01;
-      q[15] = w * i10 * i10, q[16] = w * i10 * i11, q[17] = w * i11 * i11;
-      q[18] = w * i00, q[19] = w * i01, q[20] = w * i10, q[21] = w * i11;
+      q[src_x] = float(corr.src_x[i]), q[src_y] = float(corr.src_y[i]);
+      q[dst_x] = float(corr.dst_x[i]), q[dst_y] = float(corr.dst_y[i]);
+      q[j00] = float(j[0]), q[j01] = float(j[1]), q[j10] = float(j[2]), q[j11] = float(j[3]);
+      q[inv00] = i00, q[inv01] = i01, q[inv10] = i10, q[inv11] = i11;
+      q[w_inv00_inv00] = w * i00 * i00, q[w_inv00_inv01] = w * i00 * i01, q[w_inv01_inv01] = w * i01 * i01;
+      q[w_inv10_inv10] = w * i10 * i10, q[w_inv10_inv11] = w * i10 * i11, q[w_inv11_inv11] = w * i11 * i11;
+      q[w_inv00] = w * i00, q[w_inv01] = w * i01, q[w_inv10] = w * i10, q[w_inv11] = w * i11;
       ++k;
     }
-    if (k < 6) return false;
-    const double f = set.focal_px;
-    const double sigma = tn->sigma(), sigma2 = sigma * sigma;
-    const double prior = fit_tilt && tilt_prior.sigma_rad > 0 ? sigma2 / (tilt_prior.sigma_rad * tilt_prior.sigma_rad) : 0.0;
-    const float kmin = float(std::clamp(set.min_curvature, 1e-3, 1.0));
-    const float keep = float(1 - set.outlier_share), broad = float(std::max(1e-9, set.outlier_share * set.broad));
-    GroundMotion m = init;
-    // Start from the least-squares fit to the rounded values themselves: where no block is near a
-    // rounding step the likelihood is flat and Newton keeps its start, which must then not be
-    // one without the tilt (RANSAC's).
-    if (fit_tilt) {
-      const TiltedGroundFit ls = fit_ground_motion(rounded, f, init, fit_scale, true, tilt_prior, set.tilt_iterations);
-      if (ls.ok) m = ls.motion;
-    }
-    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Identity();
-    const int iterations = std::max(1, set.iterations);
-    for (int it = 0; it < iterations; ++it) {
-      Eigen::Matrix2d A;
-      Eigen::Vector2d b;
-      m.affine(f, A, b);
-      const float a00 = float(A(0, 0)), a01 = float(A(0, 1)), a10 = float(A(1, 0)), a11 = float(A(1, 1));
-      const float bx = float(b.x()), by = float(b.y());
-      // The steps before the last use every other inlier: where the rounding steps fall is
-      // as clear in half of them, at half the cost.
-      const bool last = it + 1 == iterations;
-      const std::size_t stride = !last && k >= 64 ? 2 : 1;
-      // In float whatever S is: coordinates centred on the optical axis (|p| < ~10³ px), sums
-      // over thousands of points keep ~1e-6 relative, far below what the step needs.
-      // Two loops: the per-point terms (table look-ups, not vectorisable) into structure-of-
-      // arrays scratch, then their 24 moments with lane-wise partial sums (vectorisable without
-      // reassociating float additions).
-      const std::size_t cap = newton_.size() / kNewton;
-      float* const px = newton_.data();
-      float *const py = px + cap, *const p00 = py + cap, *const p01 = p00 + cap, *const p11 = p01 + cap;
-      float *const pgx = p11 + cap, *const pgy = pgx + cap;
-      std::size_t cnt = 0;
-      for (std::size_t t = 0; t < k; t += stride, ++cnt) {
-        const float* q = &pack_[kPack * t];
-        const float ex = a00 * q[0] + a01 * q[1] + bx - q[2], ey = a10 * q[0] + a11 * q[1] + by - q[3];
-        // δ = J⁻¹·e: the prediction's offset from the rounded value in raw pixels, where the
-        // rounding happened; gradient J⁻ᵀ·c and curvature J⁻ᵀ·diag(κ)·J⁻¹ back in level units.
-        const float dx = q[8] * ex + q[9] * ey, dy = q[10] * ex + q[11] * ey;
-        float cx, kx, mx, cy, ky, my;
-        tn->moments(dx, cx, kx, mx);
-        tn->moments(dy, cy, ky, my);
-        kx = std::max(kx, kmin), ky = std::max(ky, kmin);
-        // The mixture's M-step: each component weighted by its posterior of being the encoder's
-        // error rather than the broad component (robust/encoder_noise.hpp).
-        // (a/(a+u), c/(c+u) through one division: it was a sixth of this loop's time with two.)
-        const float ax = keep * mx, ay = keep * my, sx = ax + broad, sy = ay + broad, inv = 1.0f / (sx * sy);
-        const float wx = ax * sy * inv, wy = ay * sx * inv;
-        cx *= wx, kx *= wx, cy *= wy, ky *= wy;
-        if (last) {
-          const float zx = dx + cx, zy = dy + cy;
-          dequantised_x[index_[t]] = S(q[2] + q[4] * zx + q[5] * zy);
-          dequantised_y[index_[t]] = S(q[3] + q[6] * zx + q[7] * zy);
-        }
-        px[cnt] = q[0], py[cnt] = q[1];
-        pgx[cnt] = cx * q[18] + cy * q[20], pgy[cnt] = cx * q[19] + cy * q[21];
-        p00[cnt] = kx * q[12] + ky * q[15];
-        p01[cnt] = kx * q[13] + ky * q[16];
-        p11[cnt] = kx * q[14] + ky * q[17];
-      }
-      constexpr std::size_t L = 8;
-      float part[24][L] = {};
-      auto add = [&](std::size_t i, std::size_t j) {
-        const float sx = px[i], sy = py[i], xx = sx * sx, xy = sx * sy, yy = sy * sy;
-        const float m0 = p00[i], m1 = p01[i], m2 = p11[i], g0 = pgx[i], g1 = pgy[i];
-        part[0][j] += m0 * xx, part[1][j] += m0 * xy, part[2][j] += m0 * sx, part[3][j] += m0 * yy, part[4][j] += m0 * sy,
-            part[5][j] += m0;
-        part[6][j] += m1 * xx, part[7][j] += m1 * xy, part[8][j] += m1 * sx, part[9][j] += m1 * yy, part[10][j] += m1 * sy,
-            part[11][j] += m1;
-        part[12][j] += m2 * xx, part[13][j] += m2 * xy, part[14][j] += m2 * sx, part[15][j] += m2 * yy, part[16][j] += m2 * sy,
-            part[17][j] += m2;
-        part[18][j] += g0 * sx, part[19][j] += g0 * sy, part[20][j] += g0, part[21][j] += g1 * sx, part[22][j] += g1 * sy,
-            part[23][j] += g1;
-      };
-      std::size_t i = 0;
-      for (; i + L <= cnt; i += L)
-        for (std::size_t j = 0; j < L; ++j) add(i + j, j);
-      for (std::size_t j = 0; i < cnt; ++i, ++j) add(i, j);
-      float acc[24];
-      for (int r = 0; r < 24; ++r) {
-        acc[r] = 0;
-        for (std::size_t j = 0; j < L; ++j) acc[r] += part[r][j];
-      }
-      CurvatureMoments cm;
-      for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 6; ++c) cm.m[r][c] = double(acc[6 * r + c]);
-      for (int r = 0; r < 2; ++r)
-        for (int c = 0; c < 3; ++c) cm.g[r][c] = double(acc[18 + 3 * r + c]);
-      if (!ground_motion_newton_step(cm, f, fit_scale, fit_tilt, prior / double(stride), tilt_prior, m, H)) return false;
-    }
-    result = ground_motion_result(m, H, fit_scale, fit_tilt, sigma2, tilt_prior.direction);
-    return result.ok;
+    return k;
   }
 
- private:
-  // Per packed inlier: src, rounded dst, J, J⁻¹, w·(J⁻¹ products), w·J⁻¹.
-  static constexpr std::size_t kPack = 22;
-  static constexpr std::size_t kNewton = 7;  // per point of a Newton pass, SoA: x, y, m00, m01, m11, g_x, g_y
+  // The per-point terms of one Newton step at model m (table look-ups, not vectorisable) into the
+  // structure-of-arrays scratch, every stride-th packed inlier; with dequantised_x the interval
+  // means are written too (the last step). Returns the number of points. In float whatever S is:
+  // coordinates centred on the optical axis (|p| < ~10³ px), sums over thousands of points keep
+  // ~1e-6 relative, far below what the step needs.
+  std::size_t newton_terms(const GroundMotion& m, std::size_t k, std::size_t stride, const IntervalFitSettings& set,
+                           S* dequantised_x, S* dequantised_y) noexcept {
+    const TruncatedNormalMean* const tn = set.table;
+    Eigen::Matrix2d A;
+    Eigen::Vector2d b;
+    m.affine(set.focal_px, A, b);
+    const float a00 = float(A(0, 0)), a01 = float(A(0, 1)), a10 = float(A(1, 0)), a11 = float(A(1, 1));
+    const float bx = float(b.x()), by = float(b.y());
+    const float kmin = float(std::clamp(set.min_curvature, 1e-3, 1.0));
+    const float keep = float(1 - set.outlier_share), broad = float(std::max(1e-9, set.outlier_share * set.broad));
+    float *const px = term(t_x), *const py = term(t_y), *const p00 = term(t_m00), *const p01 = term(t_m01),
+                 *const p11 = term(t_m11), *const pgx = term(t_gx), *const pgy = term(t_gy);
+    std::size_t cnt = 0;
+    for (std::size_t t = 0; t < k; t += stride, ++cnt) {
+      const float* q = &pack_[kPack * t];
+      const float ex = a00 * q[src_x] + a01 * q[src_y] + bx - q[dst_x], ey = a10 * q[src_x] + a11 * q[src_y] + by - q[dst_y];
+      // δ = J⁻¹·e: the prediction's offset from the rounded value in raw pixels, where the
+      // rounding happened; gradient J⁻ᵀ·c and curvature J⁻ᵀ·diag(κ)·J⁻¹ back in level units.
+      const float dx = q[inv00] * ex + q[inv01] * ey, dy = q[inv10] * ex + q[inv11] * ey;
+      float cx, kx, mx, cy, ky, my;
+      tn->moments(dx, cx, kx, mx);
+      tn->moments(dy, cy, ky, my);
+      kx = std::max(kx, kmin), ky = std::max(ky, kmin);
+      // The mixture's M-step: each component weighted by its posterior of being the encoder's
+      // error rather than the broad component (robust/encoder_noise.hpp).
+      // (a/(a+u), c/(c+u) through one division: it was a sixth of this loop's time with two.)
+      const float ax = keep * mx, ay = keep * my, sx = ax + broad, sy = ay + broad, inv = 1.0f / (sx * sy);
+      const float wx = ax * sy * inv, wy = ay * sx * inv;
+      cx *= wx, kx *= wx, cy *= wy, ky *= wy;
+      if (dequantised_x) {
+        const float zx = dx + cx, zy = dy + cy;
+        dequantised_x[index_[t]] = S(q[dst_x] + q[j00] * zx + q[j01] * zy);
+        dequantised_y[index_[t]] = S(q[dst_y] + q[j10] * zx + q[j11] * zy);
+      }
+      px[cnt] = q[src_x], py[cnt] = q[src_y];
+      pgx[cnt] = cx * q[w_inv00] + cy * q[w_inv10], pgy[cnt] = cx * q[w_inv01] + cy * q[w_inv11];
+      p00[cnt] = kx * q[w_inv00_inv00] + ky * q[w_inv10_inv10];
+      p01[cnt] = kx * q[w_inv00_inv01] + ky * q[w_inv10_inv11];
+      p11[cnt] = kx * q[w_inv01_inv01] + ky * q[w_inv11_inv11];
+    }
+    return cnt;
+  }
+
+  // The terms' 24 moments (curvature × {x², xy, x, y², y, 1}, gradient × {x, y, 1}) with lane-wise
+  // partial sums (vectorisable without reassociating float additions).
+  CurvatureMoments sum_terms(std::size_t cnt) noexcept {
+    const float *const px = term(t_x), *const py = term(t_y), *const p00 = term(t_m00), *const p01 = term(t_m01),
+                       *const p11 = term(t_m11), *const pgx = term(t_gx), *const pgy = term(t_gy);
+    constexpr std::size_t L = 8;
+    float part[24][L] = {};
+    auto add = [&](std::size_t i, std::size_t j) {
+      const float sx = px[i], sy = py[i], xx = sx * sx, xy = sx * sy, yy = sy * sy;
+      const float m0 = p00[i], m1 = p01[i], m2 = p11[i], g0 = pgx[i], g1 = pgy[i];
+      part[0][j] += m0 * xx, part[1][j] += m0 * xy, part[2][j] += m0 * sx, part[3][j] += m0 * yy, part[4][j] += m0 * sy,
+          part[5][j] += m0;
+      part[6][j] += m1 * xx, part[7][j] += m1 * xy, part[8][j] += m1 * sx, part[9][j] += m1 * yy, part[10][j] += m1 * sy,
+          part[11][j] += m1;
+      part[12][j] += m2 * xx, part[13][j] += m2 * xy, part[14][j] += m2 * sx, part[15][j] += m2 * yy, part[16][j] += m2 * sy,
+          part[17][j] += m2;
+      part[18][j] += g0 * sx, part[19][j] += g0 * sy, part[20][j] += g0, part[21][j] += g1 * sx, part[22][j] += g1 * sy,
+          part[23][j] += g1;
+    };
+    std::size_t i = 0;
+    for (; i + L <= cnt; i += L)
+      for (std::size_t j = 0; j < L; ++j) add(i + j, j);
+    for (std::size_t j = 0; i < cnt; ++i, ++j) add(i, j);
+    float acc[24];
+    for (int r = 0; r < 24; ++r) {
+      acc[r] = 0;
+      for (std::size_t j = 0; j < L; ++j) acc[r] += part[r][j];
+    }
+    CurvatureMoments cm;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 6; ++c) cm.m[r][c] = double(acc[6 * r + c]);
+    for (int r = 0; r < 2; ++r)
+      for (int c = 0; c < 3; ++c) cm.g[r][c] = double(acc[18 + 3 * r + c]);
+    return cm;
+  }
+
   detail::ScratchVector<float> pack_;
   detail::ScratchVector<float> newton_;
   std::vector<std::uint32_t> index_;  // packed inlier → correspondence

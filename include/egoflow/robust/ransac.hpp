@@ -263,6 +263,204 @@ std::size_t collect_inliers(const E& est, const std::uint8_t* mask, std::uint32_
 }
 }  // namespace detail
 
+namespace detail {
+
+// One RANSAC run as its four parts — sampling, scoring, local optimisation, covariance — over
+// state they share (the best model so far and its score). ransac() below is the loop that calls
+// them; each part is one member here so that the loop reads in one screen (PoseLib's ransac_impl.h
+// is the model).
+template <class Estimator>
+class RansacRun {
+ public:
+  using Model = typename Estimator::Model;
+  using S = typename Estimator::Scalar;
+  static constexpr std::size_t m = Estimator::sample_size;
+  static constexpr int dof = Estimator::dof;
+
+  RansacRun(const Estimator& est, const RansacOptions& opt, RansacWorkspace& ws) noexcept
+      : est_(est),
+        opt_(opt),
+        ws_(ws),
+        n_(est.num_data()),
+        tau2_(opt.max_error_px * opt.max_error_px),
+        rng_(opt.seed),
+        mask_(ws.mask_.data()),
+        idx_(ws.index_.data()) {}
+
+  /// The status that stops a run before sampling (too few data, a workspace too small), or ok.
+  Status check_input() const noexcept {
+    if (n_ < m || n_ < 2) return Status::too_few_vectors;
+    if (ws_.capacity() < n_ || n_ > std::numeric_limits<std::uint32_t>::max()) return Status::workspace_too_small;
+    return Status::ok;
+  }
+
+  /// Sampling: m distinct indices, uniformly.
+  void draw_sample(std::uint32_t* sample) noexcept {
+    for (std::size_t j = 0; j < m; ++j) {
+      bool dup;
+      do {
+        sample[j] = rng_.below(static_cast<std::uint32_t>(n_));
+        dup = false;
+        for (std::size_t q = 0; q < j; ++q) dup = dup || sample[q] == sample[j];
+      } while (dup);
+    }
+  }
+
+  /// Scoring: `cand`'s score into `s`; false when it cannot beat the best model so far.
+  bool score_candidate(const Model& cand, Score& s) const noexcept {
+    if (opt_.scoring == Scoring::msac) {
+      s = score_model(est_, cand, tau2_, have_best_ && opt_.early_bailout ? best_score_.cost : HUGE_VAL, false);
+      return !(have_best_ && !(s.cost < best_score_.cost));
+    }
+    // Plain RANSAC: the count decides; the cost is only needed to break ties.
+    s.inliers = score_model(est_, cand, tau2_, HUGE_VAL, true).inliers;
+    if (have_best_ && s.inliers < best_score_.inliers) return false;
+    s.cost = score_model(est_, cand, tau2_, HUGE_VAL, false).cost;
+    return !(have_best_ && !better(s, best_score_, opt_.scoring));
+  }
+
+  /// A new best: kept, locally optimised when it gains enough on the last LO'd model. Returns the
+  /// number of samples the best's inlier ratio requires (Eq. 4.18 of Hartley & Zisserman).
+  std::size_t accept(const Model& cand, const Score& s) noexcept {
+    const std::size_t prev_inliers = best_score_.inliers;
+    best_ = cand;
+    best_score_ = s;
+    have_best_ = true;
+    best_converged_ = false;
+    if (opt_.local_optimization_steps > 0 && s.cost < opt_.lo_gain * lo_cost_) {
+      local_optimize(opt_.local_optimization_steps);
+      lo_cost_ = best_score_.cost;
+    } else if (opt_.scoring == Scoring::msac) {
+      // A raw sample barely better than the last locally optimised model: no LO (the final
+      // least squares polishes it); for termination keep the LO'd model's count, a lower bound.
+      best_score_.inliers =
+          opt_.local_optimization_steps > 0 ? prev_inliers : score_model(est_, best_, tau2_, HUGE_VAL, true).inliers;
+    }
+    return ransac_required_iterations(double(best_score_.inliers) / double(n_), m, opt_.confidence, opt_.max_iterations);
+  }
+
+  /// Local optimisation: refit on the inliers while that lowers the MSAC cost. Each step evaluates
+  /// the previous step's refit in the same pass that computes the next one. Leaves
+  /// best_score_.inliers equal to the inlier count of best_.
+  void local_optimize(std::size_t steps) noexcept {
+    if (best_converged_) return;
+    Model current = best_;
+    for (std::size_t step = 0; step <= steps; ++step) {
+      Model refined;
+      std::size_t count = 0;
+      double cost = 0;
+      const bool solved = refit(current, refined, count, cost);
+      if (step == 0) {
+        best_score_.inliers = count;  // current == best_
+        if (!(cost < best_score_.cost)) best_score_.cost = cost;
+      } else if (cost < best_score_.cost) {
+        const bool converged = cost > (1.0 - 1e-3) * best_score_.cost;  // < 0.1 %: the inlier set settled
+        best_ = current;
+        best_score_.cost = cost;
+        best_score_.inliers = count;
+        if (converged) {
+          best_converged_ = true;
+          break;
+        }
+      } else {
+        best_converged_ = true;  // the refit of best_ did not lower the cost
+        break;
+      }
+      if (!solved) {
+        best_converged_ = true;
+        break;
+      }
+      if (step == steps) break;
+      current = refined;
+    }
+  }
+
+  bool have_best() const noexcept { return have_best_; }
+
+  /// The kept model, its inlier flags in the workspace, and the minimum-support check.
+  Status finish(RansacResult<Model>& res) noexcept {
+    best_score_.inliers = inlier_flags(est_, best_, tau2_, mask_);
+    res.model = best_;
+    res.num_inliers = best_score_.inliers;
+    res.cost = static_cast<S>(best_score_.cost);
+    res.inlier_mask = Span<const std::uint8_t>(ws_.mask_.data(), n_);
+    const std::size_t min_inl =
+        std::max<std::size_t>({m + 1, opt_.min_inliers, static_cast<std::size_t>(std::ceil(opt_.min_inlier_ratio * double(n_)))});
+    return res.num_inliers < min_inl ? Status::no_consensus : Status::ok;
+  }
+
+  /// Residual RMS and covariance σ²·H⁻¹, H = Σ wᵢ JᵢᵀJᵢ, σ² = Σ wᵢ|rᵢ|² / (2k − dof): closed form
+  /// from the moments where the estimator offers it, else a loop over the inliers.
+  Status covariance(RansacResult<Model>& res) const noexcept {
+    Eigen::Matrix<double, dof, dof> H = Eigen::Matrix<double, dof, dof>::Zero();
+    double wss = 0.0, wsum = 0.0;
+    bool have_h = false;
+    if constexpr (has_inlier_information<Estimator>::value) {
+      std::size_t count = 0;
+      est_.inlier_information(best_, static_cast<S>(tau2_), H, wss, wsum, count);
+      have_h = true;
+    } else {
+      for (std::size_t i = 0; i < n_; ++i) {
+        if (!mask_[i]) continue;
+        const double w = static_cast<double>(est_.weight(i));
+        wsum += w;
+        if constexpr (has_residual_jacobian<Estimator>::value) {
+          Eigen::Matrix<S, 2, 1> r;
+          Eigen::Matrix<S, 2, dof> J;
+          est_.residual_jacobian(best_, i, r, J);
+          wss += w * static_cast<double>(r.squaredNorm());
+          H.noalias() += w * J.template cast<double>().transpose() * J.template cast<double>();
+          have_h = true;
+        } else {
+          wss += w * static_cast<double>(est_.squared_error(best_, i));
+        }
+      }
+    }
+    const double k = static_cast<double>(res.num_inliers);
+    res.residual_rms = static_cast<S>(wsum > 0 ? std::sqrt(wss / wsum) : 0.0);
+    if (!have_h) return Status::ok;
+    const double sigma2 = wss / std::max(1.0, 2.0 * k - dof);
+    Eigen::FullPivLU<Eigen::Matrix<double, dof, dof>> lu(H);
+    if (!lu.isInvertible()) return Status::degenerate;
+    res.covariance = (sigma2 * lu.inverse()).template cast<S>();
+    return Status::ok;
+  }
+
+ private:
+  // Least squares on the inliers of `model`. With the estimator's refit_inliers hook this is one
+  // fused pass that also yields `model`'s inlier count and MSAC cost; otherwise flags + index
+  // list + least_squares + a scoring pass.
+  bool refit(const Model& model, Model& out, std::size_t& count, double& cost) noexcept {
+    if constexpr (has_refit_inliers<Estimator>::value) {
+      return est_.refit_inliers(model, static_cast<S>(tau2_), out, count, cost);
+    } else if constexpr (has_least_squares<Estimator>::value) {
+      cost = score_model(est_, model, tau2_, HUGE_VAL, false).cost;
+      count = inlier_flags(est_, model, tau2_, mask_);
+      const std::size_t k = collect_inliers(est_, mask_, idx_);
+      return k >= m && est_.least_squares(idx_, k, out);
+    } else {
+      (void)model, (void)out, (void)count, (void)cost;
+      return false;
+    }
+  }
+
+  const Estimator& est_;
+  const RansacOptions& opt_;
+  RansacWorkspace& ws_;
+  const std::size_t n_;
+  const double tau2_;
+  SplitMix64 rng_;
+  std::uint8_t* mask_;
+  std::uint32_t* idx_;
+  Model best_{};
+  Score best_score_;
+  bool have_best_ = false;
+  bool best_converged_ = false;  // best_ is a fixed point of refit: another LO would not change it
+  double lo_cost_ = HUGE_VAL;    // MSAC cost of the last locally optimised model
+};
+
+}  // namespace detail
+
 template <class Estimator>
 RansacResult<typename Estimator::Model> ransac(const Estimator& est, const RansacOptions& opt, RansacWorkspace& ws) noexcept {
   static_assert(detail::is_estimator<Estimator>::value,
@@ -270,197 +468,35 @@ RansacResult<typename Estimator::Model> ransac(const Estimator& est, const Ransa
                 "weight(i), minimal_solve(sample, model) and squared_error(model, i)");
   static_assert(Estimator::sample_size >= 1 && Estimator::sample_size <= 8,
                 "egoflow::ransac: sample_size must be between 1 and 8");
-  using Model = typename Estimator::Model;
-  using S = typename Estimator::Scalar;
-  constexpr std::size_t m = Estimator::sample_size;
-  constexpr bool can_ls = detail::has_least_squares<Estimator>::value;
+  detail::RansacRun<Estimator> run(est, opt, ws);
+  RansacResult<typename Estimator::Model> res;
+  res.num_data = est.num_data();
+  if ((res.status = run.check_input()) != Status::ok) return res;
 
-  RansacResult<Model> res;
-  const std::size_t n = est.num_data();
-  res.num_data = n;
-  if (n < m || n < 2) {
-    res.status = Status::too_few_vectors;
-    return res;
-  }
-  if (ws.capacity() < n) {
-    res.status = Status::workspace_too_small;
-    return res;
-  }
-  if (n > std::numeric_limits<std::uint32_t>::max()) {
-    res.status = Status::workspace_too_small;
-    return res;
-  }
-
-  const double tau2 = opt.max_error_px * opt.max_error_px;
-  SplitMix64 rng(opt.seed);
-  std::uint8_t* mask = ws.mask_.data();
-  std::uint32_t* idx = ws.index_.data();
-
-  Model best{};
-  detail::Score best_score;
-  bool have_best = false;
   std::size_t required = opt.max_iterations;
-  std::uint32_t sample[m];
-
-  // Least squares on the inliers of `model`. With the estimator's refit_inliers hook this is one
-  // fused pass that also yields `model`'s inlier count and MSAC cost; otherwise flags + index
-  // list + least_squares + a scoring pass.
-  auto refit = [&](const Model& model, Model& out, std::size_t& count, double& cost) -> bool {
-    if constexpr (detail::has_refit_inliers<Estimator>::value) {
-      return est.refit_inliers(model, static_cast<S>(tau2), out, count, cost);
-    } else if constexpr (can_ls) {
-      cost = detail::score_model(est, model, tau2, HUGE_VAL, false).cost;
-      count = detail::inlier_flags(est, model, tau2, mask);
-      const std::size_t k = detail::collect_inliers(est, mask, idx);
-      return k >= m && est.least_squares(idx, k, out);
-    } else {
-      (void)model, (void)out, (void)count, (void)cost;
-      return false;
-    }
-  };
-  // Local optimisation: refit on the inliers while that lowers the MSAC cost. Each step evaluates
-  // the previous step's refit in the same pass that computes the next one. Leaves
-  // best_score.inliers equal to the inlier count of `best`.
-  bool best_converged = false;  // `best` is a fixed point of refit: another LO would not change it
-  auto local_optimize = [&](std::size_t steps) {
-    if (best_converged) return;
-    Model current = best;
-    for (std::size_t step = 0; step <= steps; ++step) {
-      Model refined;
-      std::size_t count = 0;
-      double cost = 0;
-      const bool solved = refit(current, refined, count, cost);
-      if (step == 0) {
-        best_score.inliers = count;  // current == best
-        if (!(cost < best_score.cost)) best_score.cost = cost;
-      } else if (cost < best_score.cost) {
-        const bool converged = cost > (1.0 - 1e-3) * best_score.cost;  // < 0.1 %: the inlier set settled
-        best = current;
-        best_score.cost = cost;
-        best_score.inliers = count;
-        if (converged) {
-          best_converged = true;
-          break;
-        }
-      } else {
-        best_converged = true;  // the refit of `best` did not lower the cost
-        break;
-      }
-      if (!solved) {
-        best_converged = true;
-        break;
-      }
-      if (step == steps) break;
-      current = refined;
-    }
-  };
-
-  double lo_cost = HUGE_VAL;  // MSAC cost of the last locally optimised model
+  std::uint32_t sample[Estimator::sample_size];
   std::size_t it = 0;
   for (; it < opt.max_iterations; ++it) {
     if (opt.adaptive && it >= std::max(opt.min_iterations, required)) break;
-    // Draw m distinct indices.
-    for (std::size_t j = 0; j < m; ++j) {
-      bool dup;
-      do {
-        sample[j] = rng.below(static_cast<std::uint32_t>(n));
-        dup = false;
-        for (std::size_t q = 0; q < j; ++q) dup = dup || sample[q] == sample[j];
-      } while (dup);
-    }
-    Model cand;
+    run.draw_sample(sample);
+    typename Estimator::Model cand;
     if (!est.minimal_solve(sample, cand)) {
       ++res.degenerate_samples;
       continue;
     }
     detail::Score s;
-    if (opt.scoring == Scoring::msac) {
-      s = detail::score_model(est, cand, tau2, have_best && opt.early_bailout ? best_score.cost : HUGE_VAL, false);
-      if (have_best && !(s.cost < best_score.cost)) continue;
-    } else {
-      // Plain RANSAC: the count decides; the cost is only needed to break ties.
-      s.inliers = detail::score_model(est, cand, tau2, HUGE_VAL, true).inliers;
-      if (have_best && s.inliers < best_score.inliers) continue;
-      s.cost = detail::score_model(est, cand, tau2, HUGE_VAL, false).cost;
-      if (have_best && !detail::better(s, best_score, opt.scoring)) continue;
-    }
-    const std::size_t prev_inliers = best_score.inliers;
-    best = cand;
-    best_score = s;
-    have_best = true;
-    best_converged = false;
+    if (!run.score_candidate(cand, s)) continue;
     res.best_iteration = it;
-    if (opt.local_optimization_steps > 0 && s.cost < opt.lo_gain * lo_cost) {
-      local_optimize(opt.local_optimization_steps);
-      lo_cost = best_score.cost;
-    } else if (opt.scoring == Scoring::msac) {
-      // A raw sample barely better than the last locally optimised model: no LO (the final
-      // least squares polishes it); for termination keep the LO'd model's count, a lower bound.
-      best_score.inliers =
-          opt.local_optimization_steps > 0 ? prev_inliers : detail::score_model(est, best, tau2, HUGE_VAL, true).inliers;
-    }
-    required = ransac_required_iterations(double(best_score.inliers) / double(n), m, opt.confidence, opt.max_iterations);
+    required = run.accept(cand, s);
   }
   res.iterations = it;
-
-  if (!have_best) {
+  if (!run.have_best()) {
     res.status = res.degenerate_samples == it ? Status::degenerate : Status::no_consensus;
     return res;
   }
-  if (opt.final_least_squares) local_optimize(3);
-  best_score.inliers = detail::inlier_flags(est, best, tau2, mask);
-
-  res.model = best;
-  res.num_inliers = best_score.inliers;
-  res.cost = static_cast<S>(best_score.cost);
-  res.inlier_mask = Span<const std::uint8_t>(ws.mask_.data(), n);
-
-  const std::size_t min_inl =
-      std::max<std::size_t>({m + 1, opt.min_inliers, static_cast<std::size_t>(std::ceil(opt.min_inlier_ratio * double(n)))});
-  if (res.num_inliers < min_inl) {
-    res.status = Status::no_consensus;
-    return res;
-  }
-
-  // Residual RMS and covariance σ²·H⁻¹, H = Σ wᵢ JᵢᵀJᵢ, σ² = Σ wᵢ|rᵢ|² / (2k − dof): closed form
-  // from the moments where the estimator offers it, else a loop over the inliers.
-  constexpr int dof = Estimator::dof;
-  Eigen::Matrix<double, dof, dof> H = Eigen::Matrix<double, dof, dof>::Zero();
-  double wss = 0.0, wsum = 0.0;
-  bool have_h = false;
-  if constexpr (detail::has_inlier_information<Estimator>::value) {
-    std::size_t count = 0;
-    est.inlier_information(best, static_cast<S>(tau2), H, wss, wsum, count);
-    have_h = true;
-  } else {
-    for (std::size_t i = 0; i < n; ++i) {
-      if (!ws.mask_[i]) continue;
-      const double w = static_cast<double>(est.weight(i));
-      wsum += w;
-      if constexpr (detail::has_residual_jacobian<Estimator>::value) {
-        Eigen::Matrix<S, 2, 1> r;
-        Eigen::Matrix<S, 2, dof> J;
-        est.residual_jacobian(best, i, r, J);
-        wss += w * static_cast<double>(r.squaredNorm());
-        H.noalias() += w * J.template cast<double>().transpose() * J.template cast<double>();
-        have_h = true;
-      } else {
-        wss += w * static_cast<double>(est.squared_error(best, i));
-      }
-    }
-  }
-  const double k = static_cast<double>(res.num_inliers);
-  res.residual_rms = static_cast<S>(wsum > 0 ? std::sqrt(wss / wsum) : 0.0);
-  if (have_h) {
-    const double sigma2 = wss / std::max(1.0, 2.0 * k - dof);
-    Eigen::FullPivLU<Eigen::Matrix<double, dof, dof>> lu(H);
-    if (!lu.isInvertible()) {
-      res.status = Status::degenerate;
-      return res;
-    }
-    res.covariance = (sigma2 * lu.inverse()).template cast<S>();
-  }
-  res.status = Status::ok;
+  if (opt.final_least_squares) run.local_optimize(3);
+  if ((res.status = run.finish(res)) != Status::ok) return res;
+  res.status = run.covariance(res);
   return res;
 }
 
