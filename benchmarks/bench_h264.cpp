@@ -9,6 +9,7 @@
 
 #include "egoflow/ffmpeg/h264_vectors.hpp"
 #include "egoflow/ffmpeg/replay_source.hpp"
+#include "egoflow/runtime/recording_sources.hpp"
 
 namespace {
 const std::string kSample = EGOFLOW_SAMPLE_DIR;
@@ -35,7 +36,7 @@ BENCHMARK(BM_decode_with_vectors)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 void BM_replay_h264(benchmark::State& state) {
   egoflow::runtime::ReplayOptions opt;
   opt.source = "h264";
-  opt.source_factory = egoflow::ffmpeg::h264_replay_source();
+  opt.sources = egoflow::runtime::registry_with({egoflow::ffmpeg::add_sources});
   std::size_t frames = 0;
   for (auto _ : state) frames += egoflow::runtime::replay(kSample, opt, [](const egoflow::EgoMotionEstimate&) {}).frames;
   state.counters["frames_per_s"] = benchmark::Counter(double(frames), benchmark::Counter::kIsRate);

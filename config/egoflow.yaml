@@ -39,6 +39,7 @@ attitude:
 output:
   csv: stdout                             # stdout, none or a file
   udp: none                               # e.g. 192.168.1.10:14600: one CSV line per frame
+  sinks: []                               # more outputs by URI, e.g. [csv:/var/log/egoflow.csv, udp:HOST:PORT]
   mavlink: none                           # serial:/dev/ttyAMA0:921600, udp:HOST:PORT, file:PATH, or
                                           # udpin:127.0.0.1:14550 (bind to the autopilot link's address,
                                           # not 0.0.0.0: anyone on that network could be the autopilot)

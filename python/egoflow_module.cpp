@@ -52,6 +52,20 @@ void warn_cut(const std::string& text) {
   if (PyErr_WarnEx(g_cut_warning ? g_cut_warning : PyExc_UserWarning, text.c_str(), 1) != 0) throw py::error_already_set();
 }
 
+// The module's motion sources: the recording stand-ins and the components this build has (a
+// scheme it lacks says so through the registry's "this program has not added ...").
+std::shared_ptr<const runtime::SourceRegistry> python_sources() {
+  static const std::shared_ptr<const runtime::SourceRegistry> reg = runtime::registry_with({
+#ifdef EGOFLOW_PY_HAVE_FFMPEG
+      ffmpeg::add_sources,
+#endif
+#ifdef EGOFLOW_PY_HAVE_OPENCV
+      opencv::add_sources,
+#endif
+  });
+  return reg;
+}
+
 py::dict replay(const std::string& path, const std::string& source, bool single_precision, bool use_gyro, bool use_attitude,
                 double fixed_height_m) {
   runtime::ReplayOptions opt;
@@ -60,21 +74,7 @@ py::dict replay(const std::string& path, const std::string& source, bool single_
   opt.use_gyro = use_gyro;
   opt.use_attitude = use_attitude;
   opt.estimator.fixed_height_m = fixed_height_m;
-  if (source == "h264") {
-#ifdef EGOFLOW_PY_HAVE_FFMPEG
-    opt.source_factory = ffmpeg::h264_replay_source();
-#else
-    throw py::value_error("source 'h264': this build has no ffmpeg component");
-#endif
-  } else if (source == "frames") {
-#ifdef EGOFLOW_PY_HAVE_OPENCV
-    opt.source_factory = opencv::frames_replay_source();
-#else
-    throw py::value_error("source 'frames': this build has no opencv component");
-#endif
-  } else if (source != "vectors") {
-    throw py::value_error("source '" + source + "': expected vectors, h264 or frames");
-  }
+  opt.sources = python_sources();
   // Each row as the CSV writes it, then parsed: the arrays hold exactly what `egoflow replay
   // --output` holds, to the last bit.
   const std::vector<std::string> cols = estimate_columns();

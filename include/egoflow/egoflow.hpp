@@ -1,6 +1,5 @@
 #pragma once
 // Umbrella header: the whole egoflow core (Eigen only, no I/O).
-#include "egoflow/clock.hpp"
 #include "egoflow/constants.hpp"
 #include "egoflow/detail/scratch.hpp"
 #include "egoflow/field/motion_field.hpp"
@@ -12,6 +11,7 @@
 #include "egoflow/geometry/se2.hpp"
 #include "egoflow/pipeline/camera.hpp"
 #include "egoflow/pipeline/ego_motion.hpp"
+#include "egoflow/pipeline/estimate.hpp"
 #include "egoflow/pipeline/rectification.hpp"
 #include "egoflow/pipeline/ring_buffer.hpp"
 #include "egoflow/pipeline/rotation.hpp"

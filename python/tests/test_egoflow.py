@@ -96,7 +96,7 @@ def test_errors_carry_the_cpp_message(tmp_path):
     (bad / "vectors.bin").write_bytes(b"\x00" * 1000)
     with pytest.raises(ValueError, match="vectors.bin"):
         egoflow.replay(str(bad))
-    with pytest.raises(ValueError, match="expected vectors, h264 or frames"):
+    with pytest.raises(ValueError, match=r"motion source .lidar.: expected vectors\[:FILE\], h264"):
         egoflow.replay(SAMPLE, source="lidar")
     with pytest.raises(KeyError):
         egoflow.score(SAMPLE, {"t_s": np.zeros(3)})

@@ -48,6 +48,19 @@ class Reader {
     if (t == "false" || t == "no" || t == "off") return false;
     throw error(v, key + ": expected true or false, found '" + t + "'");
   }
+  /// A list of text values, or one value as a list of one.
+  std::vector<std::string> strings(const std::string& key) const {
+    if (!has(key)) return {};
+    const Value& v = v_.at(key);
+    if (v.node.IsScalar()) return {text_of(v.node)};
+    if (!v.node.IsSequence()) throw error(v, key + ": expected a value or a list [a, b]");
+    std::vector<std::string> out;
+    for (const auto& x : v.node) {
+      if (!x.IsScalar()) throw error(v, key + ": expected a list of single values");
+      out.push_back(text_of(x));
+    }
+    return out;
+  }
   std::vector<double> numbers(const std::string& key, std::size_t n) const {
     const Value& v = v_.at(key);
     if (!v.node.IsSequence()) throw error(v, key + ": expected [" + std::to_string(n) + " numbers]");
@@ -83,7 +96,7 @@ const std::map<std::string, std::vector<std::string>>& known_keys() {
       {"range", {"source", "min_m", "max_m"}},
       {"attitude", {"source"}},
       {"output",
-       {"csv", "udp", "status", "mavlink", "mavlink_profile", "mavlink_signing_key", "mavlink_signing_link_id",
+       {"csv", "udp", "sinks", "status", "mavlink", "mavlink_profile", "mavlink_signing_key", "mavlink_signing_link_id",
         "mavlink_signing_timestamp_file"}},
       {"mavlink", {"autopilot_system_id", "autopilot_component_id"}},
       {"record", {"dir"}},
@@ -193,6 +206,7 @@ LiveConfig read_config(const std::string& path) {
   c.attitude = r.str("attitude.source", c.attitude);
   c.csv = r.str("output.csv", c.csv);
   c.udp = r.str("output.udp", c.udp);
+  c.sinks = r.strings("output.sinks");
   c.status = r.str("output.status", c.status);
   c.mavlink = r.str("output.mavlink", c.mavlink);
   c.mavlink_profile = r.str("output.mavlink_profile", c.mavlink_profile);

@@ -457,21 +457,30 @@ LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
   if (rec && popt.estimator.gyro_calibration.known())
     rec->gyro_calibration(popt.estimator.gyro_calibration.bias_rps, popt.estimator.gyro_calibration.bias_sigma_rps);
 
-  // Outputs.
-  // The config's values name a sink by its URI's rest (output.csv: a path or stdout; output.udp: host:port).
-  runtime::SinkSet sinks;
+  // Outputs by URI (runtime::open_sinks, as replay). The config's output.csv and output.udp name a
+  // sink by its URI's rest (a path or stdout; host:port); output.sinks lists any others whole.
+  runtime::SinkRegistry outputs;
+  runtime::add_standard_sinks(outputs, true);
   const auto uri = [](const char* scheme, const std::string& v) {
     return v.empty() || v == "none" ? std::string("none") : v == "stdout" ? v : scheme + v;
   };
-  if (auto csv = runtime::open_sink(uri("csv:", cfg.csv), true)) sinks.add(std::move(csv));
-  runtime::Sink* udp = nullptr;
-  if (auto u = runtime::open_sink(uri("udp:", cfg.udp))) {
-    udp = u.get();
-    sinks.add(std::move(u));
-  }
+  std::vector<std::string> sink_uris{uri("csv:", cfg.csv)};
+  // The UDP sink is opened apart: the summary counts its refused datagrams.
+  std::unique_ptr<runtime::Sink> udp_owned = outputs.outputs.open(uri("udp:", cfg.udp), ctx);
+  runtime::Sink* udp = udp_owned.get();
 #ifdef EGOFLOW_LIVE_HAVE_MAVLINK
-  if (link) sinks.add(mavlink::mavlink_sink(link, mo));
+  if (link) {
+    mavlink::add_sink(outputs, link, mo);
+    sink_uris.push_back("mavlink");
+  } else {
+    outputs.outputs.add_missing("mavlink", "mavlink", "needs the link: output.mavlink");
+  }
+#else
+  outputs.outputs.add_missing("mavlink", "mavlink", "this build has no mavlink component");
 #endif
+  sink_uris.insert(sink_uris.end(), cfg.sinks.begin(), cfg.sinks.end());
+  runtime::SinkSet sinks = runtime::open_sinks(outputs, sink_uris, ctx);
+  sinks.add(std::move(udp_owned));
   if (on_estimate) sinks.add(std::make_unique<CallbackSink>(on_estimate));
   if (cfg.status == "on" || (cfg.status == "auto" && isatty(STDERR_FILENO))) {
     std::function<std::string()> link_status;

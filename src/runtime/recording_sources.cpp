@@ -40,16 +40,15 @@ class InlineVectorSource final : public MotionSource {
  public:
   // `indexed`: the times are a recorded::RecordingIndex's, which has checked the cut, so vectors.bin
   // may hold more (and a partial last frame); otherwise the two must agree exactly.
-  InlineVectorSource(const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& times, bool indexed,
+  InlineVectorSource(const std::string& path, const CameraModel<double>& cam, const std::vector<double>& times, bool indexed,
                      std::string warning = {})
       : times_(times),
         warning_(std::move(warning)),
-        reader_(dir + "/vectors.bin", InlineVectorLayout::h264(cam.width_px, cam.height_px), indexed ? &cut_ : nullptr) {
+        reader_(path, InlineVectorLayout::h264(cam.width_px, cam.height_px), indexed ? &cut_ : nullptr) {
     if (reader_.frames() + 1 < times.size() || (!indexed && reader_.frames() + 1 != std::max<std::size_t>(1, times.size())))
-      throw FormatError(dir + "/vectors.bin: holds " + std::to_string(reader_.frames()) +
-                        " frames of vectors but frames.pts lists " + std::to_string(times.size()) +
-                        " frames: expected one block fewer than frames (" + std::to_string(times.empty() ? 0 : times.size() - 1) +
-                        ")");
+      throw FormatError(path + ": holds " + std::to_string(reader_.frames()) + " frames of vectors but frames.pts lists " +
+                        std::to_string(times.size()) + " frames: expected one block fewer than frames (" +
+                        std::to_string(times.empty() ? 0 : times.size() - 1) + ")");
   }
   bool next(MotionFrame& out) override {
     if (k_ >= times_.size()) return false;
@@ -78,8 +77,8 @@ class InlineVectorSource final : public MotionSource {
 // A video that goes on past them or ends before them is said once, not per frame.
 class ListedFrames final : public MotionSource {
  public:
-  ListedFrames(std::unique_ptr<MotionSource> inner, std::string dir, std::size_t frames)
-      : inner_(std::move(inner)), dir_(std::move(dir)), frames_(frames) {}
+  ListedFrames(std::unique_ptr<MotionSource> inner, std::string video, std::size_t frames)
+      : inner_(std::move(inner)), video_(std::move(video)), frames_(frames) {}
   bool next(MotionFrame& out) override {
     if (k_ < frames_) {
       if (inner_->next(out)) {
@@ -87,7 +86,7 @@ class ListedFrames final : public MotionSource {
         return true;
       }
       if (!said_)
-        notes_.push_back(dir_ + "/video.h264: ends after " + std::to_string(k_) + " of the " + std::to_string(frames_) +
+        notes_.push_back(video_ + ": ends after " + std::to_string(k_) + " of the " + std::to_string(frames_) +
                          " frames frames.pts lists (recording cut?)");
       said_ = true;
       return false;
@@ -102,7 +101,7 @@ class ListedFrames final : public MotionSource {
         more = true;  // a frame the source could not time: there was one
       }
       if (more)
-        notes_.push_back(dir_ + "/video.h264: holds more frames than the " + std::to_string(frames_) +
+        notes_.push_back(video_ + ": holds more frames than the " + std::to_string(frames_) +
                          " frames.pts lists: those are not replayed (recording cut?)");
     }
     return false;
@@ -115,7 +114,7 @@ class ListedFrames final : public MotionSource {
 
  private:
   std::unique_ptr<MotionSource> inner_;
-  std::string dir_;
+  std::string video_;
   std::size_t frames_, k_ = 0;
   bool said_ = false;
   std::vector<std::string> notes_;
@@ -172,7 +171,7 @@ std::unique_ptr<SampleStream<Sample>> file_stand_in(std::unique_ptr<SampleStream
 
 std::unique_ptr<MotionSource> vectors_source(const std::string& dir, const CameraModel<double>& cam,
                                              const std::vector<double>& frame_times_s) {
-  return std::make_unique<InlineVectorSource>(dir, cam, frame_times_s, false);
+  return std::make_unique<InlineVectorSource>(dir + "/vectors.bin", cam, frame_times_s, false);
 }
 
 std::unique_ptr<GyroStream> gyro_file(const std::string& path, recorded::Cut* cut) {
@@ -186,12 +185,25 @@ std::unique_ptr<AttitudeStream> attitude_file(const std::string& path, recorded:
 }
 
 void add_recording_stand_ins(SourceRegistry& reg) {
+  // A replay's vectors.bin, or another of the recording's size and frames (checked against frames.pts).
+  reg.motion.add("vectors", "vectors[:FILE]", [](const std::string& file, const OpenContext& ctx, const auto&) {
+    if (!ctx.camera || ctx.frame_times_s.empty())
+      throw SourceError("motion source 'vectors" + (file.empty() ? "" : ":" + file) +
+                        "': needs a recording's camera.yaml and frames.pts (egoflow replay; live: recording:DIR)");
+    const bool own = file.empty();
+    return std::make_unique<InlineVectorSource>(own ? recording_file(ctx, "vectors", "vectors.bin") : file, *ctx.camera,
+                                                ctx.frame_times_s, own);
+  });
+  reg.motion.add_missing("h264", "h264[:FILE]",
+                         "this program has not added the ffmpeg component's sources (ffmpeg::add_sources)");
+  reg.motion.add_missing("frames", "frames[:FILE]",
+                         "this program has not added the opencv component's sources (opencv::add_sources)");
   reg.motion.add("recording", "recording:DIR", [](const std::string& dir, const OpenContext& ctx, const auto&) {
     if (!ctx.camera) throw SourceError("motion source 'recording:" + dir + "': no camera model");
     // A cut recording plays its consistent prefix; the summary's warnings say what was cut.
     const recorded::RecordingIndex ix = recorded::index_recording(dir, true);
     std::unique_ptr<MotionSource> m =
-        std::make_unique<InlineVectorSource>(dir, *ctx.camera, ix.frame_times_s, true, ix.warning());
+        std::make_unique<InlineVectorSource>(dir + "/vectors.bin", *ctx.camera, ix.frame_times_s, true, ix.warning());
     if (ctx.realtime) m = std::make_unique<PacedMotion>(std::move(m), ctx.wall_of);
     return m;
   });
@@ -213,22 +225,36 @@ void add_recording_stand_ins(SourceRegistry& reg) {
   });
 }
 
+std::shared_ptr<SourceRegistry> registry_with(std::initializer_list<void (*)(SourceRegistry&)> add) {
+  auto reg = std::make_shared<SourceRegistry>();
+  add_recording_stand_ins(*reg);
+  for (auto* a : add) a(*reg);
+  return reg;
+}
+
 RunSummary replay(const std::string& dir, const ReplayOptions& opt, const EstimateCallback& on_estimate,
                   const ProgressCallback& progress) {
   using recorded::file_exists;
   // A recording cut at its end (a power loss while recording) replays as far as its files agree,
   // with one warning; damage elsewhere throws.
-  recorded::RecordingIndex ix = recorded::index_recording(dir, opt.source == "vectors");
+  const auto [scheme, file] = split_uri(opt.source);
+  const bool own_vectors = scheme == "vectors" && file.empty();
+  recorded::RecordingIndex ix = recorded::index_recording(dir, own_vectors);
   const CameraModel<double>& cam = ix.camera;
   const std::vector<double>& times = ix.frame_times_s;
+  OpenContext ctx;
+  ctx.camera = &cam;
+  ctx.recording_dir = dir;
+  ctx.frame_times_s = times;
+  static const std::shared_ptr<const SourceRegistry> stand_ins = registry_with();
+  const SourceRegistry& reg = opt.sources ? *opt.sources : *stand_ins;
   PipelineSources src;
   src.expected_frames = times.size();
-  if (opt.source == "vectors")
-    src.motion = std::make_unique<InlineVectorSource>(dir, cam, times, true);
-  else if (opt.source_factory)
-    src.motion = std::make_unique<ListedFrames>(opt.source_factory(dir, cam, times), dir, times.size());
-  else
-    throw FormatError("unknown motion source '" + opt.source + "' (this build has: vectors)");
+  src.motion = reg.motion.open(opt.source, ctx);
+  if (!src.motion) throw SourceError("motion source 'none': a replay needs one (expected " + reg.motion.expected() + ")");
+  // A video plays the frames frames.pts lists, no more (vectors.bin is checked against them).
+  if (scheme != "vectors")
+    src.motion = std::make_unique<ListedFrames>(std::move(src.motion), file.empty() ? dir + "/video.h264" : file, times.size());
   std::vector<std::string> warnings;
   const std::string g = dir + "/gyro.csv", r = dir + "/range.csv", a = dir + "/attitude.csv";
   if (opt.use_gyro && file_exists(g))

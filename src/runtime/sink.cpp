@@ -90,12 +90,18 @@ std::unique_ptr<Sink> csv_sink(const std::string& path, bool flush_each) { retur
 
 std::unique_ptr<Sink> udp_sink(const std::string& host_port) { return std::make_unique<UdpSink>(host_port); }
 
+void add_standard_sinks(SinkRegistry& reg, bool flush_each) {
+  auto csv = [flush_each](const std::string& path, const OpenContext&, const auto&) { return csv_sink(path, flush_each); };
+  reg.outputs.add("csv", "csv:PATH", csv);
+  reg.outputs.add("stdout", "stdout",
+                  [csv](const std::string&, const OpenContext& ctx, const auto& hook) { return csv("-", ctx, hook); });
+  reg.outputs.add("udp", "udp:HOST:PORT", [](const std::string& hp, const OpenContext&, const auto&) { return udp_sink(hp); });
+}
+
 std::unique_ptr<Sink> open_sink(const std::string& uri, bool flush_each) {
-  if (uri.empty() || uri == "none") return nullptr;
-  if (uri == "stdout" || uri == "-") return csv_sink("-", flush_each);
-  if (uri.rfind("csv:", 0) == 0) return csv_sink(uri.substr(4), flush_each);
-  if (uri.rfind("udp:", 0) == 0) return udp_sink(uri.substr(4));
-  throw SourceError("output '" + uri + "': expected csv:PATH, csv:- (stdout), stdout, udp:HOST:PORT or none");
+  SinkRegistry reg;
+  add_standard_sinks(reg, flush_each);
+  return reg.outputs.open(uri, OpenContext{});
 }
 
 }  // namespace egoflow::runtime

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "commands.hpp"
 #include "egoflow/runtime/recording_sources.hpp"
@@ -23,10 +24,6 @@
 namespace egoflow::tool {
 
 namespace {
-
-runtime::MotionSourceFactory load_source_module(const std::string& name) {
-  return module<SourceModule>(name, "--source " + name)->factory();
-}
 
 void print_score(const std::string& name, const tool::Score& s) {
   std::printf(
@@ -51,6 +48,7 @@ void add_replay(CLI::App& app) {
   auto* cmd = app.add_subcommand("replay", "Run the pipeline over a recording directory");
   struct Args {
     std::string dir, output, plot, source = "vectors", model = "se2", mavlink, mavlink_profile = "all";
+    std::vector<std::string> sinks;
     double height = 0;
     bool no_gyro = false, no_attitude = false, single = false, quiet = false, no_dequantise = false, no_ground_tilt = false;
     double vector_sigma = -1, slope_sigma = -1, yaw_sigma_floor = -1;
@@ -65,11 +63,15 @@ void add_replay(CLI::App& app) {
   auto a = std::make_shared<Args>();
   cmd->add_option("dir", a->dir, "Recording directory")->required();
   cmd->add_option("--output,-o", a->output, "Estimate CSV (one row per frame pair)");
+  cmd->add_option("--sink", a->sinks,
+                  "Another output by URI (repeatable): csv:PATH, stdout, udp:HOST:PORT, mavlink (with --mavlink)")
+      ->type_name("URI");
   cmd->add_option("--plot", a->plot, "Draw trajectory and velocities to this PNG (needs python3-matplotlib)");
   cmd->add_option("--source", a->source,
                   "Motion source: vectors (vectors.bin), h264 (video.h264's own vectors through FFmpeg), "
-                  "frames (video.h264 decoded, egoflow's block matching)")
-      ->check(CLI::IsMember({"vectors", "h264", "frames"}));
+                  "frames (video.h264 decoded, egoflow's block matching); SCHEME:FILE reads another file "
+                  "(h264:other.h264) with the recording's frames.pts")
+      ->capture_default_str();
   cmd->add_option("--model", a->model, "Motion model: se2 (scale from range) or similarity")
       ->check(CLI::IsMember({"se2", "similarity"}));
   cmd->add_option("--height", a->height, "Fixed height in metres (no range.csv needed)");
@@ -144,9 +146,7 @@ void add_replay(CLI::App& app) {
     opt.estimator.yaw.vision_coupling_sigma_s = a->vision_coupling_sigma_s;
     opt.estimator.yaw.correct_heading = !a->no_heading_correction;
     opt.source = a->source;
-    if (a->source != "vectors") {
-      opt.source_factory = load_source_module(a->source);
-    }
+    opt.sources = replay_sources();
     opt.estimator.dequantise.enabled = !a->no_dequantise;
     opt.estimator.ground_tilt.enabled = !a->no_ground_tilt;
     if (a->slope_sigma >= 0) opt.estimator.ground_tilt.slope_sigma_rad = a->slope_sigma * M_PI / 180;
@@ -165,11 +165,14 @@ void add_replay(CLI::App& app) {
     opt.single_precision = a->single;
     opt.estimator.fixed_height_m = a->height;
     opt.estimator.model = a->model == "similarity" ? MotionModel::similarity : MotionModel::se2;
-    // Outputs: the runtime's sinks (the estimate CSV here), all given every estimate in order.
-    runtime::SinkSet sinks;
+    // Outputs: the runtime's sinks by URI (runtime::open_sinks, as live), all given every estimate
+    // in order: --output's CSV, --mavlink's messages, then every --sink.
+    runtime::SinkRegistry outputs;
+    runtime::add_standard_sinks(outputs, false);
+    std::vector<std::string> sink_uris;
     std::string csv = a->output;
     if (csv.empty() && !a->plot.empty()) csv = a->plot + ".csv";
-    if (!csv.empty()) sinks.add(runtime::open_sink("csv:" + csv, false));
+    if (!csv.empty()) sink_uris.push_back("csv:" + csv);
 #ifdef EGOFLOW_TOOL_MAVLINK
     std::shared_ptr<mavlink::Connection> link;  // kept to report what the link said and withheld
 #endif
@@ -186,11 +189,19 @@ void add_replay(CLI::App& app) {
       if (a->trust.signing_link_id >= 0) co.signing_link_id = std::uint8_t(a->trust.signing_link_id);
       if (!a->trust.signing_key.empty()) mavlink::set_signing_key_file(co, a->trust.signing_key);
       link = std::make_shared<mavlink::Connection>(mavlink::open_link(a->mavlink), co);
-      sinks.add(mavlink::mavlink_sink(link, mo));
+      mavlink::add_sink(outputs, link, mo);
+      sink_uris.push_back("mavlink");
 #else
       throw runtime::SourceError("--mavlink: this build has no mavlink component");
 #endif
     }
+#ifndef EGOFLOW_TOOL_MAVLINK
+    outputs.outputs.add_missing("mavlink", "mavlink", "this build has no mavlink component");
+#else
+    if (!link) outputs.outputs.add_missing("mavlink", "mavlink", "needs the link: --mavlink URI");
+#endif
+    sink_uris.insert(sink_uris.end(), a->sinks.begin(), a->sinks.end());
+    runtime::SinkSet sinks = runtime::open_sinks(outputs, sink_uris);
     std::vector<tool::EstimateRow> rows;
     const bool tty = !a->quiet && isatty(STDERR_FILENO);
     const auto summary = runtime::replay(

@@ -107,10 +107,7 @@ std::size_t show(const ShowOptions& o) {
                              std::to_string(times.size() - 1) + "; frame 0 has no field)");
   runtime::ReplayOptions ro;
   ro.source = o.source;
-  if (o.source == "h264")
-    ro.source_factory = ffmpeg::h264_replay_source();
-  else if (o.source == "frames")
-    ro.source_factory = opencv::frames_replay_source();
+  ro.sources = runtime::registry_with({ffmpeg::add_sources, opencv::add_sources});
   // The pictures: the recording's own video where it has one, a grey canvas otherwise.
   std::unique_ptr<opencv::FrameSource> video;
   if (recorded::file_exists(o.dir + "/video.h264")) {

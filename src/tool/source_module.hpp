@@ -1,9 +1,14 @@
 #pragma once
-// What a replay motion-source module (egoflow_h264_plugin.so, egoflow_frames_plugin.so) gives the tool.
-#include "egoflow/runtime/recording_sources.hpp"
+// What a motion-source module (egoflow_h264_plugin.so, egoflow_frames_plugin.so) gives the tool:
+// its component's add_sources, which registers the schemes it has (h264:, frames:).
+#include "egoflow/runtime/registry.hpp"
 
 namespace egoflow::tool {
 struct SourceModule {
-  runtime::MotionSourceFactory (*factory)();
+  void (*add_sources)(runtime::SourceRegistry&);
 };
+
+/// The motion sources of `replay` and `show`: the recording stand-ins, and `h264[:FILE]` and
+/// `frames[:FILE]` from their modules, loaded when such a source is opened.
+std::shared_ptr<const runtime::SourceRegistry> replay_sources();
 }  // namespace egoflow::tool

@@ -61,7 +61,15 @@ if(TARGET egoflow_ffmpeg)
   # measured 0.0048 m/s, 0.052 deg/s, 0.19 %
   egoflow_check_row(cli_replay_h264 ROW sample PAIRS 599 MAX_MEAN 0.0063 MAX_YAW 0.070 MAX_POS_PCT 0.38
                     COMMAND ${EGOFLOW_TEST_TOOL} replay ${_sample} --source h264 -q)
+  # Any scheme takes a FILE: the same video named, the same row; another file is the one read.
+  egoflow_check_row(cli_replay_h264_file ROW sample PAIRS 599 MAX_MEAN 0.0063 MAX_YAW 0.070 MAX_POS_PCT 0.38
+                    COMMAND ${EGOFLOW_TEST_TOOL} replay ${_sample} --source h264:${_sample}/video.h264 -q)
+  egoflow_expect_exit(cli_replay_h264_file_missing EXIT 2 EXPECT "/nonexistent/other\\.h264"
+                      COMMAND ${EGOFLOW_TEST_TOOL} replay ${_sample} --source h264:/nonexistent/other.h264 -q)
 endif()
+egoflow_expect_exit(cli_replay_unknown_source EXIT 2
+                    EXPECT "motion source 'lidar:x': expected vectors\\[:FILE\\], h264\\[:FILE\\], frames\\[:FILE\\], recording:DIR or none"
+                    COMMAND ${EGOFLOW_TEST_TOOL} replay ${_sample} --source lidar:x -q)
 # Pictures (matplotlib scripts).
 add_test(NAME cli_replay_plot COMMAND egoflow replay ${_sample} -q --plot ${CMAKE_CURRENT_BINARY_DIR}/replay.png)
 set_tests_properties(cli_replay_plot PROPERTIES PASS_REGULAR_EXPRESSION "plot written to")

@@ -257,13 +257,13 @@ TEMPLATE_TEST_CASE("The bundled sample through the h264 source equals the commit
                    "[ffmpeg][e2e]", float, double) {
   runtime::ReplayOptions opt;
   opt.source = "h264";
-  opt.source_factory = ffmpeg::h264_replay_source();
+  opt.sources = runtime::registry_with({ffmpeg::add_sources});
   testing::check_sample_against_reference(opt, "h264", std::is_same_v<TestType, float>);
 }
 
 TEST_CASE("The bundled sample through the h264 source meets the agile-flight targets", "[ffmpeg][e2e]") {
   runtime::ReplayOptions opt;
   opt.source = "h264";
-  opt.source_factory = ffmpeg::h264_replay_source();
+  opt.sources = runtime::registry_with({ffmpeg::add_sources});
   testing::check_agile_targets(testing::replay_and_score(std::string(EGOFLOW_TEST_DATA_DIR) + "/sample", opt));
 }

@@ -294,6 +294,26 @@ TEST_CASE("live with the sonar on a serial port (pty), which goes away mid-run",
   CHECK(s.pipeline.valid > 20);
 }
 
+TEST_CASE("output.sinks: more outputs by URI through the one sink registry, each the replay's CSV", "[live][config]") {
+  const std::string rec = recording("live_sinks", 1.0);
+  const std::string cfg = rec + "/sinks.yaml";
+  std::ofstream(cfg) << "output:\n  csv: none\n  status: off\n  sinks: [csv:" << rec << "/a.csv, csv:" << rec << "/b.csv]\n";
+  live::LiveConfig c = live::read_config(cfg);
+  REQUIRE(c.sinks == std::vector<std::string>{"csv:" + rec + "/a.csv", "csv:" + rec + "/b.csv"});
+  const live::LiveConfig files = stand_ins(rec, "none");
+  c.motion = files.motion, c.gyro.source = files.gyro.source, c.range = files.range, c.attitude = files.attitude;
+  std::atomic<bool> stop{false};
+  live::run(c, stop);
+  const std::string want = replay_csv(rec);
+  CHECK(slurp(rec + "/a.csv") == want);
+  CHECK(slurp(rec + "/b.csv") == want);
+  // One value is a list of one; an unknown scheme names the URI and the forms the build has.
+  std::ofstream(cfg) << "output:\n  sinks: udp:127.0.0.1:9\n";
+  CHECK(live::read_config(cfg).sinks == std::vector<std::string>{"udp:127.0.0.1:9"});
+  c.sinks = {"tcp:x:1"};
+  CHECK_THROWS_WITH(live::run(c, stop), Catch::Contains("output 'tcp:x:1': expected csv:PATH, stdout, udp:HOST:PORT"));
+}
+
 TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][config]") {
   const live::LiveConfig ex = live::read_config(std::string(EGOFLOW_SOURCE_DIR) + "/config/egoflow.yaml");
   CHECK(ex.gyro.source == "i2c:/dev/i2c-1:0x6b");
@@ -556,7 +576,7 @@ TEST_CASE("live from camera frames through the H.264 encoder, the recording's vi
   CHECK(recorded::read_frames_pts(dir + "/rec/frames.pts").size() == 40);
   runtime::ReplayOptions ro;
   ro.source = "h264";
-  ro.source_factory = ffmpeg::h264_replay_source();
+  ro.sources = runtime::registry_with({ffmpeg::add_sources});
   ro.estimator.fixed_height_m = 1.0;
   std::FILE* f = std::fopen((dir + "/replayed.csv").c_str(), "wb");
   runtime::write_estimate_header(f);

@@ -85,7 +85,7 @@ TEST_CASE("Frame source errors name the file and what was expected", "[opencv][f
 TEST_CASE("A recording's video through --source frames meets the agile-flight targets", "[opencv][e2e]") {
   runtime::ReplayOptions opt;
   opt.source = "frames";
-  opt.source_factory = opencv::frames_replay_source();
+  opt.sources = runtime::registry_with({opencv::add_sources});
   testing::check_agile_targets(testing::replay_and_score(std::string(EGOFLOW_TEST_DATA_DIR) + "/sample", opt));
 }
 
@@ -96,6 +96,6 @@ TEST_CASE("A recording whose video.h264 is not a video is refused with the file 
   { std::ofstream(dir + "/video.h264") << std::string(4096, '\x55'); }
   runtime::ReplayOptions opt;
   opt.source = "frames";
-  opt.source_factory = opencv::frames_replay_source();
+  opt.sources = runtime::registry_with({opencv::add_sources});
   CHECK_THROWS_WITH(runtime::replay(dir, opt, [](const EgoMotionEstimate&) {}), Catch::Contains("video.h264"));
 }

@@ -4,6 +4,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <fstream>
@@ -22,6 +23,8 @@ using namespace egoflow;
 using Catch::Contains;
 
 namespace {
+
+std::size_t lines_of(const std::string& s) { return std::size_t(std::count(s.begin(), s.end(), '\n')); }
 
 std::string slurp(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
@@ -167,6 +170,31 @@ TEST_CASE("the pipeline over in-memory streams equals the replay of the same rec
   runtime::PipelineSources no_range;
   no_range.motion = runtime::vectors_source(dir, cam, recorded::read_frames_pts(dir + "/frames.pts"));
   CHECK_THROWS_WITH(runtime::run_pipeline(cam, std::move(no_range), {}, {}), Contains("no range source"));
+}
+
+TEST_CASE("A new sink is one registration: open_sinks opens it by URI beside the standard ones", "[runtime][sink]") {
+  const std::string dir = testing::make_temp_dir("runtime_sinks");
+  // What a new sink's file holds: the class and its add_… call (here inline).
+  struct Counter final : runtime::Sink {
+    explicit Counter(int* n) : n_(n) {}
+    void write(const EgoMotionEstimate&) override { ++*n_; }
+    int* n_;
+  };
+  int count = 0;
+  runtime::SinkRegistry reg;
+  runtime::add_standard_sinks(reg, false);
+  reg.outputs.add("count", "count", [&count](const std::string&, const runtime::OpenContext&, const auto&) {
+    return std::unique_ptr<runtime::Sink>(new Counter(&count));
+  });
+  runtime::SinkSet sinks = runtime::open_sinks(reg, {"count", "none", "csv:" + dir + "/e.csv", "count"});
+  EgoMotionEstimate e;
+  sinks.write(e);
+  sinks.write(e);
+  sinks.close();
+  CHECK(count == 4);  // two sinks of the new kind, two estimates each
+  CHECK(lines_of(slurp(dir + "/e.csv")) == 3);
+  CHECK_THROWS_WITH(runtime::open_sinks(reg, {"csv:" + dir + "/x.csv", "lidar:1"}),
+                    Contains("output 'lidar:1': expected csv:PATH, stdout, udp:HOST:PORT, count or none"));
 }
 
 TEST_CASE("sinks: the CSV file, UDP datagrams and the errors of a bad URI", "[runtime][sink]") {

@@ -49,7 +49,7 @@ Outcome fly(const sim::SimOptions& o, runtime::ReplayOptions ro = {}) {
   Outcome out;
   out.sim = sim::simulate(o);
   ro.source = "h264";
-  ro.source_factory = ffmpeg::h264_replay_source();
+  ro.sources = runtime::registry_with({ffmpeg::add_sources});
   std::vector<EgoMotionEstimate> est;
   std::vector<tool::EstimateRow> rows;
   runtime::replay(o.out_dir, ro, [&](const EgoMotionEstimate& e) {

@@ -179,14 +179,14 @@ TEST_CASE("a simulated flight replays through all three motion sources within it
   SECTION("video.h264 through FFmpeg") {
     runtime::ReplayOptions ro;
     ro.source = "h264";
-    ro.source_factory = ffmpeg::h264_replay_source();
+    ro.sources = runtime::registry_with({ffmpeg::add_sources});
     // measured 0.0043 m/s, 0.124 deg/s, 0.009 m
     check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, false), 0.2, 0.015);
   }
   SECTION("decoded frames through egoflow's block matching") {
     runtime::ReplayOptions ro;
     ro.source = "frames";
-    ro.source_factory = opencv::frames_replay_source();
+    ro.sources = runtime::registry_with({opencv::add_sources});
     // measured 0.0044 m/s, 0.137 deg/s, 0.005 m
     check_score(testing::replay_and_score(dir, ro), tolerance(o, s, h_mean, false), 0.22, 0.009);
   }
@@ -240,7 +240,7 @@ TEST_CASE("dropped frames, jitter, brightness change and moving objects", "[sim]
   CHECK(s.outlier_share > 0.005);
   runtime::ReplayOptions ro;
   ro.source = "h264";
-  ro.source_factory = ffmpeg::h264_replay_source();
+  ro.sources = runtime::registry_with({ffmpeg::add_sources});
   const auto r = testing::replay_and_score(o.out_dir, ro);
   CHECK(r.summary.pairs == s.frames - 1);
   check_score(r, tolerance(o, s, 0.8, false), 0.08, 0.012);  // measured 0.0032 m/s, 0.045 deg/s, 0.007 m
@@ -381,7 +381,7 @@ TEST_CASE("a still camera with the Pi encoder, a person walking through: no moti
     DYNAMIC_SECTION(source) {
       runtime::ReplayOptions ro;
       ro.source = source;
-      if (ro.source == "h264") ro.source_factory = ffmpeg::h264_replay_source();
+      if (ro.source == "h264") ro.sources = runtime::registry_with({ffmpeg::add_sources});
       const StillRun r = run_still(o.out_dir, ro);
       INFO("mean " << r.mean_speed_mps << " m/s, bias " << r.bias_z_rps * 180 / M_PI << " deg/s, stationary "
                    << r.stationary_share);
@@ -414,7 +414,7 @@ TEST_CASE("a bias-free gyro stays bias-free: heading within 1.5 deg over 30 s of
     DYNAMIC_SECTION(source) {
       runtime::ReplayOptions ro;
       ro.source = source;
-      if (ro.source == "h264") ro.source_factory = ffmpeg::h264_replay_source();
+      if (ro.source == "h264") ro.sources = runtime::registry_with({ffmpeg::add_sources});
       double worst = 0;
       std::size_t k = 0;
       runtime::replay(o.out_dir, ro, [&](const EgoMotionEstimate& e) {

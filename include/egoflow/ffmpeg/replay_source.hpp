@@ -1,11 +1,12 @@
 #pragma once
-// `egoflow replay DIR --source h264`: video.h264 (+ frames.pts) of a recording as a motion source.
+// `h264[:FILE]`: an H.264 stream's own motion vectors (FFmpeg) as a motion source; without FILE
+// the recording's video.h264, with its frames.pts as the clock.
 #include "egoflow/ffmpeg/h264_vectors.hpp"
-#include "egoflow/runtime/recording_sources.hpp"
+#include "egoflow/runtime/registry.hpp"
 
 namespace egoflow::ffmpeg {
 
-/// Factory for ReplayOptions::source_factory: decodes DIR/video.h264 with frames.pts as the clock.
-runtime::MotionSourceFactory h264_replay_source();
+/// Adds `h264[:FILE]` to the registry's motion sources (OpenContext: the camera, the frame times).
+void add_sources(runtime::SourceRegistry& registry);
 
 }  // namespace egoflow::ffmpeg

@@ -25,6 +25,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "egoflow/runtime/latency.hpp"
 #include "egoflow/runtime/recording_sources.hpp"
@@ -55,6 +56,7 @@ struct LiveConfig {
   bool realtime = false;                ///< pace file stand-ins to their timestamps
   std::string csv = "stdout";           ///< stdout, none or a file
   std::string udp = "none";             ///< host:port
+  std::vector<std::string> sinks;       ///< more outputs by URI (runtime::open_sinks): output.sinks
   std::string mavlink = "none";         ///< MAVLink link URI (docs/mavlink.md), or none
   std::string mavlink_profile = "all";  ///< px4, ardupilot or all
   /// MAVLink 2 signing (docs/mavlink.md): a key file (a passphrase, or hex: and 64 hex digits; mode

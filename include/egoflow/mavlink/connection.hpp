@@ -162,5 +162,7 @@ class Connection {
 
 /// The sink over a shared connection (the sources may use it too).
 std::unique_ptr<runtime::Sink> mavlink_sink(std::shared_ptr<Connection> connection, const SinkOptions& opt);
+/// Adds the `mavlink` output (runtime::open_sinks): that sink over this connection.
+void add_sink(runtime::SinkRegistry& registry, std::shared_ptr<Connection> connection, const SinkOptions& opt);
 
 }  // namespace egoflow::mavlink

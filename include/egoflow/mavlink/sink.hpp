@@ -15,7 +15,7 @@
 
 #include "egoflow/mavlink/link.hpp"
 #include "egoflow/mavlink/protocol.hpp"
-#include "egoflow/pipeline/ego_motion.hpp"
+#include "egoflow/pipeline/estimate.hpp"
 #include "egoflow/runtime/sink.hpp"
 
 namespace egoflow::mavlink {

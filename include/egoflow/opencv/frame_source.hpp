@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "egoflow/opencv/block_matcher.hpp"
-#include "egoflow/runtime/recording_sources.hpp"
+#include "egoflow/runtime/registry.hpp"
 
 namespace egoflow::opencv {
 
@@ -42,8 +42,10 @@ std::unique_ptr<FrameSource> open_video(const std::string& path, const FrameSour
 /// from next() for an image that cannot be read or differs in size from the first.
 std::unique_ptr<FrameSource> open_image_sequence(const std::string& pattern_or_dir, const FrameSourceOptions& opt = {});
 
-/// Factory for `egoflow replay DIR --source frames`: decodes DIR/video.h264 (frames.pts as the
-/// clock) and computes each field with a BlockMatcher.
-runtime::MotionSourceFactory frames_replay_source(const BlockMatcherOptions& opt = {});
+/// Adds `frames[:FILE]` to the registry's motion sources: the video decoded (OpenContext's frame
+/// times as the clock), each field computed with a BlockMatcher of these options.
+void add_sources(runtime::SourceRegistry& registry, const BlockMatcherOptions& opt);
+/// The same with the default BlockMatcherOptions (for runtime::registry_with).
+void add_sources(runtime::SourceRegistry& registry);
 
 }  // namespace egoflow::opencv

@@ -4,7 +4,7 @@
 #include <cstddef>
 #include <cstdio>
 
-#include "egoflow/pipeline/ego_motion.hpp"
+#include "egoflow/pipeline/estimate.hpp"
 
 namespace egoflow::runtime {
 

@@ -3,6 +3,7 @@
 // source, gyro.csv / range.csv / attitude.csv as sample streams, and `replay`, which runs the
 // pipeline over all of it. The format itself (readers, writers) is egoflow::recorded.
 #include <functional>
+#include <initializer_list>
 #include <memory>
 #include <string>
 #include <vector>
@@ -12,11 +13,6 @@
 #include "egoflow/runtime/registry.hpp"
 
 namespace egoflow::runtime {
-
-/// Opens another motion source over a recording (its video.h264, its frames): (dir, camera,
-/// frames.pts times).
-using MotionSourceFactory = std::function<std::unique_ptr<MotionSource>(const std::string& dir, const CameraModel<double>& cam,
-                                                                        const std::vector<double>& frame_times_s)>;
 
 /// The recording's vectors.bin as a motion source (throws recorded::FormatError on a size mismatch).
 std::unique_ptr<MotionSource> vectors_source(const std::string& dir, const CameraModel<double>& cam,
@@ -28,8 +24,11 @@ std::unique_ptr<RangeStream> range_file(const std::string& path, recorded::Cut* 
 std::unique_ptr<AttitudeStream> attitude_file(const std::string& path, recorded::Cut* cut = nullptr);
 
 struct ReplayOptions : PipelineOptions {
-  std::string source = "vectors";      ///< motion source: "vectors" (vectors.bin) or a factory's name
-  MotionSourceFactory source_factory;  ///< used when source != "vectors"
+  /// The motion source's URI: a scheme alone (vectors, h264, frames) reads the recording's own
+  /// file, `h264:FILE` another; the frame times are the recording's frames.pts.
+  std::string source = "vectors";
+  /// Where `source` is looked up; null: recording_registry() (vectors, recording:, file:).
+  std::shared_ptr<const SourceRegistry> sources;
   bool use_gyro = true;
   bool use_attitude = true;
 };
@@ -44,6 +43,12 @@ RunSummary replay(const std::string& dir, const ReplayOptions& opt, const Estima
 /// stand-in camera) and `file:PATH` for the gyro, range and attitude CSVs. Each sensor file runs in
 /// its own thread like a device: on demand (the pipeline waits for it, so a live run equals the
 /// replay), or with OpenContext::realtime at its own timestamps (the camera too).
+/// Also `vectors[:FILE]` (a recording's vectors.bin), and `h264`, `frames` as missing until the
+/// ffmpeg / opencv components add theirs.
 void add_recording_stand_ins(SourceRegistry& registry);
+
+/// A registry with the recording stand-ins and what each of `add` adds, in order: e.g.
+/// `registry_with({ffmpeg::add_sources, opencv::add_sources})`.
+std::shared_ptr<SourceRegistry> registry_with(std::initializer_list<void (*)(SourceRegistry&)> add = {});
 
 }  // namespace egoflow::runtime

@@ -2,7 +2,8 @@
 // One table from a URI (`scheme:rest`) to a source, with one set of error messages. Each backend
 // (or the program that links it) adds its schemes; a scheme a build left out is added as missing,
 // so its URI gets "this build has no … component" instead of "unknown".
-//   motion    raspivid:VECTORS[:PTS]  camera:DEVICE  recording:DIR
+//   motion    vectors[:FILE]  h264[:FILE]  frames[:FILE] (a recording's own files without FILE)
+//             raspivid:VECTORS[:PTS]  camera:DEVICE  recording:DIR
 //   gyro      i2c:BUS[:ADDRESS]  file:PATH        range  serial:PORT  pwm:CHIP:LINE[:TRIGGER]  file:PATH
 //   attitude  file:PATH                           any    none (no source)
 #include <functional>
@@ -12,7 +13,7 @@
 #include <vector>
 
 #include "egoflow/pipeline/camera.hpp"
-#include "egoflow/runtime/pipeline.hpp"
+#include "egoflow/runtime/source.hpp"
 
 namespace egoflow::runtime {
 
@@ -24,7 +25,19 @@ struct OpenContext {
   std::function<double(double)> wall_of = [](double t) { return t; };
   const CameraModel<double>* camera = nullptr;  ///< motion sources
   std::string record_dir;                       ///< a recording of this run goes here (empty: none)
+  /// A replay's recording: `vectors`, `h264` and `frames` without a FILE read its vectors.bin or
+  /// video.h264, and every motion source takes its frame times from its frames.pts.
+  std::string recording_dir;
+  std::vector<double> frame_times_s;
 };
+
+/// The file `name` of the context's recording, for a motion source `scheme` given without a FILE.
+inline std::string recording_file(const OpenContext& ctx, const std::string& scheme, const std::string& name) {
+  if (ctx.recording_dir.empty())
+    throw SourceError("motion source '" + scheme + "': no FILE given and no recording to take " + name + " from (" + scheme +
+                      ":FILE)");
+  return ctx.recording_dir + "/" + name;
+}
 
 /// scheme and rest of `scheme:rest` (no colon: the whole URI is the scheme).
 inline std::pair<std::string, std::string> split_uri(const std::string& uri) {
@@ -42,7 +55,8 @@ class SchemeTable {
   using Hook = std::function<void(const Delivered&)>;
   using Factory = std::function<std::unique_ptr<Product>(const std::string& rest, const OpenContext&, const Hook&)>;
 
-  explicit SchemeTable(std::string kind) : kind_(std::move(kind)) {}
+  /// kind names the table in messages: "gyro" gives "gyro source 'x': …", with noun "" just "x".
+  explicit SchemeTable(std::string kind, std::string noun = " source") : kind_(std::move(kind) + noun) {}
   /// usage: the URI's form for messages, e.g. "i2c:BUS[:ADDRESS]". A later add replaces.
   void add(const std::string& scheme, const std::string& usage, Factory f) { put({scheme, usage, std::move(f), {}}); }
   /// A scheme this build does not have, and why (e.g. "this build has no i2c component").
@@ -58,10 +72,10 @@ class SchemeTable {
     if (uri.empty() || uri == "none") return nullptr;
     for (const auto& e : entries_) {
       if (e.scheme != scheme) continue;
-      if (!e.factory) throw SourceError(kind_ + " source '" + uri + "': " + e.missing);
+      if (!e.factory) throw SourceError(kind_ + " '" + uri + "': " + e.missing);
       return e.factory(rest, ctx, hook);
     }
-    throw SourceError(kind_ + " source '" + uri + "': expected " + expected());
+    throw SourceError(kind_ + " '" + uri + "': expected " + expected());
   }
   /// The forms this table knows, for messages: "a, b or none".
   std::string expected() const {
@@ -88,8 +102,9 @@ class SchemeTable {
   std::vector<Entry> entries_;
 };
 
-/// Every kind of source a run opens. `recording_registry()` (recording_sources.hpp) has the
-/// recording stand-ins; the live program adds the devices its build has.
+/// Every kind of source a run opens: one registry for replay, live and Python. Each component adds
+/// its schemes with its own add_sources(registry) (runtime::add_recording_stand_ins, ffmpeg::,
+/// opencv::, the live program's devices); a program calls the ones it links, one line each.
 struct SourceRegistry {
   SchemeTable<MotionSource, MotionFrame> motion{"motion"};
   SchemeTable<GyroStream, GyroSample> gyro{"gyro"};

@@ -1,15 +1,20 @@
 #pragma once
-// Where estimates go: one interface, one file per kind. A sink gets every estimate in order; it
-// must not block the pipeline (a UDP peer that is away costs a counted error, not a stall).
+// Where estimates go: one interface, one file per kind, one registry of URI schemes. A sink gets
+// every estimate in order; it must not block the pipeline (a UDP peer that is away costs a counted
+// error, not a stall).
 //   csv:PATH | csv:- | stdout     the estimate CSV (header, one flushed row per frame pair)
 //   udp:HOST:PORT                 one datagram per frame pair: the CSV row
-// The MAVLink sink and the Python module's arrays are sinks too.
+//   mavlink                       the MAVLink messages on the run's link (added by the program that
+//                                 opened the link: mavlink/sink.hpp)
+// The Python module's arrays are a sink too. A new sink: its file with an add_…(SinkRegistry&),
+// and that call where the program builds its registry (standard_sinks, or its own).
 #include <cstddef>
 #include <memory>
 #include <string>
 #include <vector>
 
-#include "egoflow/pipeline/ego_motion.hpp"
+#include "egoflow/pipeline/estimate.hpp"
+#include "egoflow/runtime/registry.hpp"
 
 namespace egoflow::runtime {
 
@@ -31,6 +36,13 @@ std::unique_ptr<Sink> csv_sink(const std::string& path, bool flush_each);
 std::unique_ptr<Sink> udp_sink(const std::string& host_port);
 /// A sink from its URI (list above; "none": null). Throws SourceError with the expected forms.
 std::unique_ptr<Sink> open_sink(const std::string& uri, bool flush_each = true);
+
+/// The sinks by URI scheme (SchemeTable: "none" gives null, an unknown scheme lists the forms).
+struct SinkRegistry {
+  SchemeTable<Sink, EgoMotionEstimate> outputs{"output", ""};
+};
+/// csv:, stdout (and csv:-), udp:. flush_each: every CSV row leaves at once (live).
+void add_standard_sinks(SinkRegistry& registry, bool flush_each);
 
 /// Several sinks as one, in the order added.
 class SinkSet final : public Sink {
@@ -54,5 +66,12 @@ class SinkSet final : public Sink {
  private:
   std::vector<std::unique_ptr<Sink>> sinks_;
 };
+
+/// Every sink of a run, opened by URI in the order given (live and replay alike).
+inline SinkSet open_sinks(const SinkRegistry& registry, const std::vector<std::string>& uris, const OpenContext& ctx = {}) {
+  SinkSet set;
+  for (const auto& uri : uris) set.add(registry.outputs.open(uri, ctx));
+  return set;
+}
 
 }  // namespace egoflow::runtime

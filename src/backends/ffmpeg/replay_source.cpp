@@ -1,19 +1,21 @@
 #include "egoflow/ffmpeg/replay_source.hpp"
 
+#include "egoflow/recorded/recording.hpp"
+
 namespace egoflow::ffmpeg {
 
 namespace {
 class H264ReplaySource final : public runtime::MotionSource {
  public:
-  H264ReplaySource(const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& times)
-      : src_(dir + "/video.h264", [&] {
+  H264ReplaySource(const std::string& path, const CameraModel<double>& cam, const std::vector<double>& times)
+      : src_(path, [&] {
           H264Options o;
           o.frame_times_s = times;
           o.format = "h264";  // the format's video.h264 is raw Annex B
           return o;
         }()) {
     if (src_.info().width_px != cam.width_px || src_.info().height_px != cam.height_px)
-      throw recorded::FormatError(dir + "/video.h264: " + std::to_string(src_.info().width_px) + "x" +
+      throw recorded::FormatError(path + ": " + std::to_string(src_.info().width_px) + "x" +
                                   std::to_string(src_.info().height_px) + " frames, camera.yaml says " +
                                   std::to_string(cam.width_px) + "x" + std::to_string(cam.height_px));
   }
@@ -37,10 +39,12 @@ class H264ReplaySource final : public runtime::MotionSource {
 };
 }  // namespace
 
-runtime::MotionSourceFactory h264_replay_source() {
-  return [](const std::string& dir, const CameraModel<double>& cam, const std::vector<double>& times) {
-    return std::unique_ptr<runtime::MotionSource>(new H264ReplaySource(dir, cam, times));
-  };
+void add_sources(runtime::SourceRegistry& reg) {
+  reg.motion.add("h264", "h264[:FILE]", [](const std::string& file, const runtime::OpenContext& ctx, const auto&) {
+    if (!ctx.camera) throw runtime::SourceError("motion source 'h264:" + file + "': no camera model");
+    const std::string path = file.empty() ? runtime::recording_file(ctx, "h264", "video.h264") : file;
+    return std::unique_ptr<runtime::MotionSource>(new H264ReplaySource(path, *ctx.camera, ctx.frame_times_s));
+  });
 }
 
 }  // namespace egoflow::ffmpeg

@@ -265,4 +265,10 @@ std::unique_ptr<runtime::Sink> mavlink_sink(std::shared_ptr<Connection> connecti
   return std::make_unique<MavlinkSink>(std::move(connection), opt);
 }
 
+void add_sink(runtime::SinkRegistry& reg, std::shared_ptr<Connection> connection, const SinkOptions& opt) {
+  reg.outputs.add("mavlink", "mavlink", [connection, opt](const std::string&, const runtime::OpenContext&, const auto&) {
+    return mavlink_sink(connection, opt);
+  });
+}
+
 }  // namespace egoflow::mavlink
