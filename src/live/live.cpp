@@ -341,209 +341,262 @@ runtime::SourceRegistry device_registry(const DeviceSettings& dev) {
   return reg;
 }
 
-LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
-                const std::function<void(const EgoMotionEstimate&)>& on_estimate) {
-  LiveSummary summary;
-  runtime::OpenContext ctx;
-  ctx.clock_origin_s = monotonic_s();  // the run's clock: CLOCK_MONOTONIC − origin (devices)
-  ctx.realtime = cfg.realtime;
-  ctx.record_dir = cfg.record_dir;
-  // A recording stand-in names its own camera and sets the clock: paced, its time t plays at
-  // origin + (t − t0).
-  const auto [mscheme, mrest] = runtime::split_uri(cfg.motion);
-  std::string cam_path = cfg.camera_path;
-  std::vector<double> times;
-  if (mscheme == "recording") {
-    if (cam_path.empty()) cam_path = mrest + "/camera.yaml";
-    if (recorded::file_exists(cam_path)) times = recorded::index_recording(mrest, false).frame_times_s;
-  }
-  if (cam_path.empty()) throw SourceError("camera.calibration: needed for motion source '" + cfg.motion + "'");
-  const CameraModel<double> cam = recorded::read_camera_yaml(cam_path);
-  ctx.camera = &cam;
-  const double t0 = times.empty() ? 0.0 : times.front();
-  ctx.wall_of = [origin = ctx.clock_origin_s, t0](double t) { return origin + (t - t0); };
+namespace {
 
-  DeviceSettings dev;
-  dev.gyro = cfg.gyro;
-  dev.pts_on_arrival = cfg.pts_on_arrival;
-  dev.gyro_temperature_c = std::make_shared<std::atomic<double>>(std::numeric_limits<double>::quiet_NaN());
-  dev.camera_factory = cfg.camera_factory;
-  dev.fps = cam.fps;
-  dev.i2c_device = cfg.i2c_device;
-  dev.calibrated = std::make_shared<GyroCalibration>();
-  runtime::PipelineOptions popt = cfg.pipeline;
-  [[maybe_unused]] const bool from_autopilot =
-      cfg.gyro.source == "mavlink" || cfg.attitude == "mavlink" || cfg.range == "mavlink";
-  const bool mavlink_out = cfg.mavlink != "none" && !cfg.mavlink.empty();
-#ifdef EGOFLOW_LIVE_HAVE_MAVLINK
-  std::shared_ptr<mavlink::Connection> link;
-  mavlink::SinkOptions mo;
-  if (mavlink_out) {
-    mo.profile = mavlink::parse_profile(cfg.mavlink_profile);
-    mo.range_min_m = cfg.pipeline.estimator.range.min_range_m;
-    mo.range_max_m = cfg.pipeline.estimator.range.max_range_m;
-    mo.send_distance = cfg.range != "mavlink";  // never echo the autopilot's own range back to it
-    mo.camera_R_body = cfg.camera_R_body;
-    // The gyro's temperature: the L3GD20H's die (NaN for a file), or with the autopilot's gyro its IMU's.
-    if (cfg.gyro.source != "mavlink") mo.temperature_c = [t = dev.gyro_temperature_c]() { return t->load(); };
-    mavlink::ConnectionOptions co;
-    co.camera_R_body = mo.camera_R_body;
-    co.clock_origin_s = ctx.clock_origin_s;
-    co.autopilot_system_id = cfg.autopilot_system_id;
-    co.autopilot_component_id = cfg.autopilot_component_id;
-    co.signing_link_id = std::uint8_t(cfg.mavlink_signing_link_id);
-    if (!cfg.mavlink_signing_key.empty())
-      mavlink::set_signing_key_file(co, cfg.mavlink_signing_key, cfg.mavlink_signing_timestamp_file);
-    else if (mavlink::listens_on_all_interfaces(cfg.mavlink))
-      std::fprintf(stderr,
-                   "egoflow live: warning: mavlink %s listens on every interface without a signing key: anyone on those "
-                   "networks can be the autopilot (bind it to the autopilot link's address, or set "
-                   "output.mavlink_signing_key; docs/mavlink.md)\n",
-                   cfg.mavlink.c_str());
-    link = std::make_shared<mavlink::Connection>(mavlink::open_link(cfg.mavlink), co);
-    if (from_autopilot) link->start_reader();
-    dev.mavlink = link;
+// One live run as its steps (live::run below calls them in order). The members are declared in the
+// order the steps make them, so that they go in the reverse order: the sinks before the streams
+// they report on, the streams' threads before the recording they feed, the link last.
+class LiveRun {
+ public:
+  explicit LiveRun(const LiveConfig& cfg) : cfg_(cfg), popt_(cfg.pipeline) {}
+
+  /// The camera model and the run's clock. A recording stand-in names its own camera and sets the
+  /// clock: paced, its time t plays at origin + (t − t0).
+  void open_camera() {
+    ctx_.clock_origin_s = monotonic_s();  // the run's clock: CLOCK_MONOTONIC − origin (devices)
+    ctx_.realtime = cfg_.realtime;
+    ctx_.record_dir = cfg_.record_dir;
+    const auto [mscheme, mrest] = runtime::split_uri(cfg_.motion);
+    std::string cam_path = cfg_.camera_path;
+    if (mscheme == "recording") {
+      if (cam_path.empty()) cam_path = mrest + "/camera.yaml";
+      if (recorded::file_exists(cam_path)) times_ = recorded::index_recording(mrest, false).frame_times_s;
+    }
+    if (cam_path.empty()) throw SourceError("camera.calibration: needed for motion source '" + cfg_.motion + "'");
+    cam_ = recorded::read_camera_yaml(cam_path);
+    ctx_.camera = &cam_;
+    const double t0 = times_.empty() ? 0.0 : times_.front();
+    ctx_.wall_of = [origin = ctx_.clock_origin_s, t0](double t) { return origin + (t - t0); };
+    // An unpaced stand-in has no capture instant: its latency is not measured.
+    paced_ = !(mscheme == "recording" && !cfg_.realtime);
+    dev_.gyro = cfg_.gyro;
+    dev_.pts_on_arrival = cfg_.pts_on_arrival;
+    dev_.gyro_temperature_c = std::make_shared<std::atomic<double>>(std::numeric_limits<double>::quiet_NaN());
+    dev_.camera_factory = cfg_.camera_factory;
+    dev_.fps = cam_.fps;
+    dev_.i2c_device = cfg_.i2c_device;
+    dev_.calibrated = std::make_shared<GyroCalibration>();
   }
-  // The link's samples are in the camera's axes already (through camera_R_body).
-  if (cfg.gyro.source == "mavlink") popt.estimator.camera_R_gyro.setIdentity();
-  if (cfg.attitude == "mavlink") popt.estimator.attitude.body_R_camera.setIdentity();
+
+  /// The autopilot's link (output.mavlink): the MAVLink sink's, and the `mavlink` sources'.
+  void open_link() {
+    const bool mavlink_out = cfg_.mavlink != "none" && !cfg_.mavlink.empty();
+#ifdef EGOFLOW_LIVE_HAVE_MAVLINK
+    if (mavlink_out) {
+      mo_.profile = mavlink::parse_profile(cfg_.mavlink_profile);
+      mo_.range_min_m = cfg_.pipeline.estimator.range.min_range_m;
+      mo_.range_max_m = cfg_.pipeline.estimator.range.max_range_m;
+      mo_.send_distance = cfg_.range != "mavlink";  // never echo the autopilot's own range back to it
+      mo_.camera_R_body = cfg_.camera_R_body;
+      // The gyro's temperature: the L3GD20H's die (NaN for a file), or with the autopilot's gyro its IMU's.
+      if (cfg_.gyro.source != "mavlink") mo_.temperature_c = [t = dev_.gyro_temperature_c]() { return t->load(); };
+      mavlink::ConnectionOptions co;
+      co.camera_R_body = mo_.camera_R_body;
+      co.clock_origin_s = ctx_.clock_origin_s;
+      co.autopilot_system_id = cfg_.autopilot_system_id;
+      co.autopilot_component_id = cfg_.autopilot_component_id;
+      co.signing_link_id = std::uint8_t(cfg_.mavlink_signing_link_id);
+      if (!cfg_.mavlink_signing_key.empty())
+        mavlink::set_signing_key_file(co, cfg_.mavlink_signing_key, cfg_.mavlink_signing_timestamp_file);
+      else if (mavlink::listens_on_all_interfaces(cfg_.mavlink))
+        std::fprintf(stderr,
+                     "egoflow live: warning: mavlink %s listens on every interface without a signing key: anyone on those "
+                     "networks can be the autopilot (bind it to the autopilot link's address, or set "
+                     "output.mavlink_signing_key; docs/mavlink.md)\n",
+                     cfg_.mavlink.c_str());
+      link_ = std::make_shared<mavlink::Connection>(mavlink::open_link(cfg_.mavlink), co);
+      const bool from_autopilot = cfg_.gyro.source == "mavlink" || cfg_.attitude == "mavlink" || cfg_.range == "mavlink";
+      if (from_autopilot) link_->start_reader();
+      dev_.mavlink = link_;
+    }
+    // The link's samples are in the camera's axes already (through camera_R_body).
+    if (cfg_.gyro.source == "mavlink") popt_.estimator.camera_R_gyro.setIdentity();
+    if (cfg_.attitude == "mavlink") popt_.estimator.attitude.body_R_camera.setIdentity();
 #else
-  if (mavlink_out) throw SourceError("output mavlink '" + cfg.mavlink + "': this build has no mavlink component");
+    if (mavlink_out) throw SourceError("output mavlink '" + cfg_.mavlink + "': this build has no mavlink component");
 #endif
-  const runtime::SourceRegistry reg = device_registry(dev);
-  std::unique_ptr<recorded::RecordingWriter> rec;
-  if (!cfg.record_dir.empty()) {
-    // A full disk (or a pulled card) stops the recording, never the estimates: said once, at once.
+  }
+
+  /// record.dir: a full disk (or a pulled card) stops the recording, never the estimates: said
+  /// once, at once.
+  void open_recording() {
+    if (cfg_.record_dir.empty()) return;
     recorded::RecordingWriterOptions wo;
     wo.refuse_existing = true;
     wo.on_failure = [](const std::string& what) { std::fprintf(stderr, "egoflow: warning: recording: %s\n", what.c_str()); };
-    rec = std::make_unique<recorded::RecordingWriter>(cfg.record_dir, cam, wo);
+    rec_ = std::make_unique<recorded::RecordingWriter>(cfg_.record_dir, cam_, wo);
   }
-  recorded::RecordingWriter* r = rec.get();
 
-  // Ctrl-C and SIGTERM must reach this thread (its blocking reads end with EINTR), never a
-  // sensor thread: the threads start with them blocked.
-  sigset_t sigs, old_mask;
-  sigemptyset(&sigs);
-  sigaddset(&sigs, SIGINT);
-  sigaddset(&sigs, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &sigs, &old_mask);
-  struct RestoreMask {
-    sigset_t* m;
-    ~RestoreMask() { pthread_sigmask(SIG_SETMASK, m, nullptr); }
-  } restore{&old_mask};
-  std::unique_ptr<runtime::MotionSource> motion = reg.motion.open(cfg.motion, ctx);
-  if (!motion) throw SourceError("motion source 'none': a run needs one (expected " + reg.motion.expected() + ")");
-  // The streams stay here (the pipeline borrows them) so their health outlives the run; their
-  // threads stop when they go out of scope, every file they feed complete by then.
-  using Hook = std::function<void(const GyroSample&)>;
-  auto gyro = reg.gyro.open(
-      cfg.gyro.source, ctx,
-      r ? Hook([r](const GyroSample& s) { r->gyro(s.t_s, s.rate_rps.x(), s.rate_rps.y(), s.rate_rps.z()); }) : Hook());
-  auto range = reg.range.open(cfg.range, ctx,
-                              r ? std::function<void(const RangeSample&)>([r](const RangeSample& s) {
-                                // The recording holds what the pipeline may use as a height; garbled lines are not readings.
-                                if (s.status != RangeStatus::garbled) r->range(s.t_s, s.range_m);
-                              })
-                                : nullptr);
-  auto attitude = reg.attitude.open(cfg.attitude, ctx,
-                                    r ? std::function<void(const AttitudeSample&)>(
-                                            [r](const AttitudeSample& s) { r->attitude(s.t_s, s.roll_rad, s.pitch_rad); })
-                                      : nullptr);
-  pthread_sigmask(SIG_SETMASK, &old_mask, nullptr);
-  // A gyro calibrated at the start is the bias filters' prior (it replaces a configured one: the
-  // readings are corrected now). The recording keeps the prior, so its replay is this run.
-  if (dev.calibrated->known()) popt.estimator.gyro_calibration = *dev.calibrated;
-  if (rec && popt.estimator.gyro_calibration.known())
-    rec->gyro_calibration(popt.estimator.gyro_calibration.bias_rps, popt.estimator.gyro_calibration.bias_sigma_rps);
+  /// The motion source and the sensor streams from the device registry; each sample recorded as
+  /// it is delivered. Then the gyro calibration made at the start, if any.
+  void open_streams() {
+    const runtime::SourceRegistry reg = device_registry(dev_);
+    recorded::RecordingWriter* r = rec_.get();
+    // Ctrl-C and SIGTERM must reach this thread (its blocking reads end with EINTR), never a
+    // sensor thread: the threads start with them blocked.
+    sigset_t sigs, old_mask;
+    sigemptyset(&sigs);
+    sigaddset(&sigs, SIGINT);
+    sigaddset(&sigs, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &sigs, &old_mask);
+    struct RestoreMask {
+      sigset_t* m;
+      ~RestoreMask() { pthread_sigmask(SIG_SETMASK, m, nullptr); }
+    } restore{&old_mask};
+    motion_ = reg.motion.open(cfg_.motion, ctx_);
+    if (!motion_) throw SourceError("motion source 'none': a run needs one (expected " + reg.motion.expected() + ")");
+    // The streams stay here (the pipeline borrows them) so their health outlives the run; their
+    // threads stop when they go out of scope, every file they feed complete by then.
+    using Hook = std::function<void(const GyroSample&)>;
+    gyro_ = reg.gyro.open(
+        cfg_.gyro.source, ctx_,
+        r ? Hook([r](const GyroSample& s) { r->gyro(s.t_s, s.rate_rps.x(), s.rate_rps.y(), s.rate_rps.z()); }) : Hook());
+    range_ = reg.range.open(cfg_.range, ctx_,
+                            r ? std::function<void(const RangeSample&)>([r](const RangeSample& s) {
+                              // The recording holds what the pipeline may use as a height; garbled lines are not readings.
+                              if (s.status != RangeStatus::garbled) r->range(s.t_s, s.range_m);
+                            })
+                              : nullptr);
+    attitude_ = reg.attitude.open(cfg_.attitude, ctx_,
+                                  r ? std::function<void(const AttitudeSample&)>(
+                                          [r](const AttitudeSample& s) { r->attitude(s.t_s, s.roll_rad, s.pitch_rad); })
+                                    : nullptr);
+    // A gyro calibrated at the start is the bias filters' prior (it replaces a configured one: the
+    // readings are corrected now). The recording keeps the prior, so its replay is this run.
+    if (dev_.calibrated->known()) popt_.estimator.gyro_calibration = *dev_.calibrated;
+    if (rec_ && popt_.estimator.gyro_calibration.known())
+      rec_->gyro_calibration(popt_.estimator.gyro_calibration.bias_rps, popt_.estimator.gyro_calibration.bias_sigma_rps);
+  }
 
-  // Outputs by URI (runtime::open_sinks, as replay). The config's output.csv and output.udp name a
-  // sink by its URI's rest (a path or stdout; host:port); output.sinks lists any others whole.
-  runtime::SinkRegistry outputs;
-  runtime::add_standard_sinks(outputs, true);
-  const auto uri = [](const char* scheme, const std::string& v) {
-    return v.empty() || v == "none" ? std::string("none") : v == "stdout" ? v : scheme + v;
-  };
-  std::vector<std::string> sink_uris{uri("csv:", cfg.csv)};
-  // The UDP sink is opened apart: the summary counts its refused datagrams.
-  std::unique_ptr<runtime::Sink> udp_owned = outputs.outputs.open(uri("udp:", cfg.udp), ctx);
-  runtime::Sink* udp = udp_owned.get();
+  /// Outputs by URI (runtime::open_sinks, as replay). The config's output.csv and output.udp name a
+  /// sink by its URI's rest (a path or stdout; host:port); output.sinks lists any others whole.
+  void open_outputs(const std::function<void(const EgoMotionEstimate&)>& on_estimate) {
+    runtime::SinkRegistry outputs;
+    runtime::add_standard_sinks(outputs, true);
+    const auto uri = [](const char* scheme, const std::string& v) {
+      return v.empty() || v == "none" ? std::string("none") : v == "stdout" ? v : scheme + v;
+    };
+    std::vector<std::string> sink_uris{uri("csv:", cfg_.csv)};
+    // The UDP sink is opened apart: the summary counts its refused datagrams.
+    std::unique_ptr<runtime::Sink> udp = outputs.outputs.open(uri("udp:", cfg_.udp), ctx_);
+    udp_ = udp.get();
 #ifdef EGOFLOW_LIVE_HAVE_MAVLINK
-  if (link) {
-    mavlink::add_sink(outputs, link, mo);
-    sink_uris.push_back("mavlink");
-  } else {
-    outputs.outputs.add_missing("mavlink", "mavlink", "needs the link: output.mavlink");
-  }
+    if (link_) {
+      mavlink::add_sink(outputs, link_, mo_);
+      sink_uris.push_back("mavlink");
+    } else {
+      outputs.outputs.add_missing("mavlink", "mavlink", "needs the link: output.mavlink");
+    }
 #else
-  outputs.outputs.add_missing("mavlink", "mavlink", "this build has no mavlink component");
+    outputs.outputs.add_missing("mavlink", "mavlink", "this build has no mavlink component");
 #endif
-  sink_uris.insert(sink_uris.end(), cfg.sinks.begin(), cfg.sinks.end());
-  runtime::SinkSet sinks = runtime::open_sinks(outputs, sink_uris, ctx);
-  sinks.add(std::move(udp_owned));
-  if (on_estimate) sinks.add(std::make_unique<CallbackSink>(on_estimate));
-  if (cfg.status == "on" || (cfg.status == "auto" && isatty(STDERR_FILENO))) {
-    std::function<std::string()> link_status;
+    sink_uris.insert(sink_uris.end(), cfg_.sinks.begin(), cfg_.sinks.end());
+    sinks_ = runtime::open_sinks(outputs, sink_uris, ctx_);
+    sinks_.add(std::move(udp));
+    if (on_estimate) sinks_.add(std::make_unique<CallbackSink>(on_estimate));
+    if (cfg_.status == "on" || (cfg_.status == "auto" && isatty(STDERR_FILENO))) {
+      std::function<std::string()> link_status;
 #ifdef EGOFLOW_LIVE_HAVE_MAVLINK
-    if (link) link_status = [link] { return mavlink::short_status(link->health()); };
+      if (link_) link_status = [link = link_] { return mavlink::short_status(link->health()); };
 #endif
-    sinks.add(std::make_unique<StatusLine>(gyro.get(), range.get(), rec.get(), std::move(link_status)));
-  }
-
-  runtime::PipelineSources src;
-  src.expected_frames = times.size();
-  src.motion = r ? std::make_unique<RecordingTee>(std::move(motion), *r, cam) : std::move(motion);
-  if (gyro) src.gyro = std::make_unique<runtime::BorrowedStream<GyroSample>>(*gyro);
-  if (range) src.range = std::make_unique<runtime::BorrowedStream<RangeSample>>(*range);
-  if (attitude) src.attitude = std::make_unique<runtime::BorrowedStream<AttitudeSample>>(*attitude);
-  // Latency: from the capture of the interval's later frame (its time on the run's clock) to the
-  // estimate having left every sink. An unpaced stand-in has no capture instant: not measured.
-  const bool paced = !(mscheme == "recording" && !cfg.realtime);
-  // (Estimates carry the frame's time on the camera's clock, the run's: the gyro's offset applies to
-  // gyro samples only.)
-  auto latency = std::make_unique<runtime::LatencyHistogram>();
-  rusage ru0{}, ru1{};
-  getrusage(RUSAGE_SELF, &ru0);
-  const double wall0_s = monotonic_s();
-  summary.pipeline = runtime::run_pipeline(
-      cam, std::move(src), popt,
-      [&](const EgoMotionEstimate& e) {
-        sinks.write(e);
-        if (paced) latency->add(monotonic_s() - ctx.wall_of(e.t_s));
-      },
-      {}, &stop);
-  summary.wall_s = monotonic_s() - wall0_s;
-  getrusage(RUSAGE_SELF, &ru1);
-  const auto secs = [](const timeval& a, const timeval& b) {
-    return double(b.tv_sec - a.tv_sec) + 1e-6 * double(b.tv_usec - a.tv_usec);
-  };
-  summary.cpu_s = secs(ru0.ru_utime, ru1.ru_utime) + secs(ru0.ru_stime, ru1.ru_stime);
-  summary.latency = latency->stats();
-  summary.udp_errors = udp ? udp->errors() : 0;
-  runtime::StreamHealth none;
-  none.status = "none";
-  const runtime::StreamHealth gh = gyro ? gyro->health() : none;
-  const runtime::StreamHealth rh = range ? range->health() : none;
-  gyro.reset();  // threads joined; the recording's sensor files have everything they were given
-  range.reset();
-  attitude.reset();
-  sinks.close();
-  if (rec) {
-    try {
-      rec->close();
-    } catch (const recorded::FormatError& e) {
-      summary.recording_error = e.what();
+      sinks_.add(std::make_unique<StatusLine>(gyro_.get(), range_.get(), rec_.get(), std::move(link_status)));
     }
   }
-  summary.gyro_samples = gh.samples;
-  summary.range_readings = rh.samples;
-  summary.range_rejected = rh.rejected;
-  summary.gyro_status = gh.status;
-  summary.range_status = rh.status;
+
+  /// The pipeline until the motion source ends or *stop; its latency and CPU time measured.
+  void loop(const std::atomic<bool>& stop) {
+    runtime::PipelineSources src;
+    src.expected_frames = times_.size();
+    src.motion = rec_ ? std::make_unique<RecordingTee>(std::move(motion_), *rec_, cam_) : std::move(motion_);
+    if (gyro_) src.gyro = std::make_unique<runtime::BorrowedStream<GyroSample>>(*gyro_);
+    if (range_) src.range = std::make_unique<runtime::BorrowedStream<RangeSample>>(*range_);
+    if (attitude_) src.attitude = std::make_unique<runtime::BorrowedStream<AttitudeSample>>(*attitude_);
+    // Latency: from the capture of the interval's later frame (its time on the run's clock) to the
+    // estimate having left every sink. (Estimates carry the frame's time on the camera's clock, the
+    // run's: the gyro's offset applies to gyro samples only.)
+    auto latency = std::make_unique<runtime::LatencyHistogram>();
+    rusage ru0{}, ru1{};
+    getrusage(RUSAGE_SELF, &ru0);
+    const double wall0_s = monotonic_s();
+    summary_.pipeline = runtime::run_pipeline(
+        cam_, std::move(src), popt_,
+        [&](const EgoMotionEstimate& e) {
+          sinks_.write(e);
+          if (paced_) latency->add(monotonic_s() - ctx_.wall_of(e.t_s));
+        },
+        {}, &stop);
+    summary_.wall_s = monotonic_s() - wall0_s;
+    getrusage(RUSAGE_SELF, &ru1);
+    const auto secs = [](const timeval& a, const timeval& b) {
+      return double(b.tv_sec - a.tv_sec) + 1e-6 * double(b.tv_usec - a.tv_usec);
+    };
+    summary_.cpu_s = secs(ru0.ru_utime, ru1.ru_utime) + secs(ru0.ru_stime, ru1.ru_stime);
+    summary_.latency = latency->stats();
+  }
+
+  /// Every thread joined and every file complete; what each part says of the run.
+  LiveSummary finish() {
+    summary_.udp_errors = udp_ ? udp_->errors() : 0;
+    runtime::StreamHealth none;
+    none.status = "none";
+    const runtime::StreamHealth gh = gyro_ ? gyro_->health() : none;
+    const runtime::StreamHealth rh = range_ ? range_->health() : none;
+    gyro_.reset();  // threads joined; the recording's sensor files have everything they were given
+    range_.reset();
+    attitude_.reset();
+    sinks_.close();
+    if (rec_) {
+      try {
+        rec_->close();
+      } catch (const recorded::FormatError& e) {
+        summary_.recording_error = e.what();
+      }
+    }
+    summary_.gyro_samples = gh.samples;
+    summary_.range_readings = rh.samples;
+    summary_.range_rejected = rh.rejected;
+    summary_.gyro_status = gh.status;
+    summary_.range_status = rh.status;
 #ifdef EGOFLOW_LIVE_HAVE_MAVLINK
-  if (link) summary.mavlink_status = mavlink::describe(link->health(), link->now_s());
+    if (link_) summary_.mavlink_status = mavlink::describe(link_->health(), link_->now_s());
 #endif
-  return summary;
+    return summary_;
+  }
+
+ private:
+  const LiveConfig& cfg_;
+  runtime::PipelineOptions popt_;
+  runtime::OpenContext ctx_;
+  CameraModel<double> cam_;
+  std::vector<double> times_;
+  bool paced_ = true;
+  DeviceSettings dev_;
+#ifdef EGOFLOW_LIVE_HAVE_MAVLINK
+  std::shared_ptr<mavlink::Connection> link_;
+  mavlink::SinkOptions mo_;
+#endif
+  std::unique_ptr<recorded::RecordingWriter> rec_;
+  std::unique_ptr<runtime::MotionSource> motion_;
+  std::unique_ptr<runtime::GyroStream> gyro_;
+  std::unique_ptr<runtime::RangeStream> range_;
+  std::unique_ptr<runtime::AttitudeStream> attitude_;
+  runtime::SinkSet sinks_;
+  runtime::Sink* udp_ = nullptr;
+  LiveSummary summary_;
+};
+
+}  // namespace
+
+LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
+                const std::function<void(const EgoMotionEstimate&)>& on_estimate) {
+  LiveRun r(cfg);
+  r.open_camera();
+  r.open_link();
+  r.open_recording();
+  r.open_streams();
+  r.open_outputs(on_estimate);
+  r.loop(stop);
+  return r.finish();
 }
 
 std::size_t print_sensor(const std::string& kind, const std::string& uri, std::size_t count, std::FILE* out,
