@@ -33,7 +33,7 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 # The core's headers: these directories of include/egoflow/ and these top-level files. Everything
 # else under include/egoflow/ is a component's (tests/layout checks that the core includes only
 # the core; docs/architecture.md draws it).
-set(EGOFLOW_CORE_HEADER_DIRS detail field filters geometry pipeline robust solvers sonar)
+set(EGOFLOW_CORE_HEADER_DIRS detail field filters geometry pipeline robust sensors solvers sonar)
 set(EGOFLOW_CORE_HEADER_FILES constants.hpp egoflow.hpp span.hpp status.hpp version.hpp)
 add_library(egoflow_core INTERFACE)
 add_library(egoflow::core ALIAS egoflow_core)
@@ -66,6 +66,15 @@ if(EGOFLOW_BUILD_FUZZERS)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+# ---------------------------------------------------------------- recording format, runtime
+# The recording format is not a backend: the runtime reads recordings, and the backends that
+# deliver motion implement the runtime's interfaces.
+option(EGOFLOW_WITH_RECORDED "The recording format and the runtime (recorded-file sources, run_pipeline, sinks)" ON)
+if(EGOFLOW_WITH_RECORDED)
+  add_subdirectory(src/recorded)
+  add_subdirectory(src/runtime)
+endif()
+
 # ---------------------------------------------------------------- backends (one option each)
 add_subdirectory(src/backends)
 # The simulator builds on two backends (libx264 through ffmpeg, textures through OpenCV).
@@ -87,7 +96,7 @@ if(TARGET egoflow_runtime AND TARGET egoflow_pi)
 endif()
 
 if(TARGET egoflow_recorded AND (EGOFLOW_BUILD_TOOL OR EGOFLOW_BUILD_TESTS OR EGOFLOW_BUILD_BENCHMARKS))
-  add_subdirectory(src/tool/scoring)
+  add_subdirectory(src/scoring)
 endif()
 if(EGOFLOW_BUILD_TOOL)
   add_subdirectory(src/tool)

@@ -61,8 +61,9 @@ record:
 
 estimator:
   model: se2
-  float: true                             # single precision, as on the Pi
-  # The fit's options (replay's flags of the same names); the defaults shown.
+  float: true                             # single precision, as on the Pi (= single_precision)
+  # Every option of the one table replay's flags (--name-with-dashes) and Python's keywords
+  # (egoflow.estimator_options()) are made from, by its name; the fit's, with their defaults:
   # dequantise: true                      # rounded vectors (raspivid) fitted as their 2-px intervals
   # ground_tilt: true                     # the ground's residual tilt fitted with the motion
   # slope_sigma_deg: 0.29                 # prior sigma of the ground slope

@@ -1,5 +1,5 @@
 """Type stubs for the egoflow extension module."""
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional
 import numpy as np
 import numpy.typing as npt
 
@@ -10,8 +10,19 @@ class SourceError(ValueError): ...
 class RecordingCutWarning(UserWarning):
     """replay() and read_recording() read a recording cut at its end as far as its files agree."""
 
-def replay(path: str, source: str = "vectors", single_precision: bool = False, use_gyro: bool = True,
-           use_attitude: bool = True, fixed_height_m: float = 0.0) -> Dict[str, np.ndarray]:
+# The keyword options of replay() and EgoMotionEstimator are egoflow.estimator_options()
+# (the table egoflow replay's flags and egoflow.yaml's keys are made from; a test checks this stub
+# against it). Defaults shown as ... are the table's.
+def replay(path: str, source: str = "vectors", *, model: str = "se2", single_precision: bool = False,
+           fixed_height_m: float = 0.0, range_min_m: float = 0.3, range_max_m: float = 5.0,
+           dequantise: bool = True, vector_sigma_px: float = 0.25, learn_vector_sigma: bool = True,
+           ground_tilt: bool = True, slope_sigma_deg: float = ..., plain_fit_guard: bool = True,
+           stationary: bool = True, yaw_sigma_floor_rad: float = 0.0,
+           gyro_bias_dps: npt.ArrayLike = ..., gyro_bias_sigma_dps: float = ...,
+           gyro_time_offset_s: float = 0.0, camera_R_gyro: npt.ArrayLike = ...,
+           vision_scale_sigma: float = ..., vision_coupling_sigma_s: float = ...,
+           heading_correction: bool = True,
+           use_gyro: bool = True, use_attitude: bool = True) -> Dict[str, np.ndarray]:
     """The estimate CSV's columns as 1-D arrays (status: str array, valid: bool array)."""
 def score(path: str, estimates: Dict[str, np.ndarray]) -> Dict[str, float]: ...
 def fit_field_se2(cur_xy: npt.ArrayLike, prev_xy: npt.ArrayLike, weights: Optional[npt.ArrayLike] = None,
@@ -21,6 +32,8 @@ def fit_field_sim2(cur_xy: npt.ArrayLike, prev_xy: npt.ArrayLike, weights: Optio
                    max_error_px: float = 2.0, confidence: float = 0.999, max_iterations: int = 2000,
                    seed: int = ...) -> Dict[str, Any]: ...
 def read_recording(path: str) -> Dict[str, Any]: ...
+def estimator_options() -> List[Dict[str, Any]]:
+    """The estimator's options (name, unit, help, default, replay_only): replay()'s and EgoMotionEstimator's keywords."""
 def to_pandas(columns: Dict[str, np.ndarray]) -> Any:
     """replay()'s columns as a pandas.DataFrame (ImportError without pandas)."""
 
@@ -48,11 +61,15 @@ class Camera:
 
 class EgoMotionEstimator:
     """The estimator frame by frame (the code replay() runs): sensors in time order, update() per frame."""
-    def __init__(self, camera: Camera, model: str = "se2", single_precision: bool = False,
+    def __init__(self, camera: Camera, *, model: str = "se2", single_precision: bool = False,
                  fixed_height_m: float = 0.0, range_min_m: float = 0.3, range_max_m: float = 5.0,
                  dequantise: bool = True, vector_sigma_px: float = 0.25, learn_vector_sigma: bool = True,
-                 ground_tilt: bool = True, stationary: bool = True, plain_fit_guard: bool = True,
-                 camera_R_gyro: Optional[npt.ArrayLike] = None, gyro_time_offset_s: float = 0.0) -> None: ...
+                 ground_tilt: bool = True, slope_sigma_deg: float = ..., plain_fit_guard: bool = True,
+                 stationary: bool = True, yaw_sigma_floor_rad: float = 0.0,
+                 gyro_bias_dps: npt.ArrayLike = ..., gyro_bias_sigma_dps: float = ...,
+                 gyro_time_offset_s: float = 0.0, camera_R_gyro: npt.ArrayLike = ...,
+                 vision_scale_sigma: float = ..., vision_coupling_sigma_s: float = ...,
+                 heading_correction: bool = True) -> None: ...
     def add_gyro(self, t_s: npt.ArrayLike, wx_rps: npt.ArrayLike, wy_rps: npt.ArrayLike,
                  wz_rps: npt.ArrayLike) -> int: ...
     def add_range(self, t_s: npt.ArrayLike, range_m: npt.ArrayLike) -> int: ...

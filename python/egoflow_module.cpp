@@ -13,6 +13,7 @@
 
 #include "egoflow/egoflow.hpp"
 #include "egoflow/runtime/estimate_csv.hpp"
+#include "egoflow/runtime/options.hpp"
 #include "egoflow/runtime/recording_sources.hpp"
 #include "egoflow/version.hpp"
 #include "scoring.hpp"
@@ -66,14 +67,75 @@ std::shared_ptr<const runtime::SourceRegistry> python_sources() {
   return reg;
 }
 
-py::dict replay(const std::string& path, const std::string& source, bool single_precision, bool use_gyro, bool use_attitude,
-                double fixed_height_m) {
+// Python's keywords for the option table (runtime::estimator_options()): each converted, checked
+// and applied in the table's order; an unknown one is a TypeError listing the known ones.
+runtime::ReplayOptions options_from(const py::kwargs& kw, bool estimator_only, const std::string& what) {
+  using runtime::OptionKind;
+  std::string names;
+  for (const auto& o : runtime::estimator_options())
+    if (!(estimator_only && o.replay_only)) names += (names.empty() ? "" : ", ") + o.name;
+  for (const auto& item : kw) {
+    const std::string k = py::str(item.first);
+    const auto* o = runtime::find_estimator_option(k);
+    if (!o || (estimator_only && o->replay_only))
+      throw py::type_error(what + "() got an unexpected keyword argument '" + k + "' (options: " + names + ")");
+  }
   runtime::ReplayOptions opt;
+  std::vector<std::string> given;
+  for (const auto& o : runtime::estimator_options()) {
+    if (!kw.contains(o.name)) continue;
+    const py::object v = kw[py::str(o.name)];
+    runtime::OptionValue val;
+    const auto wrong = [&] {
+      return py::type_error(o.name + ": expected " + runtime::expected_text(o) + ", found " +
+                            std::string(py::str(py::type::of(v).attr("__name__"))));
+    };
+    switch (o.kind) {
+      case OptionKind::number:
+        if (py::isinstance<py::str>(v) || py::isinstance<py::bool_>(v) || !PyNumber_Check(v.ptr())) throw wrong();
+        val.numbers = {v.cast<double>()};
+        break;
+      case OptionKind::boolean:
+        if (py::isinstance<py::str>(v)) throw wrong();
+        val.boolean = v.cast<bool>();
+        break;
+      case OptionKind::choice:
+        if (!py::isinstance<py::str>(v)) throw wrong();
+        val.text = v.cast<std::string>();
+        break;
+      case OptionKind::numbers: {
+        if (py::isinstance<py::str>(v)) throw wrong();
+        const auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(v);
+        if (!a) throw wrong();
+        val.numbers.assign(a.data(), a.data() + a.size());
+        break;
+      }
+    }
+    const std::string bad = runtime::check_option(o, val);
+    if (!bad.empty()) throw py::value_error(o.name + ": " + bad);
+    o.apply(opt, val);
+    given.push_back(o.name);
+  }
+  const std::string bad = runtime::check_options(opt, given);
+  if (!bad.empty()) throw py::value_error(bad);
+  return opt;
+}
+
+// The options' lines of a docstring: "name (unit, default X): help".
+std::string options_doc(bool estimator_only) {
+  const runtime::ReplayOptions defaults;
+  std::string d;
+  for (const auto& o : runtime::estimator_options()) {
+    if (estimator_only && o.replay_only) continue;
+    d += "\n  " + o.name + " (" + (o.unit.empty() ? "" : o.unit + ", ") + "default " + runtime::to_string(o, o.get(defaults)) +
+         "): " + o.help;
+  }
+  return d;
+}
+
+py::dict replay(const std::string& path, const std::string& source, const py::kwargs& options) {
+  runtime::ReplayOptions opt = options_from(options, false, "replay");
   opt.source = source;
-  opt.single_precision = single_precision;
-  opt.use_gyro = use_gyro;
-  opt.use_attitude = use_attitude;
-  opt.estimator.fixed_height_m = fixed_height_m;
   opt.sources = python_sources();
   // Each row as the CSV writes it, then parsed: the arrays hold exactly what `egoflow replay
   // --output` holds, to the last bit.
@@ -133,10 +195,10 @@ py::dict score(const std::string& path, const py::dict& est) {
   for (const char* n : names) c.push_back(column(est, n));
   for (const auto& v : c)
     if (v.size() != c[0].size()) throw py::value_error("estimates: columns of different lengths");
-  std::vector<tool::EstimateRow> rows(c[0].size());
+  std::vector<scoring::EstimateRow> rows(c[0].size());
   for (std::size_t i = 0; i < rows.size(); ++i)
     rows[i] = {c[0][i], c[1][i], c[2][i], c[3][i], c[4][i], c[5][i], c[6][i], c[7][i] != 0};
-  const tool::Score s = tool::score(recorded::read_truth(path + "/truth.csv"), rows);
+  const scoring::Score s = scoring::score(recorded::read_truth(path + "/truth.csv"), rows);
   py::dict d;
   d["pairs"] = s.pairs;
   d["valid"] = s.valid;
@@ -340,33 +402,13 @@ py::dtype raspivid_dtype() {
 /// EgoMotionEstimator<float|double> behind one Python class; the sensors in time order, a field per frame.
 class PyEstimator {
  public:
-  PyEstimator(const CameraModel<double>& cam, const std::string& model, bool single_precision, double fixed_height_m,
-              double range_min_m, double range_max_m, bool dequantise, double vector_sigma_px, bool learn_vector_sigma,
-              bool ground_tilt, bool stationary, bool plain_fit_guard, const py::object& camera_R_gyro, double gyro_time_offset_s)
+  /// The options (the table's: options_from()) with this camera.
+  PyEstimator(const CameraModel<double>& cam, const runtime::ReplayOptions& options)
       : cam_(cam), layout_{cam.width_px, cam.height_px, 16} {
     if (!cam.valid()) throw py::value_error("camera: not a valid camera model (size and focal lengths must be positive)");
-    EgoMotionOptions o;
+    EgoMotionOptions o = options.estimator;
     o.camera = cam;
-    if (model == "similarity")
-      o.model = MotionModel::similarity;
-    else if (model != "se2")
-      throw py::value_error("model '" + model + "': expected se2 or similarity");
-    o.fixed_height_m = fixed_height_m;
-    o.range.min_range_m = range_min_m;
-    o.range.max_range_m = range_max_m;
-    o.dequantise.enabled = dequantise;
-    o.dequantise.noise_sigma_px = vector_sigma_px;
-    o.encoder_noise.estimate = learn_vector_sigma;
-    o.ground_tilt.enabled = ground_tilt;
-    o.stationary.enabled = stationary;
-    o.plain_fit_guard.enabled = plain_fit_guard;
-    o.gyro_time_offset_s = gyro_time_offset_s;
-    if (!camera_R_gyro.is_none()) {
-      auto R = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(camera_R_gyro);
-      if (!R || R.ndim() != 2 || R.shape(0) != 3 || R.shape(1) != 3) throw py::value_error("camera_R_gyro: expected a 3x3 array");
-      for (int i = 0; i < 3; ++i)
-        for (int j = 0; j < 3; ++j) o.camera_R_gyro(i, j) = R.at(i, j);
-    }
+    const bool single_precision = options.single_precision;
     o.max_vectors = std::max(o.max_vectors, layout_.max_partition_vectors());
     if (single_precision)
       f_ = std::make_unique<EgoMotionEstimator<float>>(o);
@@ -590,11 +632,47 @@ PYBIND11_MODULE(egoflow, m) {
                                             PyExc_UserWarning, nullptr);
   if (!g_cut_warning) throw py::error_already_set();
   m.attr("RecordingCutWarning") = py::handle(g_cut_warning);
-  m.def("replay", &replay, py::arg("path"), py::arg("source") = "vectors", py::arg("single_precision") = false,
-        py::arg("use_gyro") = true, py::arg("use_attitude") = true, py::arg("fixed_height_m") = 0.0,
-        "Runs the pipeline over a recording directory; returns the estimate CSV's columns as 1-D arrays\n"
-        "(the same names and, to the last bit, the same values as `egoflow replay --output`).\n"
-        "source: 'vectors' (vectors.bin), 'h264' (video.h264's vectors), 'frames' (block matching).");
+  m.def("replay", &replay, py::arg("path"), py::arg("source") = "vectors",
+        ("Runs the pipeline over a recording directory; returns the estimate CSV's columns as 1-D arrays\n"
+         "(the same names and, to the last bit, the same values as `egoflow replay --output` with the same\n"
+         "options). source: 'vectors' (vectors.bin), 'h264' (video.h264's vectors), 'frames' (block\n"
+         "matching), or any of them with a file ('h264:other.h264'). Options, by keyword (estimator_options()):" +
+         options_doc(false))
+            .c_str());
+  m.def(
+      "estimator_options",
+      [] {
+        const runtime::ReplayOptions defaults;
+        py::list out;
+        for (const auto& o : runtime::estimator_options()) {
+          const runtime::OptionValue v = o.get(defaults);
+          py::object def;
+          switch (o.kind) {
+            case runtime::OptionKind::number:
+              def = py::float_(v.numbers[0]);
+              break;
+            case runtime::OptionKind::boolean:
+              def = py::bool_(v.boolean);
+              break;
+            case runtime::OptionKind::choice:
+              def = py::str(v.text);
+              break;
+            case runtime::OptionKind::numbers:
+              def = py::cast(v.numbers);
+              break;
+          }
+          py::dict d;
+          d["name"] = o.name;
+          d["unit"] = o.unit;
+          d["help"] = o.help;
+          d["default"] = def;
+          d["replay_only"] = o.replay_only;
+          out.append(d);
+        }
+        return out;
+      },
+      "The estimator's options, one dict each (name, unit, help, default, replay_only): the keywords of\n"
+      "replay() and EgoMotionEstimator, the same table as egoflow replay's flags and egoflow.yaml's keys.");
   m.def("score", &score, py::arg("path"), py::arg("estimates"),
         "Scores estimates (a dict of arrays as replay() returns) against path/truth.csv.");
   m.def(
@@ -668,13 +746,10 @@ PYBIND11_MODULE(egoflow, m) {
   py::class_<PyEstimator>(m, "EgoMotionEstimator",
                           "The estimator frame by frame: sensors in time order (add_gyro, add_range, add_attitude:\n"
                           "numbers or 1-D arrays), then update() per frame with its field. The same code as replay().")
-      .def(py::init<const CameraModel<double>&, const std::string&, bool, double, double, double, bool, double, bool, bool, bool,
-                    bool, const py::object&, double>(),
-           py::arg("camera"), py::arg("model") = "se2", py::arg("single_precision") = false, py::arg("fixed_height_m") = 0.0,
-           py::arg("range_min_m") = RangeOptions{}.min_range_m, py::arg("range_max_m") = RangeOptions{}.max_range_m,
-           py::arg("dequantise") = true, py::arg("vector_sigma_px") = DequantiseOptions{}.noise_sigma_px,
-           py::arg("learn_vector_sigma") = true, py::arg("ground_tilt") = true, py::arg("stationary") = true,
-           py::arg("plain_fit_guard") = true, py::arg("camera_R_gyro") = py::none(), py::arg("gyro_time_offset_s") = 0.0)
+      .def(py::init([](const CameraModel<double>& cam, const py::kwargs& options) {
+             return std::make_unique<PyEstimator>(cam, options_from(options, true, "EgoMotionEstimator"));
+           }),
+           py::arg("camera"), ("Options, by keyword (estimator_options()):" + options_doc(true)).c_str())
       .def("add_gyro", &PyEstimator::add_gyro, py::arg("t_s"), py::arg("wx_rps"), py::arg("wy_rps"), py::arg("wz_rps"),
            "Gyro samples (rad/s, the gyro's axes); returns how many were taken (a full buffer or a time\n"
            "going backwards refuses one).")

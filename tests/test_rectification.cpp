@@ -10,8 +10,8 @@
 #include <vector>
 
 #include "egoflow/field/motion_field.hpp"
+#include "egoflow/geometry/rotation.hpp"
 #include "egoflow/pipeline/rectification.hpp"
-#include "egoflow/pipeline/rotation.hpp"
 
 using namespace egoflow;
 

@@ -19,9 +19,9 @@ SAMPLE = os.environ["EGOFLOW_SAMPLE"]
 TOOL = os.environ["EGOFLOW_TOOL"]
 
 
-def cli_csv(tmp_path, source):
+def cli_csv(tmp_path, source, *flags):
     out = tmp_path / f"{source}.csv"
-    subprocess.run([TOOL, "replay", SAMPLE, "--source", source, "-q", "-o", str(out)], check=True, capture_output=True)
+    subprocess.run([TOOL, "replay", SAMPLE, "--source", source, "-q", "-o", str(out), *flags], check=True, capture_output=True)
     with open(out) as f:
         rows = list(csv.DictReader(f))
     return rows
@@ -100,6 +100,37 @@ def test_errors_carry_the_cpp_message(tmp_path):
         egoflow.replay(SAMPLE, source="lidar")
     with pytest.raises(KeyError):
         egoflow.score(SAMPLE, {"t_s": np.zeros(3)})
+
+
+def test_options_are_the_table_the_cli_and_the_stub_use(tmp_path):
+    """replay()'s keywords are egoflow replay's flags (the same table): the same rows, bit for bit."""
+    d = egoflow.replay(SAMPLE, dequantise=False, vector_sigma_px=0.4, gyro_time_offset_s=0.002, slope_sigma_deg=0.5)
+    rows = cli_csv(tmp_path, "vectors", "--no-dequantise", "--vector-sigma", "0.4", "--gyro-time-offset-ms", "2",
+                   "--slope-sigma-deg", "0.5")
+    assert np.array_equal(d["vx_mps"], np.array([float(r["vx_mps"]) for r in rows]))
+    assert not np.array_equal(d["vx_mps"], egoflow.replay(SAMPLE)["vx_mps"])  # the options did something
+    names = [o["name"] for o in egoflow.estimator_options()]
+    assert "vector_sigma_px" in names and "use_gyro" in names
+    # The stub lists exactly the table's keywords (replay: all; the estimator: all but replay's own).
+    import ast
+    with open(os.path.join(os.path.dirname(egoflow.__file__), "egoflow.pyi")) as f:  # beside the module, as installed
+        stub = ast.parse(f.read())
+    fns = {n.name: n for n in ast.walk(stub) if isinstance(n, ast.FunctionDef)}
+    init = next(n for n in ast.walk(stub) if isinstance(n, ast.ClassDef) and n.name == "EgoMotionEstimator").body
+    init = next(n for n in init if isinstance(n, ast.FunctionDef) and n.name == "__init__")
+    assert [a.arg for a in fns["replay"].args.kwonlyargs] == names
+    assert [a.arg for a in init.args.kwonlyargs] == [o["name"] for o in egoflow.estimator_options() if not o["replay_only"]]
+    cam = egoflow.Camera(480, 480, 500.0, 500.0, 239.5, 239.5, 30.0)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'use_gyro'.*options: model, single_precision"):
+        egoflow.EgoMotionEstimator(cam, use_gyro=False)
+    with pytest.raises(TypeError, match="vector_sigma_px: expected a number, found str"):
+        egoflow.replay(SAMPLE, vector_sigma_px="0.4")
+    with pytest.raises(ValueError, match="vector_sigma_px: expected a positive number, found -1"):
+        egoflow.replay(SAMPLE, vector_sigma_px=-1)
+    with pytest.raises(ValueError, match="gyro calibration needs both"):
+        egoflow.replay(SAMPLE, gyro_bias_dps=[0.1, 0.2, 0.3])
+    with pytest.raises(ValueError, match="camera_R_gyro: expected 9 numbers, found 3"):
+        egoflow.EgoMotionEstimator(cam, camera_R_gyro=np.eye(3)[0])
 
 
 def test_read_recording():

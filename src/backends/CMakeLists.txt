@@ -1,10 +1,6 @@
 # Each backend is an optional component with its own target and EGOFLOW_WITH_<X> switch.
-option(EGOFLOW_WITH_RECORDED "Recorded-file sources (recording format readers), no dependencies" ON)
-if(EGOFLOW_WITH_RECORDED AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/recorded/CMakeLists.txt)
-  add_subdirectory(recorded)
-  # The runtime (src/runtime) sits on the recording format; the motion backends below build on it.
-  add_subdirectory(${PROJECT_SOURCE_DIR}/src/runtime ${PROJECT_BINARY_DIR}/src/runtime)
-endif()
+# (The recording format and the runtime, which the motion backends build on, are src/recorded and
+# src/runtime: added before this directory.)
 find_package(PkgConfig QUIET)
 if(PkgConfig_FOUND)
   pkg_check_modules(EGOFLOW_FFMPEG QUIET IMPORTED_TARGET GLOBAL libavcodec libavformat libavutil)

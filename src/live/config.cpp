@@ -10,6 +10,7 @@
 
 #include "egoflow/constants.hpp"
 #include "egoflow/live/live.hpp"
+#include "egoflow/runtime/options.hpp"
 
 namespace egoflow::live {
 
@@ -86,24 +87,30 @@ class Reader {
   std::map<std::string, Value> v_;
 };
 
+// The sections and their keys: the live program's own, and every estimator option of the table
+// (runtime::estimator_options(): estimator.<name>) with its older keys (range.min_m, gyro.bias_dps).
 const std::map<std::string, std::vector<std::string>>& known_keys() {
-  static const std::map<std::string, std::vector<std::string>> k{
-      {"camera", {"calibration", "camera_R_body"}},
-      {"motion", {"source", "realtime", "pts_clock"}},
-      {"gyro",
-       {"source", "rate_hz", "bandwidth_hz", "full_scale_dps", "calibrate_s", "camera_R_gyro", "time_offset_s", "bias_dps",
-        "bias_sigma_dps"}},
-      {"range", {"source", "min_m", "max_m"}},
-      {"attitude", {"source"}},
-      {"output",
-       {"csv", "udp", "sinks", "status", "mavlink", "mavlink_profile", "mavlink_signing_key", "mavlink_signing_link_id",
-        "mavlink_signing_timestamp_file"}},
-      {"mavlink", {"autopilot_system_id", "autopilot_component_id"}},
-      {"record", {"dir"}},
-      {"estimator",
-       {"model", "fixed_height_m", "float", "dequantise", "ground_tilt", "slope_sigma_deg", "vector_sigma_px",
-        "learn_vector_sigma", "plain_fit_guard", "stationary", "yaw_sigma_floor_rad"}},
-  };
+  static const std::map<std::string, std::vector<std::string>> k = [] {
+    std::map<std::string, std::vector<std::string>> m{
+        {"camera", {"calibration", "camera_R_body"}},
+        {"motion", {"source", "realtime", "pts_clock"}},
+        {"gyro", {"source", "rate_hz", "bandwidth_hz", "full_scale_dps", "calibrate_s"}},
+        {"range", {"source"}},
+        {"attitude", {"source"}},
+        {"output",
+         {"csv", "udp", "sinks", "status", "mavlink", "mavlink_profile", "mavlink_signing_key", "mavlink_signing_link_id",
+          "mavlink_signing_timestamp_file"}},
+        {"mavlink", {"autopilot_system_id", "autopilot_component_id"}},
+        {"record", {"dir"}},
+        {"estimator", {}},
+    };
+    for (const auto& o : runtime::estimator_options()) {
+      if (o.replay_only) continue;
+      m["estimator"].push_back(o.name);
+      for (const auto& a : o.yaml_aliases) m[a.substr(0, a.find('.'))].push_back(a.substr(a.find('.') + 1));
+    }
+    return m;
+  }();
   return k;
 }
 
@@ -111,6 +118,51 @@ std::string join(const std::vector<std::string>& v) {
   std::string s;
   for (const auto& x : v) s += (s.empty() ? "" : ", ") + x;
   return s;
+}
+
+// The estimator's options (runtime::estimator_options()): each only where the file sets it, as
+// estimator.<name> or an older key, checked by the table, applied in its order.
+void estimator_options(const Reader& r, runtime::ReplayOptions& opt) {
+  using runtime::OptionKind;
+  std::vector<std::string> given;
+  std::size_t last_line = 0;
+  const Value* last = nullptr;
+  for (const auto& o : runtime::estimator_options()) {
+    if (o.replay_only) continue;
+    std::vector<std::string> keys{"estimator." + o.name};
+    keys.insert(keys.end(), o.yaml_aliases.begin(), o.yaml_aliases.end());
+    std::string key;
+    for (const auto& k : keys) {
+      if (!r.has(k)) continue;
+      if (!key.empty()) throw r.error(r.at(k), k + ": the same option as " + key + " (set one of them)");
+      key = k;
+    }
+    if (key.empty()) continue;
+    const std::string short_key = key.substr(key.find('.') + 1);
+    runtime::OptionValue v;
+    switch (o.kind) {
+      case OptionKind::number:
+        v.numbers = {r.num(key, 0)};
+        break;
+      case OptionKind::boolean:
+        v.boolean = r.flag(key, false);
+        break;
+      case OptionKind::choice:
+        v.text = r.str(key, "");
+        break;
+      case OptionKind::numbers:
+        v.numbers = r.numbers(key, o.count);
+        break;
+    }
+    const std::string bad = runtime::check_option(o, v);
+    if (!bad.empty()) throw r.error(r.at(key), short_key + ": " + bad);
+    o.apply(opt, v);
+    given.push_back(o.name);
+    if (r.at(key).line >= last_line) last_line = r.at(key).line, last = &r.at(key);
+  }
+  // A rule between options is reported at the last line that set one of them.
+  const std::string bad = runtime::check_options(opt, given);
+  if (!bad.empty()) throw last ? r.error(*last, bad) : FormatError(bad);
 }
 
 }  // namespace
@@ -177,32 +229,8 @@ LiveConfig read_config(const std::string& path) {
     if ((R * R.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-6 || R.determinant() < 0)
       throw r.error(r.at(key), key.substr(key.find('.') + 1) + ": expected a rotation matrix (orthonormal, determinant +1)");
   };
-  rotation("gyro.camera_R_gyro", c.pipeline.estimator.camera_R_gyro);
   rotation("camera.camera_R_body", c.camera_R_body);
-  c.pipeline.estimator.gyro_time_offset_s = r.num("gyro.time_offset_s", 0);
-  // A known gyro calibration (what the gyro reads at rest, its axes; issue 27): the bias filters'
-  // prior. Both keys or neither.
-  if (r.has("gyro.bias_dps") != r.has("gyro.bias_sigma_dps"))
-    throw r.error(r.at(r.has("gyro.bias_dps") ? "gyro.bias_dps" : "gyro.bias_sigma_dps"),
-                  "a gyro calibration needs both bias_dps (3 numbers) and bias_sigma_dps (> 0)");
-  if (r.has("gyro.bias_dps")) {
-    const auto b = r.numbers("gyro.bias_dps", 3);
-    const double sigma = r.num("gyro.bias_sigma_dps", 0);
-    if (!(sigma > 0))
-      throw r.error(r.at("gyro.bias_sigma_dps"), "bias_sigma_dps: expected a positive number, found " + std::to_string(sigma));
-    GyroCalibration& cal = c.pipeline.estimator.gyro_calibration;
-    cal.bias_rps = Eigen::Vector3d(b[0], b[1], b[2]) * (M_PI / 180);
-    cal.bias_sigma_rps = sigma * M_PI / 180;
-  }
   c.range = r.str("range.source", c.range);
-  // The range sensor's limits (defaults: the HRLV-EZ4's 0.30 m and 5.00 m = no echo).
-  RangeOptions& ro = c.pipeline.estimator.range;
-  ro.min_range_m = r.num("range.min_m", ro.min_range_m);
-  ro.max_range_m = r.num("range.max_m", ro.max_range_m);
-  if (!(ro.min_range_m >= 0 && ro.max_range_m > ro.min_range_m))
-    throw r.error(r.has("range.max_m") ? r.at("range.max_m") : r.at("range.min_m"),
-                  "range limits: expected 0 <= min_m < max_m, found " + std::to_string(ro.min_range_m) + " and " +
-                      std::to_string(ro.max_range_m));
   c.attitude = r.str("attitude.source", c.attitude);
   c.csv = r.str("output.csv", c.csv);
   c.udp = r.str("output.udp", c.udp);
@@ -232,31 +260,7 @@ LiveConfig read_config(const std::string& path) {
     throw r.error(r.at("output.status"), "status: expected auto, on or off, found '" + c.status + "'");
   c.record_dir = r.str("record.dir", "");
   if (c.record_dir == "none") c.record_dir.clear();
-  const std::string model = r.str("estimator.model", "se2");
-  if (model != "se2" && model != "similarity")
-    throw r.error(r.at("estimator.model"), "model: expected se2 or similarity, found '" + model + "'");
-  c.pipeline.estimator.model = model == "similarity" ? MotionModel::similarity : MotionModel::se2;
-  c.pipeline.estimator.fixed_height_m = r.num("estimator.fixed_height_m", 0);
-  c.pipeline.single_precision = r.flag("estimator.float", false);
-  // The fit's options, as replay's flags name them (--no-dequantise, --vector-sigma, ...).
-  EgoMotionOptions& eo = c.pipeline.estimator;
-  // Each only where the file sets it (a default converted back and forth could move a last bit).
-  auto number = [&](const std::string& key, bool zero_ok, double scale, double& out) {
-    if (!r.has(key)) return;
-    const double v = r.num(key, 0);
-    if (!(v > 0 || (zero_ok && v == 0)))
-      throw r.error(r.at(key), key.substr(key.find('.') + 1) + ": expected a " + (zero_ok ? "non-negative" : "positive") +
-                                   " number, found '" + r.str(key, "") + "'");
-    out = v * scale;
-  };
-  eo.dequantise.enabled = r.flag("estimator.dequantise", eo.dequantise.enabled);
-  eo.ground_tilt.enabled = r.flag("estimator.ground_tilt", eo.ground_tilt.enabled);
-  number("estimator.slope_sigma_deg", true, kPi / 180, eo.ground_tilt.slope_sigma_rad);
-  number("estimator.vector_sigma_px", false, 1.0, eo.dequantise.noise_sigma_px);
-  eo.encoder_noise.estimate = r.flag("estimator.learn_vector_sigma", eo.encoder_noise.estimate);
-  eo.plain_fit_guard.enabled = r.flag("estimator.plain_fit_guard", eo.plain_fit_guard.enabled);
-  eo.stationary.enabled = r.flag("estimator.stationary", eo.stationary.enabled);
-  number("estimator.yaw_sigma_floor_rad", true, 1.0, eo.yaw.vision_sigma_floor_rad);
+  estimator_options(r, c.pipeline);
   return c;
 }
 

@@ -7,7 +7,7 @@
 #include <stdexcept>
 
 #include "egoflow/ffmpeg/live_encoder.hpp"
-#include "egoflow/pipeline/rotation.hpp"
+#include "egoflow/geometry/rotation.hpp"
 #include "egoflow/recorded/recording.hpp"
 #include "egoflow/sim/simulator.hpp"
 

@@ -6,7 +6,7 @@
 #include <memory>
 #include <stdexcept>
 
-#include "egoflow/pipeline/rotation.hpp"
+#include "egoflow/geometry/rotation.hpp"
 #include "egoflow/recorded/recording.hpp"
 
 namespace egoflow::sim {

@@ -21,7 +21,7 @@ set(_build_bin ${PROJECT_BINARY_DIR}/bin)
 get_filename_component(_build_modules "${_build_bin}/${_rel_MODULE}" ABSOLUTE)
 get_filename_component(_build_scripts "${_build_bin}/${_rel_SCRIPT}" ABSOLUTE)
 
-add_executable(egoflow main.cpp modules.cpp sources.cpp cmd_replay.cpp cmd_limits.cpp cmd_sim.cpp cmd_show.cpp plotting.cpp)
+add_executable(egoflow main.cpp modules.cpp sources.cpp option_flags.cpp cmd_replay.cpp cmd_limits.cpp cmd_sim.cpp cmd_show.cpp plotting.cpp)
 target_link_libraries(egoflow PRIVATE egoflow::runtime egoflow_scoring CLI11::CLI11 egoflow_warnings ${CMAKE_DL_LIBS})
 set_target_properties(egoflow PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${_build_bin})
 if(TARGET egoflow_mavlink)

@@ -25,7 +25,7 @@ namespace egoflow::tool {
 
 namespace {
 
-void print_score(const std::string& name, const tool::Score& s) {
+void print_score(const std::string& name, const scoring::Score& s) {
   std::printf(
       "\n| recording | pairs | valid | mean velocity error (m/s) | std (m/s) | yaw-rate RMS (deg/s) | final position error | "
       "path |\n");
@@ -47,17 +47,9 @@ std::string base_name(std::string dir) {
 void add_replay(CLI::App& app) {
   auto* cmd = app.add_subcommand("replay", "Run the pipeline over a recording directory");
   struct Args {
-    std::string dir, output, plot, source = "vectors", model = "se2", mavlink, mavlink_profile = "all";
+    std::string dir, output, plot, source = "vectors", mavlink, mavlink_profile = "all";
     std::vector<std::string> sinks;
-    double height = 0;
-    bool no_gyro = false, no_attitude = false, single = false, quiet = false, no_dequantise = false, no_ground_tilt = false;
-    double vector_sigma = -1, slope_sigma = -1, yaw_sigma_floor = -1;
-    bool fixed_sigma = false, no_guard = false, no_stationary = false;
-    double range_min = RangeOptions{}.min_range_m, range_max = RangeOptions{}.max_range_m;
-    std::vector<double> gyro_bias_dps;
-    double gyro_bias_sigma_dps = 0, gyro_time_offset_ms = 0, vision_scale_sigma = YawFusionOptions{}.vision_scale_sigma;
-    double vision_coupling_sigma_s = YawFusionOptions{}.vision_coupling_sigma_s;
-    bool no_heading_correction = false;
+    bool quiet = false;
     MavlinkTrustArgs trust;
   };
   auto a = std::make_shared<Args>();
@@ -72,38 +64,9 @@ void add_replay(CLI::App& app) {
                   "frames (video.h264 decoded, egoflow's block matching); SCHEME:FILE reads another file "
                   "(h264:other.h264) with the recording's frames.pts")
       ->capture_default_str();
-  cmd->add_option("--model", a->model, "Motion model: se2 (scale from range) or similarity")
-      ->check(CLI::IsMember({"se2", "similarity"}));
-  cmd->add_option("--height", a->height, "Fixed height in metres (no range.csv needed)");
-  cmd->add_flag("--no-gyro", a->no_gyro, "Ignore gyro.csv (uncompensated)");
-  cmd->add_flag("--no-attitude", a->no_attitude, "Ignore attitude.csv (gyro-integrated tilt)");
-  cmd->add_flag("--float", a->single, "Run the core in single precision (as on the Pi)");
-  cmd->add_flag("--no-dequantise", a->no_dequantise,
-                "Fit vectors.bin's rounded vectors as plain values (not as their 2-px intervals)");
-  cmd->add_flag("--no-ground-tilt", a->no_ground_tilt,
-                "Fit a plain similarity: no ground tilt in the level frame (attitude error, slope) fitted with the motion");
-  cmd->add_option("--slope-sigma", a->slope_sigma,
-                  "Prior sigma of the ground slope, deg (default 0.29; the attitude filter adds its own tilt sigma)")
-      ->check(CLI::NonNegativeNumber);
-  cmd->add_option(
-         "--vector-sigma", a->vector_sigma,
-         "The encoder's vector error before rounding, px: the initial value of the one learnt from the data (default 0.25)")
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--range-min", a->range_min, "The range sensor's minimum, m: shorter readings are not heights (HRLV-EZ4: 0.30)")
-      ->capture_default_str();
-  cmd->add_option("--range-max", a->range_max,
-                  "The range sensor's maximum, m: readings at or beyond it mean no echo (HRLV-EZ4: 5.00)")
-      ->capture_default_str();
-  cmd->add_option(
-      "--yaw-sigma-floor", a->yaw_sigma_floor,
-      "Floor on the per-frame sigma of the vision yaw increment, rad (default none: from the residuals, clustered by tile)");
-  cmd->add_flag("--fixed-vector-sigma", a->fixed_sigma,
-                "Keep the encoder's vector error at --vector-sigma (do not learn it from the data)");
-  cmd->add_flag("--no-plain-fit-guard", a->no_guard,
-                "Keep the interval/tilt fit even where the data do not support it (the guard: the interval fit's "
-                "departure from plain least squares beyond z 3.09, one-sided 99.9 %; a tilt while the flight's "
-                "evidence stays below chi2(2) 5.99)");
-  cmd->add_flag("--no-stationary", a->no_stationary, "No stationary detection (velocity held at 0, gyro bias from the gyro)");
+  // The estimator's options: one flag per entry of runtime::estimator_options() (--help lists them).
+  auto given = std::make_shared<GivenOptions>();
+  add_estimator_flags(cmd, given);
   cmd->add_option(
       "--mavlink", a->mavlink,
       "Also send the estimates as MAVLink: udp:HOST:PORT, udpin:HOST:PORT, serial:DEV:BAUD or file:PATH (docs/mavlink.md)");
@@ -111,60 +74,12 @@ void add_replay(CLI::App& app) {
       ->check(CLI::IsMember({"px4", "ardupilot", "all"}))
       ->capture_default_str();
   add_mavlink_trust_options(cmd, a->trust);
-  cmd->add_option(
-         "--gyro-bias-dps", a->gyro_bias_dps,
-         "A known gyro calibration: what the gyro reads at rest, X,Y,Z deg/s in its own axes (needs --gyro-bias-sigma-dps)")
-      ->delimiter(',')
-      ->expected(3);
-  cmd->add_option("--gyro-bias-sigma-dps", a->gyro_bias_sigma_dps, "The calibration's sigma, deg/s: the bias filters' prior")
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--gyro-time-offset-ms", a->gyro_time_offset_ms, "Camera clock = gyro clock + this, ms")->capture_default_str();
-  cmd->add_option("--vision-scale-sigma", a->vision_scale_sigma,
-                  "Prior sigma of the vision yaw's scale error, estimated against the gyro (0: not modelled)")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
-  cmd->add_option("--vision-coupling-sigma-s", a->vision_coupling_sigma_s,
-                  "Prior sigma of the vision yaw's motion-coupled error k, s (the field reads omega*(1 + s + k.v/h)); 0: not "
-                  "modelled")
-      ->check(CLI::NonNegativeNumber)
-      ->capture_default_str();
-  cmd->add_flag("--no-heading-correction", a->no_heading_correction,
-                "Keep the heading the plain integral of the fused increments (do not correct it by what the bias learnt later "
-                "says of it)");
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar");
-  cmd->callback([a]() {
+  cmd->callback([a, given]() {
     runtime::ReplayOptions opt;
-    if (a->gyro_bias_dps.empty() != (a->gyro_bias_sigma_dps <= 0))
-      throw CLI::ValidationError("--gyro-bias-dps/--gyro-bias-sigma-dps", "a gyro calibration needs both");
-    if (!a->gyro_bias_dps.empty()) {
-      opt.estimator.gyro_calibration.bias_rps =
-          Eigen::Vector3d(a->gyro_bias_dps[0], a->gyro_bias_dps[1], a->gyro_bias_dps[2]) * (M_PI / 180);
-      opt.estimator.gyro_calibration.bias_sigma_rps = a->gyro_bias_sigma_dps * M_PI / 180;
-    }
-    opt.estimator.gyro_time_offset_s = a->gyro_time_offset_ms * 1e-3;
-    opt.estimator.yaw.vision_scale_sigma = a->vision_scale_sigma;
-    opt.estimator.yaw.vision_coupling_sigma_s = a->vision_coupling_sigma_s;
-    opt.estimator.yaw.correct_heading = !a->no_heading_correction;
+    apply_estimator_flags(*given, opt);
     opt.source = a->source;
     opt.sources = replay_sources();
-    opt.estimator.dequantise.enabled = !a->no_dequantise;
-    opt.estimator.ground_tilt.enabled = !a->no_ground_tilt;
-    if (a->slope_sigma >= 0) opt.estimator.ground_tilt.slope_sigma_rad = a->slope_sigma * M_PI / 180;
-    if (a->vector_sigma > 0) opt.estimator.dequantise.noise_sigma_px = a->vector_sigma;
-    if (a->yaw_sigma_floor >= 0) opt.estimator.yaw.vision_sigma_floor_rad = a->yaw_sigma_floor;
-    opt.estimator.encoder_noise.estimate = !a->fixed_sigma;
-    opt.estimator.plain_fit_guard.enabled = !a->no_guard;
-    opt.estimator.stationary.enabled = !a->no_stationary;
-    if (!(a->range_min >= 0 && a->range_max > a->range_min))
-      throw CLI::ValidationError("--range-min/--range-max", "expected 0 <= min < max, got " + std::to_string(a->range_min) +
-                                                                " and " + std::to_string(a->range_max));
-    opt.estimator.range.min_range_m = a->range_min;
-    opt.estimator.range.max_range_m = a->range_max;
-    opt.use_gyro = !a->no_gyro;
-    opt.use_attitude = !a->no_attitude;
-    opt.single_precision = a->single;
-    opt.estimator.fixed_height_m = a->height;
-    opt.estimator.model = a->model == "similarity" ? MotionModel::similarity : MotionModel::se2;
     // Outputs: the runtime's sinks by URI (runtime::open_sinks, as live), all given every estimate
     // in order: --output's CSV, --mavlink's messages, then every --sink.
     runtime::SinkRegistry outputs;
@@ -180,8 +95,8 @@ void add_replay(CLI::App& app) {
 #ifdef EGOFLOW_TOOL_MAVLINK
       mavlink::SinkOptions mo;
       mo.profile = mavlink::parse_profile(a->mavlink_profile);
-      mo.range_min_m = a->range_min;
-      mo.range_max_m = a->range_max;
+      mo.range_min_m = opt.estimator.range.min_range_m;
+      mo.range_max_m = opt.estimator.range.max_range_m;
       mavlink::ConnectionOptions co;
       co.clock_origin_s = monotonic_s();
       if (a->trust.autopilot_system_id > 0) co.autopilot_system_id = a->trust.autopilot_system_id;
@@ -202,7 +117,7 @@ void add_replay(CLI::App& app) {
 #endif
     sink_uris.insert(sink_uris.end(), a->sinks.begin(), a->sinks.end());
     runtime::SinkSet sinks = runtime::open_sinks(outputs, sink_uris);
-    std::vector<tool::EstimateRow> rows;
+    std::vector<scoring::EstimateRow> rows;
     const bool tty = !a->quiet && isatty(STDERR_FILENO);
     const auto summary = runtime::replay(
         a->dir, opt,
@@ -232,7 +147,7 @@ void add_replay(CLI::App& app) {
       std::fprintf(stderr, "egoflow: mavlink %s\n", mavlink::describe(link->health(), link->now_s()).c_str());
 #endif
     const std::string truth = a->dir + "/truth.csv";
-    if (recorded::file_exists(truth)) print_score(base_name(a->dir), tool::score(recorded::read_truth(truth), rows));
+    if (recorded::file_exists(truth)) print_score(base_name(a->dir), scoring::score(recorded::read_truth(truth), rows));
     if (!a->plot.empty()) {
       std::vector<std::string> args{csv, a->plot};
       if (recorded::file_exists(truth)) args.insert(args.end(), {"--truth", truth});
@@ -277,7 +192,7 @@ void add_score(CLI::App& app) {
   cmd->add_option("dir", *dir, "Recording directory (with truth.csv)")->required();
   cmd->add_option("estimates", *est, "Estimate CSV from egoflow replay --output")->required();
   cmd->callback([dir, est]() {
-    const auto s = tool::score(recorded::read_truth(*dir + "/truth.csv"), tool::read_estimates(*est));
+    const auto s = scoring::score(recorded::read_truth(*dir + "/truth.csv"), scoring::read_estimates(*est));
     print_score(base_name(*dir), s);
   });
 }

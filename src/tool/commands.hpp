@@ -1,7 +1,11 @@
 #pragma once
 // Subcommands of the `egoflow` tool; each registers itself on the CLI11 app.
 #include <CLI/CLI.hpp>
+#include <map>
+#include <memory>
 #include <string>
+
+#include "egoflow/runtime/options.hpp"
 
 namespace egoflow::tool {
 /// Who may talk on the MAVLink link, as replay's and live's flags give it (docs/mavlink.md):
@@ -12,6 +16,13 @@ struct MavlinkTrustArgs {
   int autopilot_system_id = -1, autopilot_component_id = -1;  ///< −1: not given
 };
 void add_mavlink_trust_options(CLI::App* cmd, MavlinkTrustArgs& a);
+
+/// The estimator options given on the command line, by name (runtime::estimator_options()).
+using GivenOptions = std::map<std::string, runtime::OptionValue>;
+/// One flag per option of the table (and its older names); each fills `given` when used.
+void add_estimator_flags(CLI::App* cmd, const std::shared_ptr<GivenOptions>& given);
+/// The given options, checked (CLI::ValidationError naming the flag), applied in the table's order.
+void apply_estimator_flags(const GivenOptions& given, runtime::ReplayOptions& opt);
 
 void add_replay(CLI::App& app);
 void add_score(CLI::App& app);

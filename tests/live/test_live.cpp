@@ -21,6 +21,7 @@
 #include "egoflow/clock.hpp"
 #include "egoflow/live/live.hpp"
 #include "egoflow/runtime/estimate_csv.hpp"
+#include "egoflow/runtime/options.hpp"
 #include "scoring.hpp"
 #include "support/recording_writer.hpp"
 #include "support/udp.hpp"
@@ -314,6 +315,39 @@ TEST_CASE("output.sinks: more outputs by URI through the one sink registry, each
   CHECK_THROWS_WITH(live::run(c, stop), Catch::Contains("output 'tcp:x:1': expected csv:PATH, stdout, udp:HOST:PORT"));
 }
 
+TEST_CASE("egoflow.yaml's estimator section takes every option of the table by its name", "[live][config]") {
+  // Each option set to a value other than its default, written as the table writes values: read
+  // back, every one has that value (and one an option of replay only is an unknown key).
+  const runtime::ReplayOptions defaults;
+  runtime::ReplayOptions want;
+  std::string yaml = "estimator:\n";
+  std::size_t n = 0;
+  for (const auto& o : runtime::estimator_options()) {
+    if (o.replay_only) continue;
+    runtime::OptionValue v = o.get(defaults);
+    if (o.kind == runtime::OptionKind::boolean) v.boolean = !v.boolean;
+    if (o.kind == runtime::OptionKind::choice) v.text = o.choices.back() == v.text ? o.choices.front() : o.choices.back();
+    if (o.kind == runtime::OptionKind::number) v.numbers[0] = o.name == "range_max_m" ? 4.5 : 0.125;
+    if (o.name == "gyro_bias_dps") v.numbers = {0.5, -0.25, 0.125};
+    if (o.name == "camera_R_gyro") v.numbers = {0, 1, 0, -1, 0, 0, 0, 0, 1};
+    REQUIRE(runtime::check_option(o, v).empty());
+    o.apply(want, v);
+    yaml += "  " + o.name + ": " + runtime::to_string(o, v) + "\n";
+    ++n;
+  }
+  CHECK(n >= 19);
+  const std::string dir = testing::make_temp_dir("cfg_table");
+  std::ofstream(dir + "/c.yaml") << yaml;
+  const live::LiveConfig c = live::read_config(dir + "/c.yaml");
+  for (const auto& o : runtime::estimator_options()) {
+    if (o.replay_only) continue;
+    INFO(o.name);
+    CHECK(runtime::to_string(o, o.get(c.pipeline)) == runtime::to_string(o, o.get(want)));
+  }
+  std::ofstream(dir + "/c.yaml") << "estimator:\n  use_gyro: false\n";
+  CHECK_THROWS_WITH(live::read_config(dir + "/c.yaml"), Catch::Contains("c.yaml:2: unknown key 'use_gyro' in section estimator"));
+}
+
 TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][config]") {
   const live::LiveConfig ex = live::read_config(std::string(EGOFLOW_SOURCE_DIR) + "/config/egoflow.yaml");
   CHECK(ex.gyro.source == "i2c:/dev/i2c-1:0x6b");
@@ -370,16 +404,22 @@ TEST_CASE("egoflow.yaml: the example configuration and clear errors", "[live][co
         live::read_config(std::string(EGOFLOW_SOURCE_DIR) + "/config/egoflow.yaml").pipeline.estimator.gyro_calibration.known());
   }
   check("gyro:\n  bias_dps: [0.1, -0.2, 0.3]\n",
-        "c.yaml:2: a gyro calibration needs both bias_dps (3 numbers) and bias_sigma_dps");
+        "c.yaml:2: a gyro calibration needs both gyro_bias_dps (3 numbers) and gyro_bias_sigma_dps");
   check("gyro:\n  bias_dps: [0.1, 0.3]\n  bias_sigma_dps: 0.02\n", "expected 3 numbers");
   check("gyro:\n  bias_dps: [0, 0, 0]\n  bias_sigma_dps: 0\n", "c.yaml:3: bias_sigma_dps: expected a positive number");
   check("output:\n  status: maybe\n", "c.yaml:2: status: expected auto, on or off");
-  check("range:\n  min_m: 0.5\n  max_m: 0.4\n", "c.yaml:3: range limits: expected 0 <= min_m < max_m");
+  check("range:\n  min_m: 0.5\n  max_m: 0.4\n", "c.yaml:3: range limits: expected 0 <= range_min_m < range_max_m");
   check("motion source\n", "c.yaml:1: expected 'key: value'");
   check("gyro:\n  camera_R_gyro: [1, 0, 0\n", "c.yaml:3:1: expected YAML: 'section:' lines");  // unterminated list
   check("gyro: none\n", "c.yaml:1: 'gyro' must be a section");
-  check("estimator:\n  vector_sigma_px: 0\n", "c.yaml:2: vector_sigma_px: expected a positive number, found '0'");
+  check("estimator:\n  vector_sigma_px: 0\n", "c.yaml:2: vector_sigma_px: expected a positive number, found 0");
   check("estimator:\n  stationary: maybe\n", "c.yaml:2: estimator.stationary: expected true or false");
+  // The option table's names work in the estimator section too; an option set twice is refused.
+  check("estimator:\n  range_min_m: 0.5\n  range_max_m: 0.4\n", "c.yaml:3: range limits: expected 0 <= range_min_m");
+  check("range:\n  min_m: 0.5\nestimator:\n  range_min_m: 0.4\n",
+        "c.yaml:2: range.min_m: the same option as estimator.range_min_m");
+  check("estimator:\n  model: affine\n", "c.yaml:2: model: expected se2 or similarity, found 'affine'");
+  check("estimator:\n  camera_R_gyro: [2, 0, 0, 0, 1, 0, 0, 0, 1]\n", "c.yaml:2: camera_R_gyro: expected a rotation matrix");
   {
     // The fit's options, as replay's flags set them; absent keys leave the defaults untouched.
     const std::string path = dir + "/fit.yaml";
@@ -584,7 +624,7 @@ TEST_CASE("live from camera frames through the H.264 encoder, the recording's vi
   std::fclose(f);
   CHECK(slurp(dir + "/replayed.csv") == slurp(dir + "/est.csv"));
   // The motion is what was rendered: 0.0087 rad per frame at 30 fps.
-  const auto est = tool::read_estimates(dir + "/est.csv");
+  const auto est = scoring::read_estimates(dir + "/est.csv");
   CHECK(est.back().yaw_rate_rps == Approx(0.0087 * 30).epsilon(0.01));
 }
 

@@ -19,11 +19,11 @@
 #include <vector>
 
 #include "egoflow/clock.hpp"
+#include "egoflow/geometry/rotation.hpp"
 #include "egoflow/live/live.hpp"
 #include "egoflow/mavlink/protocol.hpp"
 #include "egoflow/mavlink/signing.hpp"
 #include "egoflow/mavlink/sink.hpp"
-#include "egoflow/pipeline/rotation.hpp"
 #include "egoflow/runtime/estimate_csv.hpp"
 #include "support/recording_writer.hpp"
 #include "support/udp.hpp"

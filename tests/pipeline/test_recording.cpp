@@ -86,7 +86,7 @@ TEST_CASE("A synthetic recording replays end to end", "[recording]") {
   runtime::write_estimate_header(f);
   for (const auto& e : est) runtime::write_estimate_row(f, e);
   std::fclose(f);
-  const auto s = tool::score(recorded::read_truth(dir + "/truth.csv"), tool::read_estimates(csv));
+  const auto s = scoring::score(recorded::read_truth(dir + "/truth.csv"), scoring::read_estimates(csv));
   CHECK(s.pairs == 60);
   CHECK(s.valid == 60);
   // 2-px records at 0.5 m/s and 1 m, fitted as intervals: measured 0.0011 m/s, 0.016 deg/s and
@@ -110,12 +110,12 @@ TEST_CASE("score() by hand: truth in the interval's middle heading, yaw RMS, fin
   // Mean error 0.03, std √((0.05² + 0.01²)/2 − 0.03²) = 0.02; yaw RMS 0.1 rad/s = 5.729578 deg/s.
   // Final position: truth (0.15, 0.05) from a start at yaw 0, estimate (0.18, 0.01): 0.05 m of a
   // path of 0.1 + 0.05·√2 = 0.170711 m, 29.2893 %.
-  const std::vector<tool::EstimateRow> est{
+  const std::vector<scoring::EstimateRow> est{
       {0.0, 0, 0, 0, 0, 0, 0, false},
       {0.1, 1.025004, -0.059833, 2.1, 0.10, 0.0, 0.21, true},
       {0.2, 0.655240, 0.255821, 3.9, 0.18, 0.01, 0.60, true},
   };
-  const auto s = tool::score(truth, est);
+  const auto s = scoring::score(truth, est);
   CHECK(s.pairs == 3);
   CHECK(s.matched == 2);
   CHECK(s.valid == 2);
@@ -130,7 +130,7 @@ TEST_CASE("score() by hand: truth in the interval's middle heading, yaw RMS, fin
   // Across ±π the middle heading is the mean of the unwrapped yaws (3.1 and 3.1 + 0.083185 = π),
   // not of the wrapped ones (0): the chord (1, 0) reads (−1, 0) there.
   const std::vector<recorded::TruthRow> across{{0.0, 0, 0, 1, 0, 0, 3.1}, {0.1, 0.1, 0, 1, 0, 0, -3.1}};
-  const auto w = tool::score(across, {{0.1, -1.0, 0.0, 0.831853, 0, 0, 0, true}});
+  const auto w = scoring::score(across, {{0.1, -1.0, 0.0, 0.831853, 0, 0, 0, true}});
   CHECK(w.mean_velocity_error_mps < 1e-6);
   CHECK(w.yaw_rate_rms_dps < 1e-4);  // Δψ = 2π − 6.2 = 0.0831853 rad over 0.1 s
 }
@@ -343,11 +343,11 @@ TEST_CASE("The bundled sample recording meets the accuracy targets", "[recording
   for (const bool single : {false, true}) {
     runtime::ReplayOptions opt;
     opt.single_precision = single;
-    std::vector<tool::EstimateRow> rows;
+    std::vector<scoring::EstimateRow> rows;
     const auto sum = runtime::replay(dir, opt, [&](const EgoMotionEstimate& e) {
       rows.push_back({e.t_s, e.velocity_mps.x(), e.velocity_mps.y(), e.yaw_rate_rps, e.x_m, e.y_m, e.yaw_rad, e.valid});
     });
-    const auto s = tool::score(recorded::read_truth(dir + "/truth.csv"), rows);
+    const auto s = scoring::score(recorded::read_truth(dir + "/truth.csv"), rows);
     INFO((single ? "float" : "double") << ": mean " << s.mean_velocity_error_mps << " yaw " << s.yaw_rate_rms_dps << " pos "
                                        << s.final_position_error_pct() << " %");
     CHECK(sum.pairs == 599);

@@ -36,7 +36,7 @@ sim::SimOptions base_options(const std::string& name) {
 
 struct Outcome {
   sim::SimSummary sim;
-  tool::Score score;
+  scoring::Score score;
   double vision_yaw_error_dps = 0;                            ///< mean of vision_yaw_rate − the true rate, valid pairs
   double heading_error_deg = 0;                               ///< final integrated yaw − the true yaw turned
   double speed_ratio = 0;                                     ///< Σ|v_est| / Σ|v_true| over valid pairs
@@ -51,13 +51,13 @@ Outcome fly(const sim::SimOptions& o, runtime::ReplayOptions ro = {}) {
   ro.source = "h264";
   ro.sources = runtime::registry_with({ffmpeg::add_sources});
   std::vector<EgoMotionEstimate> est;
-  std::vector<tool::EstimateRow> rows;
+  std::vector<scoring::EstimateRow> rows;
   runtime::replay(o.out_dir, ro, [&](const EgoMotionEstimate& e) {
     est.push_back(e);
     rows.push_back({e.t_s, e.velocity_mps.x(), e.velocity_mps.y(), e.yaw_rate_rps, e.x_m, e.y_m, e.yaw_rad, e.valid});
   });
   const auto truth = recorded::read_truth(o.out_dir + "/truth.csv");
-  out.score = tool::score(truth, rows);
+  out.score = scoring::score(truth, rows);
   REQUIRE(truth.size() == est.size() + 1);
   double yaw_true = 0, vis = 0, s_est = 0, s_true = 0;
   for (std::size_t i = 0; i < est.size(); ++i) {

@@ -79,7 +79,7 @@ Tolerance tolerance(const sim::SimOptions& o, const sim::SimSummary& s, double h
 // yaw_dps and position_m: the measured values with a margin below 2× (given at each call).
 void check_score(const testing::ReplayScore& r, Tolerance tol, double yaw_dps, double position_m, double max_invalid = 0.02) {
   tol.yaw_dps = yaw_dps;
-  const tool::Score& s = r.score;
+  const scoring::Score& s = r.score;
   INFO("mean " << s.mean_velocity_error_mps << " (tol " << tol.velocity_mps << ") yaw " << s.yaw_rate_rms_dps << " (tol "
                << tol.yaw_dps << ") pos " << s.final_position_error_m << " of " << s.path_length_m << " invalid "
                << s.invalid_share());
@@ -260,7 +260,7 @@ TEST_CASE("the fast agile flight: the Pi vectors' final position within max(1 %,
   REQUIRE(s.frames == 451);
   runtime::ReplayOptions ro;
   const auto r = testing::replay_and_score(o.out_dir, ro);
-  const tool::Score& sc = r.score;
+  const scoring::Score& sc = r.score;
   INFO("mean " << sc.mean_velocity_error_mps << " yaw " << sc.yaw_rate_rms_dps << " pos " << sc.final_position_error_m << " m of "
                << sc.path_length_m << " m (" << sc.final_position_error_pct() << " %)");
   CHECK(sc.invalid_share() == 0);

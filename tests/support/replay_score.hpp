@@ -16,16 +16,16 @@ namespace egoflow::testing {
 
 struct ReplayScore {
   runtime::RunSummary summary;
-  tool::Score score;
+  scoring::Score score;
 };
 
 inline ReplayScore replay_and_score(const std::string& dir, const runtime::ReplayOptions& opt) {
-  std::vector<tool::EstimateRow> rows;
+  std::vector<scoring::EstimateRow> rows;
   ReplayScore r;
   r.summary = runtime::replay(dir, opt, [&](const EgoMotionEstimate& e) {
     rows.push_back({e.t_s, e.velocity_mps.x(), e.velocity_mps.y(), e.yaw_rate_rps, e.x_m, e.y_m, e.yaw_rad, e.valid});
   });
-  r.score = tool::score(recorded::read_truth(dir + "/truth.csv"), rows);
+  r.score = scoring::score(recorded::read_truth(dir + "/truth.csv"), rows);
   return r;
 }
 
@@ -33,7 +33,7 @@ inline ReplayScore replay_and_score(const std::string& dir, const runtime::Repla
 /// measured 0.0048 / 0.0044 m/s, 0.052 / 0.054 deg/s, 0.14 / 0.20 % — bounds ~1.4× those (the
 /// position's at 0.38 %), well inside the targets (0.012 m/s, 0.15 deg/s, 1 %).
 inline void check_agile_targets(const ReplayScore& r) {
-  const tool::Score& s = r.score;
+  const scoring::Score& s = r.score;
   INFO("mean " << s.mean_velocity_error_mps << " yaw " << s.yaw_rate_rms_dps << " pos " << s.final_position_error_pct());
   CHECK(r.summary.pairs == 599);
   CHECK(s.invalid_share() == 0);
@@ -57,7 +57,7 @@ inline void check_against_reference(const std::string& dir, const runtime::Repla
   runtime::write_estimate_header(f);
   runtime::replay(dir, opt, [&](const EgoMotionEstimate& e) { runtime::write_estimate_row(f, e); });
   std::fclose(f);
-  const auto got = tool::read_estimates(tmp_csv), want = tool::read_estimates(ref_csv);
+  const auto got = scoring::read_estimates(tmp_csv), want = scoring::read_estimates(ref_csv);
   REQUIRE(got.size() == want.size());
   double dv = 0, dyaw = 0, dpos = 0;
   std::size_t validity = 0;

@@ -11,8 +11,8 @@
 #include <vector>
 
 #include "egoflow/field/motion_field.hpp"
-#include "egoflow/pipeline/camera.hpp"
-#include "egoflow/pipeline/rotation.hpp"
+#include "egoflow/geometry/camera.hpp"
+#include "egoflow/geometry/rotation.hpp"
 
 namespace egoflow::testing {
 

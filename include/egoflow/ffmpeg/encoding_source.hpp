@@ -8,7 +8,7 @@
 #include <memory>
 
 #include "egoflow/ffmpeg/live_encoder.hpp"
-#include "egoflow/pipeline/camera.hpp"
+#include "egoflow/geometry/camera.hpp"
 #include "egoflow/runtime/source.hpp"
 
 namespace egoflow::ffmpeg {

@@ -12,8 +12,8 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "egoflow/pipeline/rotation.hpp"
-#include "egoflow/pipeline/samples.hpp"
+#include "egoflow/geometry/rotation.hpp"
+#include "egoflow/sensors/samples.hpp"
 
 namespace egoflow {
 

@@ -7,7 +7,7 @@
 #include <cmath>
 #include <cstddef>
 
-#include "egoflow/pipeline/samples.hpp"
+#include "egoflow/sensors/samples.hpp"
 #include "egoflow/status.hpp"
 
 namespace egoflow {

@@ -9,7 +9,7 @@
 #include <cmath>
 #include <cstddef>
 
-#include "egoflow/pipeline/sensors.hpp"
+#include "egoflow/sensors/buffers.hpp"
 
 namespace egoflow {
 

@@ -8,7 +8,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "egoflow/pipeline/samples.hpp"
+#include "egoflow/sensors/samples.hpp"
 
 namespace egoflow::gpio {
 

@@ -27,7 +27,7 @@
 #include "egoflow/mavlink/protocol.hpp"
 #include "egoflow/mavlink/signing.hpp"
 #include "egoflow/mavlink/sink.hpp"
-#include "egoflow/pipeline/samples.hpp"
+#include "egoflow/sensors/samples.hpp"
 
 namespace egoflow::mavlink {
 

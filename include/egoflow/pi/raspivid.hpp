@@ -15,7 +15,7 @@
 #include <memory>
 #include <string>
 
-#include "egoflow/pipeline/camera.hpp"
+#include "egoflow/geometry/camera.hpp"
 #include "egoflow/runtime/source.hpp"
 
 namespace egoflow::pi {

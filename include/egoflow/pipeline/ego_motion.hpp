@@ -47,18 +47,18 @@
 #include "egoflow/filters/height_filter.hpp"
 #include "egoflow/filters/stationary.hpp"
 #include "egoflow/filters/yaw_bias_filter.hpp"
+#include "egoflow/geometry/camera.hpp"
+#include "egoflow/geometry/rotation.hpp"
 #include "egoflow/geometry/se2.hpp"
-#include "egoflow/pipeline/camera.hpp"
 #include "egoflow/pipeline/estimate.hpp"
 #include "egoflow/pipeline/rectification.hpp"
-#include "egoflow/pipeline/rotation.hpp"
-#include "egoflow/pipeline/sensors.hpp"
 #include "egoflow/robust/clustered_covariance.hpp"
 #include "egoflow/robust/dequantise.hpp"
 #include "egoflow/robust/encoder_noise.hpp"
 #include "egoflow/robust/estimators.hpp"
 #include "egoflow/robust/ransac.hpp"
 #include "egoflow/robust/tilt_evidence.hpp"
+#include "egoflow/sensors/buffers.hpp"
 #include "egoflow/solvers/tilted_ground.hpp"
 
 namespace egoflow {
@@ -315,6 +315,10 @@ class EgoMotionEstimator : private detail::EgoMotionState {
                                                           // encoder's error is what the model leaves, and a plain fit's rounding
                                                           // bias taken for error would hide the bias from the guard
     Eigen::Matrix3d field_cov = Eigen::Matrix3d::Zero();  // (t_x, t_y, θ) from the clustered residuals
+    // What the field says of the height (height_from_field() hands it on): SE(2), the height rate
+    // its scale gives (σ ≤ 0: none); Sim(2), its scale s = h₁/h₀ (0: none).
+    double hdot_mps = 0, hdot_sigma_mps = 0;
+    double similarity_scale = 0;
   };
 
   // The paper's pipeline, one interval: rotate, level, height, rectify + fit, scale, fuse, integrate.
@@ -356,8 +360,9 @@ class EgoMotionEstimator : private detail::EgoMotionState {
       FieldFit fit = fit_motion(*field, iv, e);  // 4. rectify, fit (RANSAC, interval/tilt, guard)
       status = fit.status;
       if (fit.ok) {
-        scale(iv, fit, e);           // 5. metric velocity and its covariance
-        eps = fuse_yaw(iv, fit, e);  // 6. stationary test, yaw bias, fused increment
+        height_from_field(iv, fit, e);  //    the field's scale: ḣ for the height filter, or Sim(2)'s h₀ and vz
+        scale(iv, fit, e);              // 5. metric velocity and its covariance
+        eps = fuse_yaw(iv, fit, e);     // 6. stationary test, yaw bias, fused increment
         vision_ok = true;
       }
     }
@@ -449,7 +454,8 @@ class EgoMotionEstimator : private detail::EgoMotionState {
 
   // 4. Rectify the field into the level frame (pipeline/rectification.hpp) and fit the ground's
   // motion: robust SE(2) with the range ratio pre-scaled, or Sim(2) (the paper's Eq. 5–6, robustly),
-  // refined on the inliers (refine()); its covariance from the clustered residuals.
+  // refined on the inliers (refine()); its covariance from the clustered residuals. What the
+  // scale says of the height is left in the fit for step() (height_from_field()).
   template <class Field>
   FieldFit fit_motion(const Field& field, const Interval& iv, EgoMotionEstimate& e) noexcept {
     FieldFit fit;
@@ -516,22 +522,16 @@ class EgoMotionEstimator : private detail::EgoMotionState {
           }
           if (sig_s > 0) {
             const double h_mid = 0.5 * (iv.h_cur + iv.h_prev);
-            const double hdot = (std::log(scale_pre) + log_s) * h_mid / iv.dt;       // ln(h₁/h₀)·h/Δt
-            height_.update_rate(iv.t, hdot, std::max(1e-3, sig_s) * h_mid / iv.dt);  // floored for the rounding
+            fit.hdot_mps = (std::log(scale_pre) + log_s) * h_mid / iv.dt;  // ln(h₁/h₀)·h/Δt
+            fit.hdot_sigma_mps = std::max(1e-3, sig_s) * h_mid / iv.dt;    // floored for the rounding
           }
         }
       }
     } else {
       const auto r = ransac(Sim2Estimator<S>(corr), ro, ransac_ws_);
-      if (take(r, fit, e)) {
-        // m_prev = (h₁/h₀)·m_cur + …: the scale gives h₀ = h₁/s and the vertical velocity.
-        const double s = std::exp(
+      if (take(r, fit, e))
+        fit.similarity_scale = std::exp(
             refine(corr, r.inlier_mask, std::log(double(r.model.scale())), true, tilt_prior, noise, iv.dt, fit, e).log_scale);
-        if (s > 0.5 && s < 2.0) {
-          fit.h0 = iv.h_cur / s;
-          e.vz_mps = (fit.h0 - iv.h_cur) / iv.dt;
-        }
-      }
     }
     if (fit.status != Status::ok) return fit;
     // What this frame says about the encoder's error (used from the next frame on), and the
@@ -543,6 +543,18 @@ class EgoMotionEstimator : private detail::EgoMotionState {
     fit.field_cov = clustered_covariance(fit.quantised, fit.final_m, m_in);
     fit.ok = true;
     return fit;
+  }
+
+  // What the field's scale says of the height. SE(2): the scale left after the range pre-scale is
+  // the height rate the range filter missed, fed back as ḣ. Sim(2): m_prev = (h₁/h₀)·m_cur + …, so
+  // the scale gives h₀ = h₁/s for this interval's translation, and the vertical velocity.
+  void height_from_field(const Interval& iv, FieldFit& fit, EgoMotionEstimate& e) noexcept {
+    if (fit.hdot_sigma_mps > 0) height_.update_rate(iv.t, fit.hdot_mps, fit.hdot_sigma_mps);
+    const double s = fit.similarity_scale;
+    if (s > 0.5 && s < 2.0) {
+      fit.h0 = iv.h_cur / s;
+      e.vz_mps = (fit.h0 - iv.h_cur) / iv.dt;
+    }
   }
 
   // What both models give: translation, rotation, their covariance, the inliers.

@@ -13,7 +13,7 @@
 #include <vector>
 
 #include "egoflow/field/usable_vectors.hpp"
-#include "egoflow/pipeline/camera.hpp"
+#include "egoflow/geometry/camera.hpp"
 #include "egoflow/robust/clustered_covariance.hpp"
 #include "egoflow/solvers/procrustes.hpp"
 #include "egoflow/status.hpp"

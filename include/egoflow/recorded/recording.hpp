@@ -12,7 +12,7 @@
 #include <vector>
 
 #include "egoflow/field/motion_field.hpp"
-#include "egoflow/pipeline/camera.hpp"
+#include "egoflow/geometry/camera.hpp"
 
 namespace egoflow::recorded {
 

@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "egoflow/field/motion_field.hpp"
-#include "egoflow/pipeline/samples.hpp"
+#include "egoflow/sensors/samples.hpp"
 #include "egoflow/status.hpp"
 
 namespace egoflow::runtime {

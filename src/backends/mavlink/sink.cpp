@@ -5,8 +5,8 @@
 #include <limits>
 
 #include "egoflow/clock.hpp"
+#include "egoflow/geometry/rotation.hpp"
 #include "egoflow/mavlink/connection.hpp"
-#include "egoflow/pipeline/rotation.hpp"
 #include "egoflow/runtime/registry.hpp"
 
 namespace egoflow::mavlink {

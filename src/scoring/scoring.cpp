@@ -5,7 +5,7 @@
 
 #include "egoflow/constants.hpp"
 
-namespace egoflow::tool {
+namespace egoflow::scoring {
 
 std::vector<EstimateRow> read_estimates(const std::string& path) {
   const recorded::NamedCsv csv =
@@ -67,4 +67,4 @@ Score score(const std::vector<recorded::TruthRow>& truth, const std::vector<Esti
   return s;
 }
 
-}  // namespace egoflow::tool
+}  // namespace egoflow::scoring

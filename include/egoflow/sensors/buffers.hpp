@@ -1,16 +1,16 @@
 #pragma once
 // The sensor buffers of the pipeline: gyro integration between frame times and attitude
 // interpolation. No allocation after construction (every buffer is a fixed-capacity ring). The
-// samples they take are in pipeline/samples.hpp; the height filter is filters/height_filter.hpp.
+// samples they take are in sensors/samples.hpp; the height filter is filters/height_filter.hpp.
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 
-#include "egoflow/pipeline/ring_buffer.hpp"
-#include "egoflow/pipeline/rotation.hpp"
-#include "egoflow/pipeline/samples.hpp"
+#include "egoflow/geometry/rotation.hpp"
+#include "egoflow/sensors/ring_buffer.hpp"
+#include "egoflow/sensors/samples.hpp"
 #include "egoflow/status.hpp"
 
 namespace egoflow {

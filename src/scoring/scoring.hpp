@@ -1,13 +1,14 @@
 #pragma once
 // Scoring estimates against a recording's truth.csv (`egoflow replay`'s table, the tests, the
-// Python module's `score`). The tool's, not the library's: a vehicle has no truth to score against.
+// Python module's `score`), in a library the tool, Python and the tests share; not installed: a vehicle
+// has no truth to score against.
 #include <cstddef>
 #include <string>
 #include <vector>
 
 #include "egoflow/recorded/recording.hpp"
 
-namespace egoflow::tool {
+namespace egoflow::scoring {
 
 /// The columns of an estimate CSV that scoring needs.
 struct EstimateRow {
@@ -32,4 +33,4 @@ struct Score {
 /// compared start-aligned at the last matched frame.
 Score score(const std::vector<recorded::TruthRow>& truth, const std::vector<EstimateRow>& est);
 
-}  // namespace egoflow::tool
+}  // namespace egoflow::scoring
