@@ -30,11 +30,10 @@ include(EgoflowHelpers)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 
 # ---------------------------------------------------------------- core (header-only, Eigen only)
-# The core's headers: these directories of include/egoflow/ and these top-level files. Everything
-# else under include/egoflow/ is a component's (tests/layout checks that the core includes only
-# the core; docs/architecture.md draws it).
-set(EGOFLOW_CORE_HEADER_DIRS detail field filters geometry pipeline robust sensors solvers sonar)
-set(EGOFLOW_CORE_HEADER_FILES constants.hpp egoflow.hpp span.hpp status.hpp version.hpp)
+# The core's headers: include/egoflow/core/ and these top-level files (the umbrella header, the
+# version). Everything else under include/egoflow/ is a component's (tests/layout checks that the
+# core includes only the core; docs/architecture.md draws it).
+set(EGOFLOW_CORE_HEADER_FILES egoflow.hpp version.hpp)
 add_library(egoflow_core INTERFACE)
 add_library(egoflow::core ALIAS egoflow_core)
 set_target_properties(egoflow_core PROPERTIES EXPORT_NAME core)
@@ -128,9 +127,7 @@ if(EGOFLOW_INSTALL)
   file(GLOB _core_headers ${PROJECT_SOURCE_DIR}/include/egoflow/*.hpp)
   install(FILES ${_core_headers} ${PROJECT_BINARY_DIR}/include/egoflow/version.hpp DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow
           COMPONENT dev)
-  foreach(_dir IN LISTS EGOFLOW_CORE_HEADER_DIRS)
-    install(DIRECTORY include/egoflow/${_dir} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow COMPONENT dev)
-  endforeach()
+  install(DIRECTORY include/egoflow/core DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/egoflow COMPONENT dev)
   foreach(_target IN LISTS EGOFLOW_EXPORT_TARGETS)
     string(REGEX REPLACE "^egoflow_" "" _component ${_target})
     if(IS_DIRECTORY ${PROJECT_SOURCE_DIR}/include/egoflow/${_component})

@@ -9,7 +9,7 @@
 // expressed in the heading at the interval's middle, the field's translation in the frame's.)
 #include <cmath>
 #include <cstdio>
-#include <egoflow/pipeline/ego_motion.hpp>
+#include <egoflow/core/pipeline/ego_motion.hpp>
 #include <functional>
 #include <vector>
 

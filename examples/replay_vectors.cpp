@@ -6,7 +6,7 @@
 // update gives the velocity over the last frame interval, in m/s, in the heading at the
 // interval's middle, and the integrated pose. Usage: replay_vectors RECORDING_DIR
 #include <cstdio>
-#include <egoflow/pipeline/ego_motion.hpp>
+#include <egoflow/core/pipeline/ego_motion.hpp>
 #include <egoflow/recorded/recording.hpp>
 #include <string>
 #include <vector>

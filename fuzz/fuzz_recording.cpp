@@ -16,12 +16,12 @@
 #include <string>
 #include <vector>
 
+#include "egoflow/core/sonar/hrlv.hpp"
 #include "egoflow/egoflow.hpp"
 #include "egoflow/i2c/l3gd20h.hpp"
 #include "egoflow/live/live.hpp"
 #include "egoflow/recorded/recording.hpp"
 #include "egoflow/sim/trajectory.hpp"
-#include "egoflow/sonar/hrlv.hpp"
 
 namespace {
 // An I²C device whose every read returns the fuzzer's bytes (WHO_AM_I first, then whatever it

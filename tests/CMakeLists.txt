@@ -75,9 +75,9 @@ endforeach()
 if(EGOFLOW_GXX)
   add_test(NAME layout_includes
            COMMAND ${CMAKE_COMMAND} -DCXX=${EGOFLOW_GXX} -DSRC=${PROJECT_SOURCE_DIR} -DBIN=${PROJECT_BINARY_DIR}
-                   -DEIGEN=${_eigen_inc} "-DCORE=${EGOFLOW_CORE_HEADER_DIRS};${EGOFLOW_CORE_HEADER_FILES}"
+                   -DEIGEN=${_eigen_inc} "-DCORE=core;${EGOFLOW_CORE_HEADER_FILES}"
                    "-DLEAN=runtime/source.hpp;runtime/sink.hpp;runtime/registry.hpp;runtime/channel.hpp;runtime/estimate_csv.hpp;runtime/latency.hpp;mavlink/sink.hpp;ffmpeg/replay_source.hpp"
-                   "-DHEAVY=pipeline/ego_motion.hpp;robust/;filters/;runtime/pipeline.hpp" -P
+                   "-DHEAVY=core/pipeline/ego_motion.hpp;core/robust/;core/filters/;runtime/pipeline.hpp" -P
                    ${CMAKE_CURRENT_SOURCE_DIR}/layout/check_includes.cmake)
 endif()
 

@@ -5,7 +5,7 @@
 #include <random>
 #include <vector>
 
-#include "egoflow/robust/encoder_noise.hpp"
+#include "egoflow/core/robust/encoder_noise.hpp"
 
 using namespace egoflow;
 

@@ -7,10 +7,10 @@
 #include <cmath>
 #include <random>
 
-#include "egoflow/filters/attitude_filter.hpp"
-#include "egoflow/filters/stationary.hpp"
-#include "egoflow/filters/yaw_bias_filter.hpp"
-#include "egoflow/robust/tilt_evidence.hpp"
+#include "egoflow/core/filters/attitude_filter.hpp"
+#include "egoflow/core/filters/stationary.hpp"
+#include "egoflow/core/filters/yaw_bias_filter.hpp"
+#include "egoflow/core/robust/tilt_evidence.hpp"
 
 using namespace egoflow;
 

@@ -1,7 +1,7 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 
-#include "egoflow/geometry/se2.hpp"
+#include "egoflow/core/geometry/se2.hpp"
 
 using namespace egoflow;
 

@@ -6,7 +6,7 @@
 #include <random>
 #include <vector>
 
-#include "egoflow/robust/dequantise.hpp"
+#include "egoflow/core/robust/dequantise.hpp"
 
 using namespace egoflow;
 

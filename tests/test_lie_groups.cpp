@@ -6,7 +6,7 @@
 #include <cmath>
 #include <vector>
 
-#include "egoflow/geometry/se2.hpp"
+#include "egoflow/core/geometry/se2.hpp"
 
 using namespace egoflow;
 

@@ -9,9 +9,9 @@
 #include <random>
 #include <vector>
 
-#include "egoflow/field/motion_field.hpp"
-#include "egoflow/geometry/rotation.hpp"
-#include "egoflow/pipeline/rectification.hpp"
+#include "egoflow/core/field/motion_field.hpp"
+#include "egoflow/core/geometry/rotation.hpp"
+#include "egoflow/core/pipeline/rectification.hpp"
 
 using namespace egoflow;
 

@@ -6,7 +6,7 @@
 #include <random>
 #include <vector>
 
-#include "egoflow/solvers/tilted_ground.hpp"
+#include "egoflow/core/solvers/tilted_ground.hpp"
 
 using namespace egoflow;
 

@@ -8,7 +8,7 @@
 #include <map>
 #include <vector>
 
-#include "egoflow/constants.hpp"
+#include "egoflow/core/constants.hpp"
 #include "egoflow/live/live.hpp"
 #include "egoflow/runtime/options.hpp"
 

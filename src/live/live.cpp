@@ -27,7 +27,7 @@
 #include "egoflow/mavlink/sink.hpp"
 #endif
 #include "egoflow/clock.hpp"
-#include "egoflow/constants.hpp"
+#include "egoflow/core/constants.hpp"
 #include "egoflow/pi/raspivid.hpp"
 #include "egoflow/runtime/channel.hpp"
 #include "egoflow/runtime/sink.hpp"

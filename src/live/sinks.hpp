@@ -9,7 +9,7 @@
 #include <utility>
 
 #include "egoflow/clock.hpp"
-#include "egoflow/constants.hpp"
+#include "egoflow/core/constants.hpp"
 #include "egoflow/recorded/recording.hpp"
 #include "egoflow/runtime/sink.hpp"
 #include "egoflow/runtime/source.hpp"

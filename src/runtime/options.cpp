@@ -4,7 +4,7 @@
 #include <algorithm>
 #include <cstdio>
 
-#include "egoflow/constants.hpp"
+#include "egoflow/core/constants.hpp"
 
 namespace egoflow::runtime {
 

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
-#include "egoflow/constants.hpp"
+#include "egoflow/core/constants.hpp"
 
 namespace egoflow::scoring {
 

@@ -6,8 +6,8 @@
 #include <random>
 #include <stdexcept>
 
+#include "egoflow/core/geometry/rotation.hpp"
 #include "egoflow/ffmpeg/live_encoder.hpp"
-#include "egoflow/geometry/rotation.hpp"
 #include "egoflow/recorded/recording.hpp"
 #include "egoflow/sim/simulator.hpp"
 

@@ -6,7 +6,7 @@
 #include <memory>
 #include <stdexcept>
 
-#include "egoflow/geometry/rotation.hpp"
+#include "egoflow/core/geometry/rotation.hpp"
 #include "egoflow/recorded/recording.hpp"
 
 namespace egoflow::sim {

@@ -10,10 +10,10 @@
 #include <opencv2/videoio.hpp>
 #include <stdexcept>
 
+#include "egoflow/core/solvers/procrustes.hpp"
 #include "egoflow/ffmpeg/replay_source.hpp"
 #include "egoflow/opencv/frame_source.hpp"
 #include "egoflow/runtime/recording_sources.hpp"
-#include "egoflow/solvers/procrustes.hpp"
 #include "modules.hpp"
 #include "show_module.hpp"
 

@@ -16,7 +16,7 @@ extern "C" {
 #include <string>
 #include <vector>
 
-#include "egoflow/geometry/se2.hpp"
+#include "egoflow/core/geometry/se2.hpp"
 #include "support/render.hpp"
 
 namespace egoflow::testing {

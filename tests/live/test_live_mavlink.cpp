@@ -19,7 +19,7 @@
 #include <vector>
 
 #include "egoflow/clock.hpp"
-#include "egoflow/geometry/rotation.hpp"
+#include "egoflow/core/geometry/rotation.hpp"
 #include "egoflow/live/live.hpp"
 #include "egoflow/mavlink/protocol.hpp"
 #include "egoflow/mavlink/signing.hpp"

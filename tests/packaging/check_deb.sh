@@ -19,7 +19,7 @@ for want in ./usr/bin/egoflow ./usr/bin/egoflow-pi.sh ./usr/lib/egoflow/egoflow_
 done
 dev=$(dpkg-deb -c "$dev_deb")
 for want in ./usr/include/egoflow/egoflow.hpp ./usr/lib/cmake/egoflow/egoflowConfig.cmake ./usr/lib/pkgconfig/egoflow.pc \
-            ./usr/include/egoflow/runtime/pipeline.hpp; do
+            ./usr/include/egoflow/runtime/pipeline.hpp ./usr/include/egoflow/core/pipeline/ego_motion.hpp; do
   echo "$dev" | grep -q " $want\$" || { echo "libegoflow-dev.deb lacks $want"; exit 1; }
 done
 dpkg-deb -I "$dev_deb" | grep -q "Depends: libeigen3-dev" || { echo "libegoflow-dev: no Eigen dependency"; exit 1; }

@@ -4,7 +4,7 @@
 #include <cmath>
 #include <vector>
 
-#include "egoflow/pipeline/ego_motion.hpp"
+#include "egoflow/core/pipeline/ego_motion.hpp"
 #include "support/scene.hpp"
 
 namespace egoflow::testing {

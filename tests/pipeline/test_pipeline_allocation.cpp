@@ -4,8 +4,8 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 
-#include "egoflow/field/motion_field.hpp"
-#include "egoflow/pipeline/ego_motion.hpp"
+#include "egoflow/core/field/motion_field.hpp"
+#include "egoflow/core/pipeline/ego_motion.hpp"
 #include "support/count_allocations.hpp"
 #include "support/scene.hpp"
 

@@ -7,8 +7,8 @@
 #include <cstdio>
 #include <string>
 
+#include "egoflow/core/sonar/hrlv.hpp"
 #include "egoflow/serial/hrlv_serial.hpp"
-#include "egoflow/sonar/hrlv.hpp"
 #include "support/recording_writer.hpp"
 
 using namespace egoflow;

@@ -4,7 +4,7 @@
 #include <cstdio>
 #include <fstream>
 
-#include "egoflow/geometry/rotation.hpp"
+#include "egoflow/core/geometry/rotation.hpp"
 #include "egoflow/recorded/recording.hpp"
 #include "egoflow/sim/trajectory.hpp"
 #include "support/recording_writer.hpp"

@@ -5,7 +5,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "egoflow/geometry/se2.hpp"
+#include "egoflow/core/geometry/se2.hpp"
 
 namespace egoflow::testing {
 

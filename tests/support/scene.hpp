@@ -10,9 +10,9 @@
 #include <random>
 #include <vector>
 
-#include "egoflow/field/motion_field.hpp"
-#include "egoflow/geometry/camera.hpp"
-#include "egoflow/geometry/rotation.hpp"
+#include "egoflow/core/field/motion_field.hpp"
+#include "egoflow/core/geometry/camera.hpp"
+#include "egoflow/core/geometry/rotation.hpp"
 
 namespace egoflow::testing {
 

@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "egoflow/field/motion_field.hpp"
-#include "egoflow/geometry/se2.hpp"
+#include "egoflow/core/field/motion_field.hpp"
+#include "egoflow/core/geometry/se2.hpp"
 
 namespace egoflow::testing {
 

@@ -7,8 +7,8 @@
 #include <functional>
 #include <memory>
 
+#include "egoflow/core/geometry/camera.hpp"
 #include "egoflow/ffmpeg/live_encoder.hpp"
-#include "egoflow/geometry/camera.hpp"
 #include "egoflow/runtime/source.hpp"
 
 namespace egoflow::ffmpeg {

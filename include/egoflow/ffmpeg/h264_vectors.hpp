@@ -17,8 +17,8 @@
 #include <string>
 #include <vector>
 
-#include "egoflow/field/motion_field.hpp"
-#include "egoflow/status.hpp"
+#include "egoflow/core/field/motion_field.hpp"
+#include "egoflow/core/status.hpp"
 
 namespace egoflow::ffmpeg {
 

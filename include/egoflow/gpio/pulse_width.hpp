@@ -8,7 +8,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "egoflow/sensors/samples.hpp"
+#include "egoflow/core/sensors/samples.hpp"
 
 namespace egoflow::gpio {
 

@@ -24,10 +24,10 @@
 #include <string>
 #include <thread>
 
+#include "egoflow/core/sensors/samples.hpp"
 #include "egoflow/mavlink/protocol.hpp"
 #include "egoflow/mavlink/signing.hpp"
 #include "egoflow/mavlink/sink.hpp"
-#include "egoflow/sensors/samples.hpp"
 
 namespace egoflow::mavlink {
 

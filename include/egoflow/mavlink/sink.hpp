@@ -13,9 +13,9 @@
 #include <memory>
 #include <string>
 
+#include "egoflow/core/pipeline/estimate.hpp"
 #include "egoflow/mavlink/link.hpp"
 #include "egoflow/mavlink/protocol.hpp"
-#include "egoflow/pipeline/estimate.hpp"
 #include "egoflow/runtime/sink.hpp"
 
 namespace egoflow::mavlink {

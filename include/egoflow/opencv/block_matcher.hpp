@@ -25,10 +25,10 @@
 #include <opencv2/core.hpp>
 #include <vector>
 
-#include "egoflow/field/motion_field.hpp"
-#include "egoflow/geometry/se2.hpp"
-#include "egoflow/span.hpp"
-#include "egoflow/status.hpp"
+#include "egoflow/core/field/motion_field.hpp"
+#include "egoflow/core/geometry/se2.hpp"
+#include "egoflow/core/span.hpp"
+#include "egoflow/core/status.hpp"
 
 namespace egoflow::opencv {
 

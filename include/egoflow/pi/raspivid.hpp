@@ -15,7 +15,7 @@
 #include <memory>
 #include <string>
 
-#include "egoflow/geometry/camera.hpp"
+#include "egoflow/core/geometry/camera.hpp"
 #include "egoflow/runtime/source.hpp"
 
 namespace egoflow::pi {

@@ -11,8 +11,8 @@
 #include <string>
 #include <vector>
 
-#include "egoflow/field/motion_field.hpp"
-#include "egoflow/geometry/camera.hpp"
+#include "egoflow/core/field/motion_field.hpp"
+#include "egoflow/core/geometry/camera.hpp"
 
 namespace egoflow::recorded {
 

@@ -4,7 +4,7 @@
 #include <cstddef>
 #include <cstdio>
 
-#include "egoflow/pipeline/estimate.hpp"
+#include "egoflow/core/pipeline/estimate.hpp"
 
 namespace egoflow::runtime {
 

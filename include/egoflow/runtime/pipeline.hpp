@@ -7,7 +7,7 @@
 #include <string>
 #include <vector>
 
-#include "egoflow/pipeline/ego_motion.hpp"
+#include "egoflow/core/pipeline/ego_motion.hpp"
 #include "egoflow/runtime/source.hpp"
 
 namespace egoflow::runtime {

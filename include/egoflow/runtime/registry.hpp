@@ -12,7 +12,7 @@
 #include <utility>
 #include <vector>
 
-#include "egoflow/geometry/camera.hpp"
+#include "egoflow/core/geometry/camera.hpp"
 #include "egoflow/runtime/source.hpp"
 
 namespace egoflow::runtime {

@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-#include "egoflow/pipeline/estimate.hpp"
+#include "egoflow/core/pipeline/estimate.hpp"
 #include "egoflow/runtime/registry.hpp"
 
 namespace egoflow::runtime {

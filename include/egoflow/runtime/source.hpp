@@ -9,9 +9,9 @@
 #include <string>
 #include <vector>
 
-#include "egoflow/field/motion_field.hpp"
-#include "egoflow/sensors/samples.hpp"
-#include "egoflow/status.hpp"
+#include "egoflow/core/field/motion_field.hpp"
+#include "egoflow/core/sensors/samples.hpp"
+#include "egoflow/core/status.hpp"
 
 namespace egoflow::runtime {
 

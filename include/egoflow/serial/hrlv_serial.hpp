@@ -8,7 +8,7 @@
 #include <string>
 
 #include "egoflow/clock.hpp"
-#include "egoflow/sensors/samples.hpp"
+#include "egoflow/core/sensors/samples.hpp"
 
 namespace egoflow::serial {
 

@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "egoflow/geometry/camera.hpp"
+#include "egoflow/core/geometry/camera.hpp"
 #include "egoflow/sim/trajectory.hpp"
 
 namespace egoflow::sim {

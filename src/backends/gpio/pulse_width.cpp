@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "egoflow/sonar/hrlv.hpp"
+#include "egoflow/core/sonar/hrlv.hpp"
 
 namespace egoflow::gpio {
 

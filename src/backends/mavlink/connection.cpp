@@ -10,7 +10,7 @@
 #include <fstream>
 
 #include "egoflow/clock.hpp"
-#include "egoflow/geometry/rotation.hpp"
+#include "egoflow/core/geometry/rotation.hpp"
 #include "egoflow/runtime/source.hpp"
 
 namespace egoflow::mavlink {

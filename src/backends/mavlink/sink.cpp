@@ -5,7 +5,7 @@
 #include <limits>
 
 #include "egoflow/clock.hpp"
-#include "egoflow/geometry/rotation.hpp"
+#include "egoflow/core/geometry/rotation.hpp"
 #include "egoflow/mavlink/connection.hpp"
 #include "egoflow/runtime/registry.hpp"
 

@@ -12,8 +12,8 @@
 #include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "egoflow/robust/estimators.hpp"
-#include "egoflow/robust/ransac.hpp"
+#include "egoflow/core/robust/estimators.hpp"
+#include "egoflow/core/robust/ransac.hpp"
 
 namespace egoflow::opencv {
 

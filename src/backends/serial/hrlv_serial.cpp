@@ -9,7 +9,7 @@
 #include <cmath>
 #include <cstring>
 
-#include "egoflow/sonar/hrlv.hpp"
+#include "egoflow/core/sonar/hrlv.hpp"
 
 namespace egoflow::serial {
 

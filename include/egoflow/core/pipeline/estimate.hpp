@@ -6,7 +6,7 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "egoflow/status.hpp"
+#include "egoflow/core/status.hpp"
 
 namespace egoflow {
 

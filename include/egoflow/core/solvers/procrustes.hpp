@@ -11,7 +11,7 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "egoflow/geometry/se2.hpp"
+#include "egoflow/core/geometry/se2.hpp"
 
 namespace egoflow {
 

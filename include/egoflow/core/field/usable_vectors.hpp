@@ -6,7 +6,7 @@
 #include <cmath>
 #include <cstddef>
 
-#include "egoflow/status.hpp"
+#include "egoflow/core/status.hpp"
 
 namespace egoflow {
 

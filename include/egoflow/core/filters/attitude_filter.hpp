@@ -12,8 +12,8 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
-#include "egoflow/geometry/rotation.hpp"
-#include "egoflow/sensors/samples.hpp"
+#include "egoflow/core/geometry/rotation.hpp"
+#include "egoflow/core/sensors/samples.hpp"
 
 namespace egoflow {
 

@@ -4,7 +4,7 @@
 // 300 mm for anything closer and 5000 mm when no target is detected; readings carry a status.
 #include <cstddef>
 
-#include "egoflow/sensors/samples.hpp"
+#include "egoflow/core/sensors/samples.hpp"
 
 namespace egoflow::sonar {
 

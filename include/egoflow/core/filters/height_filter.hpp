@@ -7,8 +7,8 @@
 #include <cmath>
 #include <cstddef>
 
-#include "egoflow/sensors/samples.hpp"
-#include "egoflow/status.hpp"
+#include "egoflow/core/sensors/samples.hpp"
+#include "egoflow/core/status.hpp"
 
 namespace egoflow {
 

@@ -5,7 +5,7 @@
 #include <Eigen/Geometry>
 #include <cmath>
 
-#include "egoflow/constants.hpp"
+#include "egoflow/core/constants.hpp"
 
 namespace egoflow {
 

@@ -11,9 +11,9 @@
 #include <cstdint>
 #include <vector>
 
-#include "egoflow/field/usable_vectors.hpp"
-#include "egoflow/robust/estimators.hpp"
-#include "egoflow/robust/ransac.hpp"
+#include "egoflow/core/field/usable_vectors.hpp"
+#include "egoflow/core/robust/estimators.hpp"
+#include "egoflow/core/robust/ransac.hpp"
 
 namespace egoflow {
 

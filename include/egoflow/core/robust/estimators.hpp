@@ -11,8 +11,8 @@
 #include <cstring>
 #include <limits>
 
-#include "egoflow/geometry/se2.hpp"
-#include "egoflow/solvers/procrustes.hpp"
+#include "egoflow/core/geometry/se2.hpp"
+#include "egoflow/core/solvers/procrustes.hpp"
 
 namespace egoflow {
 

@@ -8,10 +8,10 @@
 #include <cmath>
 #include <cstdint>
 
-#include "egoflow/geometry/rotation.hpp"
-#include "egoflow/sensors/ring_buffer.hpp"
-#include "egoflow/sensors/samples.hpp"
-#include "egoflow/status.hpp"
+#include "egoflow/core/geometry/rotation.hpp"
+#include "egoflow/core/sensors/ring_buffer.hpp"
+#include "egoflow/core/sensors/samples.hpp"
+#include "egoflow/core/status.hpp"
 
 namespace egoflow {
 

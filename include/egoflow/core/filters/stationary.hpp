@@ -9,7 +9,7 @@
 #include <cmath>
 #include <cstddef>
 
-#include "egoflow/sensors/buffers.hpp"
+#include "egoflow/core/sensors/buffers.hpp"
 
 namespace egoflow {
 

@@ -12,11 +12,11 @@
 #include <cstdint>
 #include <vector>
 
-#include "egoflow/field/usable_vectors.hpp"
-#include "egoflow/geometry/camera.hpp"
-#include "egoflow/robust/clustered_covariance.hpp"
-#include "egoflow/solvers/procrustes.hpp"
-#include "egoflow/status.hpp"
+#include "egoflow/core/field/usable_vectors.hpp"
+#include "egoflow/core/geometry/camera.hpp"
+#include "egoflow/core/robust/clustered_covariance.hpp"
+#include "egoflow/core/solvers/procrustes.hpp"
+#include "egoflow/core/status.hpp"
 
 namespace egoflow {
 

@@ -44,9 +44,9 @@
 #include <utility>
 #include <vector>
 
-#include "egoflow/robust/random.hpp"
-#include "egoflow/span.hpp"
-#include "egoflow/status.hpp"
+#include "egoflow/core/robust/random.hpp"
+#include "egoflow/core/span.hpp"
+#include "egoflow/core/status.hpp"
 
 namespace egoflow {
 

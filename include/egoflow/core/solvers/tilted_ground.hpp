@@ -28,8 +28,8 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "egoflow/geometry/se2.hpp"
-#include "egoflow/solvers/procrustes.hpp"
+#include "egoflow/core/geometry/se2.hpp"
+#include "egoflow/core/solvers/procrustes.hpp"
 
 namespace egoflow {
 

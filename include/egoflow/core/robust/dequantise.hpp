@@ -23,11 +23,11 @@
 #include <cstdint>
 #include <vector>
 
-#include "egoflow/constants.hpp"
-#include "egoflow/detail/scratch.hpp"
-#include "egoflow/solvers/procrustes.hpp"
-#include "egoflow/solvers/tilted_ground.hpp"
-#include "egoflow/span.hpp"
+#include "egoflow/core/constants.hpp"
+#include "egoflow/core/detail/scratch.hpp"
+#include "egoflow/core/solvers/procrustes.hpp"
+#include "egoflow/core/solvers/tilted_ground.hpp"
+#include "egoflow/core/span.hpp"
 
 namespace egoflow {
 

@@ -25,7 +25,7 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "egoflow/constants.hpp"
+#include "egoflow/core/constants.hpp"
 
 namespace egoflow {
 
