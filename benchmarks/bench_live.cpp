@@ -33,11 +33,7 @@ double seconds_of(const std::function<void()>& f) {
 // The sample's files standing in for the camera and the sensors; CSV to /dev/null, single precision;
 // outputs >= 1 adds UDP to the discard port.
 egoflow::live::LiveConfig stand_ins(std::int64_t outputs) {
-  egoflow::live::LiveConfig c;
-  c.motion = "recording:" + kSample;
-  c.gyro.source = "file:" + kSample + "/gyro.csv";
-  c.range = "file:" + kSample + "/range.csv";
-  c.attitude = "file:" + kSample + "/attitude.csv";
+  egoflow::live::LiveConfig c = egoflow::live::with_recording_stand_ins({}, kSample);
   c.csv = "/dev/null";
   c.status = "off";
   c.pipeline.single_precision = true;

@@ -147,7 +147,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       }
       case 4: {
         // Arbitrary vector records through the reader, the inline view and the robust fit.
-        const egoflow::InlineVectorLayout layout{96, 64, 16};
+        const egoflow::InlineVectorLayout layout = egoflow::InlineVectorLayout::h264(96, 64);
         egoflow::recorded::Cut cut;  // a partial last frame is a cut here, not an error
         egoflow::recorded::InlineVectorReader r(f.path, layout, (data[0] / 9) % 2 ? &cut : nullptr);
         egoflow::FieldFitWorkspace<float> ws(layout.blocks());

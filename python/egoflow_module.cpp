@@ -404,7 +404,7 @@ class PyEstimator {
  public:
   /// The options (the table's: options_from()) with this camera.
   PyEstimator(const CameraModel<double>& cam, const runtime::ReplayOptions& options)
-      : cam_(cam), layout_{cam.width_px, cam.height_px, 16} {
+      : cam_(cam), layout_(InlineVectorLayout::h264(cam.width_px, cam.height_px)) {
     if (!cam.valid()) throw py::value_error("camera: not a valid camera model (size and focal lengths must be positive)");
     EgoMotionOptions o = options.estimator;
     o.camera = cam;

@@ -198,7 +198,10 @@ class LinkStream final : public runtime::SampleStream<Sample> {
 class RecordingTee final : public runtime::MotionSource {
  public:
   RecordingTee(std::unique_ptr<runtime::MotionSource> inner, recorded::RecordingWriter& rec, const CameraModel<double>& cam)
-      : inner_(std::move(inner)), rec_(rec), layout_{cam.width_px, cam.height_px, 16}, records_(layout_.bytes_per_frame()) {}
+      : inner_(std::move(inner)),
+        rec_(rec),
+        layout_(InlineVectorLayout::h264(cam.width_px, cam.height_px)),
+        records_(layout_.bytes_per_frame()) {}
   bool next(runtime::MotionFrame& out) override {
     if (!inner_->next(out)) return false;
     const std::uint8_t* r = out.inline_records;
@@ -393,12 +396,9 @@ class LiveRun {
       mavlink::ConnectionOptions co;
       co.camera_R_body = mo_.camera_R_body;
       co.clock_origin_s = ctx_.clock_origin_s;
-      co.autopilot_system_id = cfg_.autopilot_system_id;
-      co.autopilot_component_id = cfg_.autopilot_component_id;
-      co.signing_link_id = std::uint8_t(cfg_.mavlink_signing_link_id);
-      if (!cfg_.mavlink_signing_key.empty())
-        mavlink::set_signing_key_file(co, cfg_.mavlink_signing_key, cfg_.mavlink_signing_timestamp_file);
-      else if (mavlink::listens_on_all_interfaces(cfg_.mavlink))
+      mavlink::set_trust(co, cfg_.autopilot_system_id, cfg_.autopilot_component_id, cfg_.mavlink_signing_link_id,
+                         cfg_.mavlink_signing_key, cfg_.mavlink_signing_timestamp_file);
+      if (cfg_.mavlink_signing_key.empty() && mavlink::listens_on_all_interfaces(cfg_.mavlink))
         std::fprintf(stderr,
                      "egoflow live: warning: mavlink %s listens on every interface without a signing key: anyone on those "
                      "networks can be the autopilot (bind it to the autopilot link's address, or set "
@@ -586,6 +586,14 @@ class LiveRun {
 };
 
 }  // namespace
+
+LiveConfig with_recording_stand_ins(LiveConfig c, const std::string& dir) {
+  c.motion = "recording:" + dir;
+  c.gyro.source = "file:" + dir + "/gyro.csv";
+  c.range = "file:" + dir + "/range.csv";
+  c.attitude = "file:" + dir + "/attitude.csv";
+  return c;
+}
 
 LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,
                 const std::function<void(const EgoMotionEstimate&)>& on_estimate) {

@@ -58,7 +58,7 @@ class PiVectorWriter {
   PiVectorWriter(const CameraModel<double>& cam, const Ground& ground, std::uint64_t seed, const PiEncoderModel* pi)
       : cam_(cam),
         ground_(ground),
-        layout_{cam.width_px, cam.height_px, 16},
+        layout_(InlineVectorLayout::h264(cam.width_px, cam.height_px)),
         rng_(seed ^ 0x1b7a),
         tie_(0, 1),
         pi_(pi),

@@ -99,10 +99,8 @@ void add_replay(CLI::App& app) {
       mo.range_max_m = opt.estimator.range.max_range_m;
       mavlink::ConnectionOptions co;
       co.clock_origin_s = monotonic_s();
-      if (a->trust.autopilot_system_id > 0) co.autopilot_system_id = a->trust.autopilot_system_id;
-      if (a->trust.autopilot_component_id > 0) co.autopilot_component_id = a->trust.autopilot_component_id;
-      if (a->trust.signing_link_id >= 0) co.signing_link_id = std::uint8_t(a->trust.signing_link_id);
-      if (!a->trust.signing_key.empty()) mavlink::set_signing_key_file(co, a->trust.signing_key);
+      mavlink::set_trust(co, a->trust.autopilot_system_id, a->trust.autopilot_component_id, a->trust.signing_link_id,
+                         a->trust.signing_key);
       link = std::make_shared<mavlink::Connection>(mavlink::open_link(a->mavlink), co);
       mavlink::add_sink(outputs, link, mo);
       sink_uris.push_back("mavlink");

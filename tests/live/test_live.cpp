@@ -59,11 +59,7 @@ std::string recording(const std::string& name, double seconds) {
 }
 
 live::LiveConfig stand_ins(const std::string& rec, const std::string& out_csv) {
-  live::LiveConfig c;
-  c.motion = "recording:" + rec;
-  c.gyro.source = "file:" + rec + "/gyro.csv";
-  c.range = "file:" + rec + "/range.csv";
-  c.attitude = "file:" + rec + "/attitude.csv";
+  live::LiveConfig c = live::with_recording_stand_ins({}, rec);
   c.csv = out_csv;
   c.status = "off";
   return c;
@@ -301,8 +297,7 @@ TEST_CASE("output.sinks: more outputs by URI through the one sink registry, each
   std::ofstream(cfg) << "output:\n  csv: none\n  status: off\n  sinks: [csv:" << rec << "/a.csv, csv:" << rec << "/b.csv]\n";
   live::LiveConfig c = live::read_config(cfg);
   REQUIRE(c.sinks == std::vector<std::string>{"csv:" + rec + "/a.csv", "csv:" + rec + "/b.csv"});
-  const live::LiveConfig files = stand_ins(rec, "none");
-  c.motion = files.motion, c.gyro.source = files.gyro.source, c.range = files.range, c.attitude = files.attitude;
+  c = live::with_recording_stand_ins(c, rec);
   std::atomic<bool> stop{false};
   live::run(c, stop);
   const std::string want = replay_csv(rec);

@@ -50,12 +50,7 @@ double wall_s() {
 
 // The sample's files as the devices, in process (live_config() is the same for the tool).
 live::LiveConfig sample_stand_ins(const std::string& record_dir) {
-  live::LiveConfig c;
-  c.camera_path = kSample + "/camera.yaml";
-  c.motion = "recording:" + kSample;
-  c.gyro.source = "file:" + kSample + "/gyro.csv";
-  c.range = "file:" + kSample + "/range.csv";
-  c.attitude = "file:" + kSample + "/attitude.csv";
+  live::LiveConfig c = live::with_recording_stand_ins({}, kSample);
   c.csv = "none";
   c.status = "off";
   c.record_dir = record_dir;

@@ -172,6 +172,46 @@ TEST_CASE("the pipeline over in-memory streams equals the replay of the same rec
   CHECK_THROWS_WITH(runtime::run_pipeline(cam, std::move(no_range), {}, {}), Contains("no range source"));
 }
 
+namespace {
+// What a new motion source's file holds: the source (here the recording's own vectors, counted)
+// and its add_sources.
+int g_opened = 0;
+void add_counted_sources(runtime::SourceRegistry& reg) {
+  reg.motion.add("counted", "counted[:FILE]", [](const std::string& rest, const runtime::OpenContext& ctx, const auto&) {
+    ++g_opened;
+    const std::string dir = rest.empty() ? ctx.recording_dir : rest;
+    return runtime::vectors_source(dir, *ctx.camera, ctx.frame_times_s);
+  });
+}
+}  // namespace
+
+TEST_CASE("A new motion source is one registration: replay opens it by URI with the recording's camera and clock",
+          "[runtime][registry]") {
+  const std::string dir = testing::make_temp_dir("runtime_new_source");
+  testing::write_recording(dir, kFlight, 1.0);
+  std::string want, got;
+  char row[512];
+  runtime::replay(dir, {},
+                  [&](const EgoMotionEstimate& e) { want.append(row, runtime::format_estimate_row(row, sizeof row, e)); });
+  runtime::ReplayOptions opt;
+  opt.sources = runtime::registry_with({add_counted_sources});
+  opt.source = "counted";
+  runtime::replay(dir, opt,
+                  [&](const EgoMotionEstimate& e) { got.append(row, runtime::format_estimate_row(row, sizeof row, e)); });
+  CHECK(g_opened == 1);
+  CHECK(got == want);
+  opt.source = "counted:" + dir;  // a FILE (here: a directory) given
+  got.clear();
+  runtime::replay(dir, opt,
+                  [&](const EgoMotionEstimate& e) { got.append(row, runtime::format_estimate_row(row, sizeof row, e)); });
+  CHECK(got == want);
+  // The registry without it lists what it has; h264 without the ffmpeg component says so.
+  opt.sources = runtime::registry_with();
+  CHECK_THROWS_WITH(runtime::replay(dir, opt, {}), Contains("motion source 'counted:" + dir + "': expected vectors[:FILE]"));
+  opt.source = "h264";
+  CHECK_THROWS_WITH(runtime::replay(dir, opt, {}), Contains("has not added the ffmpeg component's sources"));
+}
+
 TEST_CASE("A new sink is one registration: open_sinks opens it by URI beside the standard ones", "[runtime][sink]") {
   const std::string dir = testing::make_temp_dir("runtime_sinks");
   // What a new sink's file holds: the class and its add_… call (here inline).

@@ -81,6 +81,11 @@ struct LiveConfig {
   std::shared_ptr<i2c::Device> i2c_device;  ///< test seam: the i2c-dev calls of an i2c: gyro (default: the system's)
 };
 
+/// `c` with a recording's files as its sources: recording:DIR (its camera too) and file:DIR/gyro.csv,
+/// range.csv, attitude.csv. A live run of them equals the recording's replay (tests, benchmarks,
+/// a dry run of a configuration's outputs).
+LiveConfig with_recording_stand_ins(LiveConfig c, const std::string& dir);
+
 /// Reads egoflow.yaml: sections `camera`, `motion`, `gyro`, `range`, `attitude`, `output`,
 /// `mavlink`, `record`, `estimator` of `key: value` lines. Throws recorded::FormatError naming file:line
 /// for a malformed line, an unknown section or key (listing the known ones), or a bad value.

@@ -75,6 +75,11 @@ struct LinkHealth {
 /// Signs with the key in `key_file` (read_signing_key: throws runtime::SourceError naming it) and
 /// keeps the signing timestamp in `timestamp_file` ("": the key file's path + ".timestamp").
 void set_signing_key_file(ConnectionOptions& o, const std::string& key_file, const std::string& timestamp_file = "");
+/// Who may talk on the link, as replay's flags and egoflow.yaml give it: the autopilot's ids (≤ 0:
+/// the first autopilot HEARTBEAT's system; component 1), the link id egoflow signs with (< 0: 0)
+/// and a signing key file ("": none) with its timestamp file (set_signing_key_file).
+void set_trust(ConnectionOptions& o, int autopilot_system_id, int autopilot_component_id, int signing_link_id,
+               const std::string& key_file, const std::string& timestamp_file = "");
 
 /// For a status line: "ok", or the packets dropped by reason ("dropped 3 unsigned 1 bad-signature
 /// 0 replayed 0 ahead 2 other-address") and "IMPOSTOR" when a second autopilot HEARTBEAT was heard.

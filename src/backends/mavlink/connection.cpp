@@ -77,6 +77,14 @@ void set_signing_key_file(ConnectionOptions& o, const std::string& key_file, con
   o.signing_timestamp_path = timestamp_file.empty() ? key_file + ".timestamp" : timestamp_file;
 }
 
+void set_trust(ConnectionOptions& o, int autopilot_system_id, int autopilot_component_id, int signing_link_id,
+               const std::string& key_file, const std::string& timestamp_file) {
+  if (autopilot_system_id > 0) o.autopilot_system_id = autopilot_system_id;
+  if (autopilot_component_id > 0) o.autopilot_component_id = autopilot_component_id;
+  if (signing_link_id >= 0) o.signing_link_id = std::uint8_t(signing_link_id);
+  if (!key_file.empty()) set_signing_key_file(o, key_file, timestamp_file);
+}
+
 std::string short_status(const LinkHealth& h) {
   std::string s = h.autopilot_sysid < 0 ? "no heartbeat" : h.signing ? "signed" : "ok";
   if (h.unsigned_packets || h.bad_signatures || h.replayed || h.too_far_ahead || h.other_address)

@@ -20,7 +20,7 @@ namespace {
 class RaspividSource final : public runtime::MotionSource {
  public:
   RaspividSource(const RaspividOptions& opt, const CameraModel<double>& cam)
-      : opt_(opt), layout_{cam.width_px, cam.height_px, 16}, buf_(layout_.bytes_per_frame()) {
+      : opt_(opt), layout_(InlineVectorLayout::h264(cam.width_px, cam.height_px)), buf_(layout_.bytes_per_frame()) {
     // FIFOs open without waiting for their writer (raspivid opens them in its own order); the
     // first read of each waits for data instead.
     fd_ = opt.vectors_path == "-" ? 0 : ::open(opt.vectors_path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
