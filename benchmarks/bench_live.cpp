@@ -33,7 +33,8 @@ double seconds_of(const std::function<void()>& f) {
 // The sample's files standing in for the camera and the sensors; CSV to /dev/null, single precision;
 // outputs >= 1 adds UDP to the discard port.
 egoflow::live::LiveConfig stand_ins(std::int64_t outputs) {
-  egoflow::live::LiveConfig c = egoflow::live::with_recording_stand_ins({}, kSample);
+  egoflow::live::LiveConfig c;
+  egoflow::live::use_recording_stand_ins(c, kSample);
   c.csv = "/dev/null";
   c.status = "off";
   c.pipeline.single_precision = true;

@@ -269,6 +269,7 @@ runtime::SourceRegistry device_registry(const DeviceSettings& dev) {
   else
     reg.motion.add_missing("camera", "camera:DEVICE", "this build has no camera module (v4l2 + ffmpeg)");
   runtime::add_recording_stand_ins(reg);
+  if (dev.add_sources) dev.add_sources(reg);
 #ifdef EGOFLOW_LIVE_HAVE_MAVLINK
   // The autopilot as a sensor, on the link of the MAVLink output. The gyro must cover every
   // frame interval: at least twice the frame rate.
@@ -359,6 +360,7 @@ class LiveRun {
     ctx_.clock_origin_s = monotonic_s();  // the run's clock: CLOCK_MONOTONIC − origin (devices)
     ctx_.realtime = cfg_.realtime;
     ctx_.record_dir = cfg_.record_dir;
+    ctx_.pts_on_arrival = cfg_.pts_on_arrival;
     const auto [mscheme, mrest] = runtime::split_uri(cfg_.motion);
     std::string cam_path = cfg_.camera_path;
     if (mscheme == "recording") {
@@ -379,6 +381,7 @@ class LiveRun {
     dev_.fps = cam_.fps;
     dev_.i2c_device = cfg_.i2c_device;
     dev_.calibrated = std::make_shared<GyroCalibration>();
+    dev_.add_sources = cfg_.add_sources;
   }
 
   /// The autopilot's link (output.mavlink): the MAVLink sink's, and the `mavlink` sources'.
@@ -587,12 +590,11 @@ class LiveRun {
 
 }  // namespace
 
-LiveConfig with_recording_stand_ins(LiveConfig c, const std::string& dir) {
+void use_recording_stand_ins(LiveConfig& c, const std::string& dir) {
   c.motion = "recording:" + dir;
   c.gyro.source = "file:" + dir + "/gyro.csv";
   c.range = "file:" + dir + "/range.csv";
   c.attitude = "file:" + dir + "/attitude.csv";
-  return c;
 }
 
 LiveSummary run(const LiveConfig& cfg, const std::atomic<bool>& stop,

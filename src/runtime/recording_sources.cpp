@@ -196,6 +196,8 @@ void add_recording_stand_ins(SourceRegistry& reg) {
   });
   reg.motion.add_missing("h264", "h264[:FILE]",
                          "this program has not added the ffmpeg component's sources (ffmpeg::add_sources)");
+  reg.motion.add_missing("rpicam", "rpicam:VIDEO:PTS",
+                         "this program has not added the ffmpeg component's sources (ffmpeg::add_sources)");
   reg.motion.add_missing("frames", "frames[:FILE]",
                          "this program has not added the opencv component's sources (opencv::add_sources)");
   reg.motion.add("recording", "recording:DIR", [](const std::string& dir, const OpenContext& ctx, const auto&) {

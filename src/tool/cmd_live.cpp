@@ -11,6 +11,7 @@
 #include "commands.hpp"
 #include "egoflow/live/live.hpp"
 #include "modules.hpp"
+#include "source_module.hpp"
 
 namespace egoflow::tool {
 
@@ -31,7 +32,9 @@ void install_signal_handlers() {
 }
 
 // `camera:` sources come from the camera module, loaded only when one is configured.
+// `rpicam:` (and the recording's h264:, frames:) from the FFmpeg and OpenCV modules, loaded when opened.
 void add_camera_factory(live::LiveConfig& cfg) {
+  cfg.add_sources = [](runtime::SourceRegistry& reg) { add_module_source(reg, "rpicam", "rpicam:VIDEO:PTS", "h264"); };
   if (cfg.motion.rfind("camera:", 0) != 0) return;
   const auto* m = module<CameraModule>("camera", "motion source camera:");
   cfg.camera_factory = [m](const std::string& dev, const CameraModel<double>& cam, double origin, const std::string& video) {

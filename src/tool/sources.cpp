@@ -6,20 +6,21 @@
 
 namespace egoflow::tool {
 
-namespace {
-// `scheme` from module `scheme`: its add_sources fills a registry of its own, which opens the URI.
-void add_module_source(runtime::SourceRegistry& reg, const std::string& scheme, const std::string& usage) {
-  reg.motion.add(scheme, usage, [scheme](const std::string& rest, const runtime::OpenContext& ctx, const auto& hook) {
+// `scheme` from its module: the module's add_sources fills a registry of its own, which opens the URI.
+void add_module_source(runtime::SourceRegistry& reg, const std::string& scheme, const std::string& usage,
+                       const std::string& module) {
+  const std::string name = module.empty() ? scheme : module;
+  reg.motion.add(scheme, usage, [scheme, name](const std::string& rest, const runtime::OpenContext& ctx, const auto& hook) {
     runtime::SourceRegistry from_module;
-    module<SourceModule>(scheme, "motion source " + scheme)->add_sources(from_module);
+    egoflow::tool::module<SourceModule>(name, "motion source " + scheme)->add_sources(from_module);
     return from_module.motion.open(scheme + ":" + rest, ctx, hook);
   });
 }
-}  // namespace
 
 std::shared_ptr<const runtime::SourceRegistry> replay_sources() {
   auto reg = runtime::registry_with();
   add_module_source(*reg, "h264", "h264[:FILE]");
+  add_module_source(*reg, "rpicam", "rpicam:VIDEO:PTS", "h264");
   add_module_source(*reg, "frames", "frames[:FILE]");
   return reg;
 }

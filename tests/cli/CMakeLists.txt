@@ -68,7 +68,7 @@ if(TARGET egoflow_ffmpeg)
                       COMMAND ${EGOFLOW_TEST_TOOL} replay ${_sample} --source h264:/nonexistent/other.h264 -q)
 endif()
 egoflow_expect_exit(cli_replay_unknown_source EXIT 2
-                    EXPECT "motion source 'lidar:x': expected vectors\\[:FILE\\], h264\\[:FILE\\], frames\\[:FILE\\], recording:DIR or none"
+                    EXPECT "motion source 'lidar:x': expected vectors\\[:FILE\\], h264\\[:FILE\\], rpicam:VIDEO:PTS, frames\\[:FILE\\], recording:DIR or none"
                     COMMAND ${EGOFLOW_TEST_TOOL} replay ${_sample} --source lidar:x -q)
 # Pictures (matplotlib scripts).
 add_test(NAME cli_replay_plot COMMAND egoflow replay ${_sample} -q --plot ${CMAKE_CURRENT_BINARY_DIR}/replay.png)

@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <sys/socket.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -59,7 +60,8 @@ std::string recording(const std::string& name, double seconds) {
 }
 
 live::LiveConfig stand_ins(const std::string& rec, const std::string& out_csv) {
-  live::LiveConfig c = live::with_recording_stand_ins({}, rec);
+  live::LiveConfig c;
+  live::use_recording_stand_ins(c, rec);
   c.csv = out_csv;
   c.status = "off";
   return c;
@@ -297,7 +299,7 @@ TEST_CASE("output.sinks: more outputs by URI through the one sink registry, each
   std::ofstream(cfg) << "output:\n  csv: none\n  status: off\n  sinks: [csv:" << rec << "/a.csv, csv:" << rec << "/b.csv]\n";
   live::LiveConfig c = live::read_config(cfg);
   REQUIRE(c.sinks == std::vector<std::string>{"csv:" + rec + "/a.csv", "csv:" + rec + "/b.csv"});
-  c = live::with_recording_stand_ins(c, rec);
+  live::use_recording_stand_ins(c, rec);
   std::atomic<bool> stop{false};
   live::run(c, stop);
   const std::string want = replay_csv(rec);
@@ -566,6 +568,83 @@ TEST_CASE("egoflow sensors ends on a gyro it cannot get past, with the driver's 
 #include "egoflow/ffmpeg/encoding_source.hpp"
 #include "egoflow/ffmpeg/replay_source.hpp"
 #include "support/render.hpp"
+
+namespace {
+// rpicam-vid's stand-in (tests/live/rpicam-vid) writing `rec`'s stream into the FIFOs, started as
+// egoflow-pi.sh starts rpicam-vid; `cut_bytes` > 0 stops the stream that much before its end.
+pid_t start_rpicam_stand_in(const std::string& rec, const std::string& video, const std::string& pts, long cut_bytes = 0) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    setenv("EGOFLOW_RPICAM_RECORDING", rec.c_str(), 1);
+    if (cut_bytes > 0) setenv("EGOFLOW_RPICAM_CUT_BYTES", std::to_string(cut_bytes).c_str(), 1);
+    const std::string tool = std::string(EGOFLOW_SOURCE_DIR) + "/tests/live/rpicam-vid";
+    execl(tool.c_str(), "rpicam-vid", "-t", "0", "--codec", "h264", "--inline", "--flush", "-o", video.c_str(), "--save-pts",
+          pts.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  return pid;
+}
+
+std::string csv_of_replay(const std::string& rec, const runtime::ReplayOptions& ro, const std::string& out) {
+  std::FILE* f = std::fopen(out.c_str(), "wb");
+  runtime::write_estimate_header(f);
+  runtime::replay(rec, ro, [&](const EgoMotionEstimate& e) { runtime::write_estimate_row(f, e); });
+  std::fclose(f);
+  return slurp(out);
+}
+}  // namespace
+
+TEST_CASE(
+    "live from rpicam-vid's H.264 and --save-pts FIFOs: the estimates of replay --source h264, the recording replays the same",
+    "[live][rpicam]") {
+  const std::string sample = std::string(EGOFLOW_SOURCE_DIR) + "/data/sample";
+  const std::string dir = testing::make_temp_dir("live_rpicam");
+  const std::string video = dir + "/video", pts = dir + "/pts";
+  REQUIRE(mkfifo(video.c_str(), 0600) == 0);
+  REQUIRE(mkfifo(pts.c_str(), 0600) == 0);
+  const pid_t pid = start_rpicam_stand_in(sample, video, pts);
+  live::LiveConfig c;
+  live::use_recording_stand_ins(c, sample);
+  c.camera_path = sample + "/camera.yaml";
+  c.motion = "rpicam:" + video + ":" + pts;
+  c.pts_on_arrival = false;  // motion.pts_clock: sensors: the stand-in's times are the recording's
+  c.add_sources = ffmpeg::add_sources;
+  c.csv = dir + "/est.csv";
+  c.status = "off";
+  c.record_dir = dir + "/rec";
+  std::atomic<bool> stop{false};
+  const live::LiveSummary s = live::run(c, stop);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  CHECK(s.pipeline.frames == 600);
+  runtime::ReplayOptions ro;
+  ro.source = "h264";
+  ro.sources = runtime::registry_with({ffmpeg::add_sources});
+  const std::string live_csv = slurp(dir + "/est.csv");
+  CHECK(live_csv == csv_of_replay(sample, ro, dir + "/replay.csv"));
+  // The recording holds the stream as read: its replay through FFmpeg is the live run.
+  CHECK(slurp(dir + "/rec/video.h264") == slurp(sample + "/video.h264"));
+  CHECK(csv_of_replay(dir + "/rec", ro, dir + "/rec_replay.csv") == live_csv);
+
+  // rpicam-vid killed mid-frame: the run ends at the stream's end, every estimate before it the same.
+  const std::string video2 = dir + "/video2", pts2 = dir + "/pts2";
+  REQUIRE(mkfifo(video2.c_str(), 0600) == 0);
+  REQUIRE(mkfifo(pts2.c_str(), 0600) == 0);
+  const pid_t pid2 = start_rpicam_stand_in(sample, video2, pts2, 200000);
+  c.motion = "rpicam:" + video2 + ":" + pts2;
+  c.csv = dir + "/cut.csv";
+  c.record_dir.clear();
+  const live::LiveSummary cut = live::run(c, stop);
+  waitpid(pid2, &status, 0);
+  CHECK(cut.pipeline.frames > 100);
+  CHECK(cut.pipeline.frames < 600);
+  const std::string cut_csv = slurp(dir + "/cut.csv");
+  const std::size_t last_row = cut_csv.rfind('\n', cut_csv.size() - 2) + 1;
+  CHECK(live_csv.compare(0, last_row, cut_csv, 0, last_row) == 0);
+  // A malformed URI names the form.
+  c.motion = "rpicam:" + video2;
+  CHECK_THROWS_WITH(live::run(c, stop), Catch::Contains("expected rpicam:VIDEO:PTS"));
+}
 
 TEST_CASE("live from camera frames through the H.264 encoder, the recording's video replays the same", "[live][camera]") {
   const std::string dir = testing::make_temp_dir("live_camera");

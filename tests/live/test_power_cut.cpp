@@ -50,7 +50,8 @@ double wall_s() {
 
 // The sample's files as the devices, in process (live_config() is the same for the tool).
 live::LiveConfig sample_stand_ins(const std::string& record_dir) {
-  live::LiveConfig c = live::with_recording_stand_ins({}, kSample);
+  live::LiveConfig c;
+  live::use_recording_stand_ins(c, kSample);
   c.csv = "none";
   c.status = "off";
   c.record_dir = record_dir;

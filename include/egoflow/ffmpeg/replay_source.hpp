@@ -6,7 +6,11 @@
 
 namespace egoflow::ffmpeg {
 
-/// Adds `h264[:FILE]` to the registry's motion sources (OpenContext: the camera, the frame times).
+/// Adds `h264[:FILE]` (OpenContext: the camera, the frame times) and `rpicam:VIDEO:PTS` to the
+/// registry's motion sources.
 void add_sources(runtime::SourceRegistry& registry);
+/// `rpicam:VIDEO:PTS` alone: rpicam-vid's H.264 and its --save-pts frame times (FIFOs, pipes or
+/// files; src/backends/ffmpeg/rpicam_source.cpp).
+void add_rpicam_source(runtime::SourceRegistry& registry);
 
 }  // namespace egoflow::ffmpeg

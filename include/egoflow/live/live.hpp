@@ -5,6 +5,7 @@
 //
 // Sources are named by URIs (docs/live.md):
 //   motion    raspivid:VECTORS[:PTS]   the Pi encoder's -x / -pts pipes or FIFOs (legacy OS)
+//             rpicam:VIDEO:PTS         rpicam-vid's H.264 and --save-pts FIFOs (today's Pi OS)
 //             camera:/dev/videoN       V4L2 frames through the H.264 encoder (bookworm; a module)
 //             recording:DIR            a recording's frames.pts + vectors.bin (a stand-in camera)
 //   gyro      i2c:/dev/i2c-1[:0x6b]    L3GD20H over i2c-dev
@@ -79,12 +80,15 @@ struct LiveConfig {
                                                        const std::string&)>
       camera_factory;
   std::shared_ptr<i2c::Device> i2c_device;  ///< test seam: the i2c-dev calls of an i2c: gyro (default: the system's)
+  /// More sources for the registry (the tool: rpicam: from its FFmpeg module; a program that links
+  /// the ffmpeg component: ffmpeg::add_sources); empty: none.
+  std::function<void(runtime::SourceRegistry&)> add_sources;
 };
 
-/// `c` with a recording's files as its sources: recording:DIR (its camera too) and file:DIR/gyro.csv,
+/// Makes a recording's files `c`'s sources: recording:DIR (its camera too) and file:DIR/gyro.csv,
 /// range.csv, attitude.csv. A live run of them equals the recording's replay (tests, benchmarks,
 /// a dry run of a configuration's outputs).
-LiveConfig with_recording_stand_ins(LiveConfig c, const std::string& dir);
+void use_recording_stand_ins(LiveConfig& c, const std::string& dir);
 
 /// Reads egoflow.yaml: sections `camera`, `motion`, `gyro`, `range`, `attitude`, `output`,
 /// `mavlink`, `record`, `estimator` of `key: value` lines. Throws recorded::FormatError naming file:line
@@ -105,6 +109,7 @@ struct DeviceSettings {
   /// Where a gyro calibrated at the start (gyro.calibrate_s) leaves what it learnt: its readings
   /// are corrected from then on, so the bias left is 0 ± the calibration's standard error.
   std::shared_ptr<GyroCalibration> calibrated;
+  std::function<void(runtime::SourceRegistry&)> add_sources;  ///< LiveConfig::add_sources
 };
 
 /// The registry of every source this build has: raspivid:, camera: (with a camera factory),

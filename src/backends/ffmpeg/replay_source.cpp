@@ -40,6 +40,7 @@ class H264ReplaySource final : public runtime::MotionSource {
 }  // namespace
 
 void add_sources(runtime::SourceRegistry& reg) {
+  add_rpicam_source(reg);
   reg.motion.add("h264", "h264[:FILE]", [](const std::string& file, const runtime::OpenContext& ctx, const auto&) {
     if (!ctx.camera) throw runtime::SourceError("motion source 'h264:" + file + "': no camera model");
     const std::string path = file.empty() ? runtime::recording_file(ctx, "h264", "video.h264") : file;
