@@ -10,8 +10,10 @@ camera:
   camera_R_body: [0, 1, 0, -1, 0, 0, 0, 0, 1]
 
 motion:
+  # The legacy OS's raspivid; on today's Pi OS egoflow-pi.sh starts rpicam-vid and passes
+  # --motion rpicam:/run/egoflow/video:/run/egoflow/pts (docs/live.md).
   source: raspivid:/run/egoflow/vectors:/run/egoflow/pts
-  pts_clock: arrival                      # raspivid counts -pts from its own start
+  pts_clock: arrival                      # rpicam-vid and raspivid count their times from their own start
 
 gyro:
   source: i2c:/dev/i2c-1:0x6b

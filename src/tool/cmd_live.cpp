@@ -67,7 +67,7 @@ void report(const live::LiveSummary& s, const std::string& record_dir) {
 
 void add_live(CLI::App& app) {
   struct Args {
-    std::string config, record, csv, udp, status, mavlink, mavlink_profile;
+    std::string config, record, csv, udp, status, mavlink, mavlink_profile, motion;
     MavlinkTrustArgs trust;
   };
   auto a = std::make_shared<Args>();
@@ -75,6 +75,9 @@ void add_live(CLI::App& app) {
   cmd->add_option("--config,-c", a->config, "egoflow.yaml (see config/egoflow.yaml; installed in share/egoflow/config)")
       ->required();
   cmd->add_option("--record", a->record, "Also write a recording of the run into this directory");
+  cmd->add_option("--motion", a->motion,
+                  "Motion source (overrides motion.source): rpicam:VIDEO:PTS, raspivid:VECTORS[:PTS], camera:DEVICE, "
+                  "recording:DIR (docs/live.md)");
   cmd->add_option("--csv", a->csv, "Estimate CSV: stdout, none or a file (overrides output.csv)");
   cmd->add_option("--udp", a->udp, "Send each row to host:port (overrides output.udp)");
   cmd->add_option("--status", a->status, "Status line on stderr: auto, on, off")->check(CLI::IsMember({"auto", "on", "off"}));
@@ -88,6 +91,7 @@ void add_live(CLI::App& app) {
   cmd->callback([a]() {
     live::LiveConfig cfg = live::read_config(a->config);
     if (!a->record.empty()) cfg.record_dir = a->record;
+    if (!a->motion.empty()) cfg.motion = a->motion;
     if (!a->csv.empty()) cfg.csv = a->csv;
     if (!a->udp.empty()) cfg.udp = a->udp;
     if (!a->mavlink.empty()) cfg.mavlink = a->mavlink;

@@ -67,6 +67,12 @@ if(TARGET egoflow_ffmpeg)
   egoflow_expect_exit(cli_replay_h264_file_missing EXIT 2 EXPECT "/nonexistent/other\\.h264"
                       COMMAND ${EGOFLOW_TEST_TOOL} replay ${_sample} --source h264:/nonexistent/other.h264 -q)
 endif()
+if(TARGET egoflow_ffmpeg AND TARGET egoflow_live)
+  # config/egoflow-pi.sh on today's Pi OS: rpicam-vid (the stand-in) into FIFOs, egoflow live on them.
+  add_test(NAME cli_pi_script_rpicam COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/pi_script.sh $<TARGET_FILE_DIR:egoflow>
+                                             ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/pi_script)
+  set_tests_properties(cli_pi_script_rpicam PROPERTIES TIMEOUT 120)
+endif()
 egoflow_expect_exit(cli_replay_unknown_source EXIT 2
                     EXPECT "motion source 'lidar:x': expected vectors\\[:FILE\\], h264\\[:FILE\\], rpicam:VIDEO:PTS, frames\\[:FILE\\], recording:DIR or none"
                     COMMAND ${EGOFLOW_TEST_TOOL} replay ${_sample} --source lidar:x -q)
