@@ -93,7 +93,7 @@ const std::map<std::string, std::vector<std::string>>& known_keys() {
   static const std::map<std::string, std::vector<std::string>> k = [] {
     std::map<std::string, std::vector<std::string>> m{
         {"camera", {"calibration", "camera_R_body"}},
-        {"motion", {"source", "realtime", "pts_clock"}},
+        {"motion", {"source", "realtime", "pts_clock", "stride_px"}},
         {"gyro", {"source", "rate_hz", "bandwidth_hz", "full_scale_dps", "calibrate_s"}},
         {"range", {"source"}},
         {"attitude", {"source"}},
@@ -216,6 +216,13 @@ LiveConfig read_config(const std::string& path) {
   if (pc != "arrival" && pc != "sensors")
     throw r.error(r.at("motion.pts_clock"), "pts_clock: expected arrival or sensors, found '" + pc + "'");
   c.pts_on_arrival = pc == "arrival";
+  if (r.has("motion.stride_px")) {
+    const double st = r.num("motion.stride_px", 0);
+    if (!(st >= 0 && st == std::floor(st) && st < 65536))
+      throw r.error(r.at("motion.stride_px"),
+                    "stride_px: expected a whole number of pixels (0: the width), found '" + r.str("motion.stride_px", "") + "'");
+    c.frame_stride_px = int(st);
+  }
   c.gyro.source = r.str("gyro.source", c.gyro.source);
   c.gyro.rate_hz = r.num("gyro.rate_hz", c.gyro.rate_hz);
   c.gyro.bandwidth_hz = r.num("gyro.bandwidth_hz", c.gyro.bandwidth_hz);

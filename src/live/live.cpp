@@ -361,6 +361,7 @@ class LiveRun {
     ctx_.realtime = cfg_.realtime;
     ctx_.record_dir = cfg_.record_dir;
     ctx_.pts_on_arrival = cfg_.pts_on_arrival;
+    ctx_.frame_stride_px = cfg_.frame_stride_px;
     const auto [mscheme, mrest] = runtime::split_uri(cfg_.motion);
     std::string cam_path = cfg_.camera_path;
     if (mscheme == "recording") {

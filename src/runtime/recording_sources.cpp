@@ -198,8 +198,9 @@ void add_recording_stand_ins(SourceRegistry& reg) {
                          "this program has not added the ffmpeg component's sources (ffmpeg::add_sources)");
   reg.motion.add_missing("rpicam", "rpicam:VIDEO:PTS",
                          "this program has not added the ffmpeg component's sources (ffmpeg::add_sources)");
-  reg.motion.add_missing("frames", "frames[:FILE]",
-                         "this program has not added the opencv component's sources (opencv::add_sources)");
+  for (const char* scheme : {"frames", "i420", "rpicam-yuv"})
+    reg.motion.add_missing(scheme, std::string(scheme) + (scheme == std::string("rpicam-yuv") ? ":FRAMES:PTS" : "[:FILE]"),
+                           "this program has not added the opencv component's sources (opencv::add_sources)");
   reg.motion.add("recording", "recording:DIR", [](const std::string& dir, const OpenContext& ctx, const auto&) {
     if (!ctx.camera) throw SourceError("motion source 'recording:" + dir + "': no camera model");
     // A cut recording plays its consistent prefix; the summary's warnings say what was cut.
@@ -256,7 +257,8 @@ RunSummary replay(const std::string& dir, const ReplayOptions& opt, const Estima
   if (!src.motion) throw SourceError("motion source 'none': a replay needs one (expected " + reg.motion.expected() + ")");
   // A video plays the frames frames.pts lists, no more (vectors.bin is checked against them).
   if (scheme != "vectors")
-    src.motion = std::make_unique<ListedFrames>(std::move(src.motion), file.empty() ? dir + "/video.h264" : file, times.size());
+    src.motion = std::make_unique<ListedFrames>(
+        std::move(src.motion), file.empty() ? dir + (scheme == "i420" ? "/frames.i420" : "/video.h264") : file, times.size());
   std::vector<std::string> warnings;
   const std::string g = dir + "/gyro.csv", r = dir + "/range.csv", a = dir + "/attitude.csv";
   if (opt.use_gyro && file_exists(g))

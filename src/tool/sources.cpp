@@ -22,6 +22,8 @@ std::shared_ptr<const runtime::SourceRegistry> replay_sources() {
   add_module_source(*reg, "h264", "h264[:FILE]");
   add_module_source(*reg, "rpicam", "rpicam:VIDEO:PTS", "h264");
   add_module_source(*reg, "frames", "frames[:FILE]");
+  add_module_source(*reg, "i420", "i420[:FILE]", "frames");
+  add_module_source(*reg, "rpicam-yuv", "rpicam-yuv:FRAMES:PTS", "frames");
   return reg;
 }
 

@@ -74,7 +74,7 @@ if(TARGET egoflow_ffmpeg AND TARGET egoflow_live)
   set_tests_properties(cli_pi_script_rpicam PROPERTIES TIMEOUT 120)
 endif()
 egoflow_expect_exit(cli_replay_unknown_source EXIT 2
-                    EXPECT "motion source 'lidar:x': expected vectors\\[:FILE\\], h264\\[:FILE\\], rpicam:VIDEO:PTS, frames\\[:FILE\\], recording:DIR or none"
+                    EXPECT "motion source 'lidar:x': expected vectors\\[:FILE\\], h264\\[:FILE\\], rpicam:VIDEO:PTS, frames\\[:FILE\\], i420\\[:FILE\\], rpicam-yuv:FRAMES:PTS, recording:DIR or none"
                     COMMAND ${EGOFLOW_TEST_TOOL} replay ${_sample} --source lidar:x -q)
 # Pictures (matplotlib scripts).
 add_test(NAME cli_replay_plot COMMAND egoflow replay ${_sample} -q --plot ${CMAKE_CURRENT_BINARY_DIR}/replay.png)

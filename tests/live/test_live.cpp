@@ -14,6 +14,7 @@
 #include <catch2/catch.hpp>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <iterator>
 #include <thread>
@@ -567,19 +568,27 @@ TEST_CASE("egoflow sensors ends on a gyro it cannot get past, with the driver's 
 #ifdef EGOFLOW_TEST_HAVE_FFMPEG
 #include "egoflow/ffmpeg/encoding_source.hpp"
 #include "egoflow/ffmpeg/replay_source.hpp"
+#ifdef EGOFLOW_TEST_HAVE_OPENCV
+#include <opencv2/core.hpp>
+
+#include "egoflow/opencv/frame_source.hpp"
+#endif
 #include "support/render.hpp"
 
 namespace {
 // rpicam-vid's stand-in (tests/live/rpicam-vid) writing `rec`'s stream into the FIFOs, started as
 // egoflow-pi.sh starts rpicam-vid; `cut_bytes` > 0 stops the stream that much before its end.
-pid_t start_rpicam_stand_in(const std::string& rec, const std::string& video, const std::string& pts, long cut_bytes = 0) {
+// `yuv` (raw I420 frames) given: `--codec yuv420` writing that file.
+pid_t start_rpicam_stand_in(const std::string& rec, const std::string& video, const std::string& pts, long cut_bytes = 0,
+                            const std::string& yuv = "") {
   const pid_t pid = fork();
   if (pid == 0) {
     setenv("EGOFLOW_RPICAM_RECORDING", rec.c_str(), 1);
     if (cut_bytes > 0) setenv("EGOFLOW_RPICAM_CUT_BYTES", std::to_string(cut_bytes).c_str(), 1);
+    if (!yuv.empty()) setenv("EGOFLOW_RPICAM_YUV", yuv.c_str(), 1);
     const std::string tool = std::string(EGOFLOW_SOURCE_DIR) + "/tests/live/rpicam-vid";
-    execl(tool.c_str(), "rpicam-vid", "-t", "0", "--codec", "h264", "--inline", "--flush", "-o", video.c_str(), "--save-pts",
-          pts.c_str(), static_cast<char*>(nullptr));
+    execl(tool.c_str(), "rpicam-vid", "-t", "0", "--codec", yuv.empty() ? "h264" : "yuv420", "--inline", "--flush", "-o",
+          video.c_str(), "--save-pts", pts.c_str(), static_cast<char*>(nullptr));
     _exit(127);
   }
   return pid;
@@ -645,6 +654,88 @@ TEST_CASE(
   c.motion = "rpicam:" + video2;
   CHECK_THROWS_WITH(live::run(c, stop), Catch::Contains("expected rpicam:VIDEO:PTS"));
 }
+
+#ifdef EGOFLOW_TEST_HAVE_OPENCV
+TEST_CASE(
+    "live from rpicam-vid's raw I420 frames, lines padded: replay --source frames' estimates, the recording replays the same",
+    "[live][rpicam]") {
+  const std::string sample = std::string(EGOFLOW_SOURCE_DIR) + "/data/sample";
+  const std::string dir = testing::make_temp_dir("live_rpicam_yuv");
+  // The sample's first 90 frames as rpicam-vid --codec yuv420 writes them: the luma the decoded
+  // grey that --source frames matches, the chroma flat, each line 32 px wider than the image.
+  const int w = 480, h = 480, stride = 512, frames = 90;
+  {
+    opencv::FrameSourceOptions fo;
+    fo.frame_times_s = recorded::read_frames_pts(sample + "/frames.pts");
+    auto video = opencv::open_video(sample + "/video.h264", fo);
+    std::vector<char> frame(std::size_t(stride * h * 3 / 2), char(128));
+    std::ofstream yuv(dir + "/frames.yuv", std::ios::binary);
+    cv::Mat grey;
+    double t = 0;
+    for (int k = 0; k < frames && video->next(grey, t); ++k) {
+      for (int y = 0; y < h; ++y) {
+        std::memcpy(&frame[std::size_t(y * stride)], grey.ptr(y), std::size_t(w));
+        std::memset(&frame[std::size_t(y * stride + w)], 0x55, std::size_t(stride - w));  // padding the matcher must not read
+      }
+      yuv.write(frame.data(), std::streamsize(frame.size()));
+    }
+  }
+  const std::string fifo = dir + "/frames", pts = dir + "/pts";
+  REQUIRE(mkfifo(fifo.c_str(), 0600) == 0);
+  REQUIRE(mkfifo(pts.c_str(), 0600) == 0);
+  const pid_t pid = start_rpicam_stand_in(sample, fifo, pts, 0, dir + "/frames.yuv");
+  live::LiveConfig c;
+  live::use_recording_stand_ins(c, sample);
+  c.camera_path = sample + "/camera.yaml";
+  c.motion = "rpicam-yuv:" + fifo + ":" + pts;
+  c.frame_stride_px = stride;
+  c.pts_on_arrival = false;  // the stand-in's times are the recording's
+  c.add_sources = [](runtime::SourceRegistry& r) { opencv::add_sources(r); };
+  c.csv = dir + "/est.csv";
+  c.status = "off";
+  c.record_dir = dir + "/rec";
+  std::atomic<bool> stop{false};
+  const live::LiveSummary s = live::run(c, stop);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  CHECK(s.pipeline.frames == std::size_t(frames));
+  // The same luma through the same matcher: --source frames' estimates, to the digit (the
+  // estimator is causal: the first 89 pairs do not depend on the frames after them).
+  runtime::ReplayOptions ro;
+  ro.source = "frames";
+  ro.sources = runtime::registry_with({opencv::add_sources});
+  const std::string frames_csv = csv_of_replay(sample, ro, dir + "/frames.csv");
+  const std::string live_csv = slurp(dir + "/est.csv");
+  std::size_t end = 0;
+  for (int k = 0; k < frames; ++k) end = frames_csv.find('\n', end) + 1;  // the header and 89 rows
+  CHECK(live_csv == frames_csv.substr(0, end));
+  // The recording keeps the frames packed (frames.i420): its replay is the live run.
+  CHECK(std::size_t(std::ifstream(dir + "/rec/frames.i420", std::ios::binary | std::ios::ate).tellg()) ==
+        std::size_t(w * h * 3 / 2 * frames));
+  ro.source = "i420";
+  CHECK(csv_of_replay(dir + "/rec", ro, dir + "/rec_replay.csv") == live_csv);
+
+  // A partial last frame: the run ends at the last whole one and says where the stream broke.
+  const std::string fifo2 = dir + "/frames2", pts2 = dir + "/pts2";
+  REQUIRE(mkfifo(fifo2.c_str(), 0600) == 0);
+  REQUIRE(mkfifo(pts2.c_str(), 0600) == 0);
+  const pid_t pid2 = start_rpicam_stand_in(sample, fifo2, pts2, 1000, dir + "/frames.yuv");
+  c.motion = "rpicam-yuv:" + fifo2 + ":" + pts2;
+  c.csv = dir + "/cut.csv";
+  c.record_dir.clear();
+  const live::LiveSummary cut = live::run(c, stop);
+  waitpid(pid2, &status, 0);
+  CHECK(cut.pipeline.frames == std::size_t(frames - 1));
+  std::string said;
+  for (const auto& x : cut.pipeline.warnings) said += x + "\n";
+  CHECK_THAT(
+      said,
+      Catch::Contains("the stream ends inside a frame (367640 of 368640 bytes of a 480x480 I420 frame with lines 512 px apart)"));
+  // A stride below the width is refused, naming it.
+  c.frame_stride_px = 400;
+  CHECK_THROWS_WITH(live::run(c, stop), Catch::Contains("a line stride of 400 px is below the width 480"));
+}
+#endif
 
 TEST_CASE("live from camera frames through the H.264 encoder, the recording's video replays the same", "[live][camera]") {
   const std::string dir = testing::make_temp_dir("live_camera");

@@ -6,6 +6,7 @@
 // Sources are named by URIs (docs/live.md):
 //   motion    raspivid:VECTORS[:PTS]   the Pi encoder's -x / -pts pipes or FIFOs (legacy OS)
 //             rpicam:VIDEO:PTS         rpicam-vid's H.264 and --save-pts FIFOs (today's Pi OS)
+//             rpicam-yuv:FRAMES:PTS    rpicam-vid's raw I420 frames (--codec yuv420) into the block matcher
 //             camera:/dev/videoN       V4L2 frames through the H.264 encoder (bookworm; a module)
 //             recording:DIR            a recording's frames.pts + vectors.bin (a stand-in camera)
 //   gyro      i2c:/dev/i2c-1[:0x6b]    L3GD20H over i2c-dev
@@ -52,6 +53,7 @@ struct LiveConfig {
   std::string camera_path;  ///< camera.yaml; a recording: source uses its own when empty
   std::string motion = "none";
   bool pts_on_arrival = true;  ///< raspivid -pts: first frame at its arrival (false: the pts are the sensors' clock)
+  int frame_stride_px = 0;     ///< rpicam-yuv: frames' line stride (motion.stride_px; 0: the width)
   GyroConfig gyro;
   std::string range = "none", attitude = "none";
   bool realtime = false;                ///< pace file stand-ins to their timestamps

@@ -42,10 +42,13 @@ std::unique_ptr<FrameSource> open_video(const std::string& path, const FrameSour
 /// from next() for an image that cannot be read or differs in size from the first.
 std::unique_ptr<FrameSource> open_image_sequence(const std::string& pattern_or_dir, const FrameSourceOptions& opt = {});
 
-/// Adds `frames[:FILE]` to the registry's motion sources: the video decoded (OpenContext's frame
-/// times as the clock), each field computed with a BlockMatcher of these options.
+/// Adds `frames[:FILE]`, `i420[:FILE]` and `rpicam-yuv:FRAMES:PTS` to the registry's motion sources: the video decoded
+/// (OpenContext's frame times as the clock), each field computed with a BlockMatcher of these options.
 void add_sources(runtime::SourceRegistry& registry, const BlockMatcherOptions& opt);
 /// The same with the default BlockMatcherOptions (for runtime::registry_with).
 void add_sources(runtime::SourceRegistry& registry);
+/// `rpicam-yuv:FRAMES:PTS` (rpicam-vid's raw I420 frames and --save-pts times) and `i420[:FILE]`
+/// (a recording's frames.i420) alone; add_sources adds them too (src/backends/opencv/i420_source.cpp).
+void add_i420_sources(runtime::SourceRegistry& registry, const BlockMatcherOptions& opt);
 
 }  // namespace egoflow::opencv

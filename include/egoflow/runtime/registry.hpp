@@ -3,7 +3,8 @@
 // (or the program that links it) adds its schemes; a scheme a build left out is added as missing,
 // so its URI gets "this build has no … component" instead of "unknown".
 //   motion    vectors[:FILE]  h264[:FILE]  frames[:FILE] (a recording's own files without FILE)
-//             raspivid:VECTORS[:PTS]  rpicam:VIDEO:PTS  camera:DEVICE  recording:DIR
+//             i420[:FILE]  raspivid:VECTORS[:PTS]  rpicam:VIDEO:PTS  rpicam-yuv:FRAMES:PTS
+//             camera:DEVICE  recording:DIR
 //   gyro      i2c:BUS[:ADDRESS]  file:PATH        range  serial:PORT  pwm:CHIP:LINE[:TRIGGER]  file:PATH
 //   attitude  file:PATH                           any    none (no source)
 #include <functional>
@@ -29,6 +30,8 @@ struct OpenContext {
   /// the first frame at its arrival (egoflow.yaml motion.pts_clock: arrival). False: the times are
   /// on the sensors' clock already (pts_clock: sensors).
   bool pts_on_arrival = true;
+  /// Raw frames' line stride in pixels (rpicam-vid --codec yuv420: libcamera's choice; 0: the width).
+  int frame_stride_px = 0;
   /// A replay's recording: `vectors`, `h264` and `frames` without a FILE read its vectors.bin or
   /// video.h264, and every motion source takes its frame times from its frames.pts.
   std::string recording_dir;

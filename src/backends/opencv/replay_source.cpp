@@ -53,6 +53,7 @@ class FramesReplaySource final : public runtime::MotionSource {
 }  // namespace
 
 void add_sources(runtime::SourceRegistry& reg, const BlockMatcherOptions& opt) {
+  add_i420_sources(reg, opt);
   reg.motion.add("frames", "frames[:FILE]", [opt](const std::string& file, const runtime::OpenContext& ctx, const auto&) {
     if (!ctx.camera) throw runtime::SourceError("motion source 'frames:" + file + "': no camera model");
     const std::string path = file.empty() ? runtime::recording_file(ctx, "frames", "video.h264") : file;
