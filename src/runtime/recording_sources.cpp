@@ -187,7 +187,8 @@ std::unique_ptr<AttitudeStream> attitude_file(const std::string& path, recorded:
 void add_recording_stand_ins(SourceRegistry& reg) {
   // A replay's vectors.bin, or another of the recording's size and frames (checked against frames.pts).
   reg.motion.add("vectors", "vectors[:FILE]", [](const std::string& file, const OpenContext& ctx, const auto&) {
-    if (!ctx.camera || ctx.frame_times_s.empty())
+    // (A recording cut before its first frame has no frame times: it replays as no frames.)
+    if (!ctx.camera || (ctx.frame_times_s.empty() && ctx.recording_dir.empty()))
       throw SourceError("motion source 'vectors" + (file.empty() ? "" : ":" + file) +
                         "': needs a recording's camera.yaml and frames.pts (egoflow replay; live: recording:DIR)");
     const bool own = file.empty();

@@ -212,6 +212,25 @@ TEST_CASE("A new motion source is one registration: replay opens it by URI with 
   CHECK_THROWS_WITH(runtime::replay(dir, opt, {}), Contains("has not added the ffmpeg component's sources"));
 }
 
+TEST_CASE("A recording cut before its first frame replays as no frames, through every source of the registry",
+          "[runtime][registry]") {
+  const std::string dir = testing::make_temp_dir("runtime_cut_empty");
+  testing::write_recording(dir, kFlight, 1.0);
+  { std::ofstream(dir + "/frames.pts", std::ios::trunc) << "# timecode format v2\n"; }
+  { std::ofstream(dir + "/vectors.bin", std::ios::trunc | std::ios::binary); }
+  for (const char* source : {"vectors", "counted"}) {
+    INFO(source);
+    runtime::ReplayOptions opt;
+    opt.source = source;
+    opt.sources = runtime::registry_with({add_counted_sources});
+    runtime::RunSummary s;
+    REQUIRE_NOTHROW(s = runtime::replay(dir, opt, {}));
+    CHECK(s.frames == 0);
+    REQUIRE(!s.warnings.empty());
+    CHECK(s.warnings.front().rfind("recording cut: ", 0) == 0);
+  }
+}
+
 TEST_CASE("A new sink is one registration: open_sinks opens it by URI beside the standard ones", "[runtime][sink]") {
   const std::string dir = testing::make_temp_dir("runtime_sinks");
   // What a new sink's file holds: the class and its add_… call (here inline).

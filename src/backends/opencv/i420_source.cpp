@@ -159,7 +159,7 @@ void add_i420_sources(runtime::SourceRegistry& reg, const BlockMatcherOptions& o
             new I420Source(rest.substr(0, c), rest.substr(c + 1), ctx.frame_stride_px, ctx, opt));
       });
   reg.motion.add("i420", "i420[:FILE]", [opt](const std::string& file, const runtime::OpenContext& ctx, const auto&) {
-    if (!ctx.camera || ctx.frame_times_s.empty())
+    if (!ctx.camera || (ctx.frame_times_s.empty() && ctx.recording_dir.empty()))
       throw runtime::SourceError("motion source 'i420" + (file.empty() ? "" : ":" + file) +
                                  "': needs a recording's camera.yaml and frames.pts (egoflow replay)");
     const std::string path = file.empty() ? runtime::recording_file(ctx, "i420", "frames.i420") : file;
