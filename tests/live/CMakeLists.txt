@@ -18,6 +18,10 @@ if(TARGET egoflow_mavlink)
   add_executable(test_live_mavlink test_live_mavlink.cpp)
   target_include_directories(test_live_mavlink PRIVATE ${PROJECT_SOURCE_DIR}/tests)
   target_link_libraries(test_live_mavlink PRIVATE egoflow_live egoflow_mavlink egoflow_catch_main egoflow_warnings)
+  if(EGOFLOW_SANITIZE)
+    # Real-time agreement bounds: the sanitizers slow the pipeline ~2-3x against the autopilot's clock.
+    target_compile_definitions(test_live_mavlink PRIVATE EGOFLOW_TEST_SANITIZED)
+  endif()
   catch_discover_tests(test_live_mavlink TEST_PREFIX "test_live_mavlink: " PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE)
 endif()
 # Power cuts for real: the tool SIGKILLed at the camera's pace while it records. Alone (a starved

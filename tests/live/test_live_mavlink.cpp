@@ -303,8 +303,14 @@ TEST_CASE("the autopilot as gyro, attitude and range over MAVLink: the same esti
   CHECK(g.valid_live >= 58);
   CHECK(g.n >= 58);
   // What remains (measured 1.6 mm/s mean, 4.6 mm/s worst, bounds ~2× those): float rates and
-  // angles, the attitude's millisecond stamps, the TIMESYNC offset's sub-millisecond error.
+  // angles, the attitude's millisecond stamps, the TIMESYNC offset's sub-millisecond error. Under
+  // the sanitizers the pipeline runs ~2-3x slower against the autopilot's real-time clock (one
+  // ASan run read 3.3 mm/s): the mean's bound is wider there only.
+#ifdef EGOFLOW_TEST_SANITIZED
+  CHECK(g.mean < 0.005);
+#else
   CHECK(g.mean < 0.003);
+#endif
   CHECK(g.worst < 0.010);
   CHECK(g.yaw < 0.002);
 }
