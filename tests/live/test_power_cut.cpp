@@ -126,8 +126,11 @@ TEST_CASE("egoflow live --record SIGKILLed at 10 moments: every cut recording re
     // run was captured at camera.yaml's time + (t − t0) or before. Those captured over a second
     // before the kill must be in the recording. (From the fork instead, a sanitizer build's slow
     // start would count against the writer.)
-    struct stat st {};
-    const bool began = ::stat((r.dir + "/camera.yaml").c_str(), &st) == 0;
+    // (The writer makes camera.yaml, then frames.pts: a kill between the two, which a sanitizer
+    // build's slow start once met 0.2 ms after camera.yaml, leaves no recording yet.)
+    struct stat st {
+    }, pts{};
+    const bool began = ::stat((r.dir + "/camera.yaml").c_str(), &st) == 0 && ::stat((r.dir + "/frames.pts").c_str(), &pts) == 0;
     const double ran_s =
         began ? r.killed_wall_s - (double(st.st_mtim.tv_sec) + 1e-9 * double(st.st_mtim.tv_nsec)) : r.killed_s - r.started_s;
     const std::size_t must = std::size_t(
